@@ -1,0 +1,19 @@
+"""The `reoi` console script: one typer app composed of each area's own sub-app.
+
+Sub-apps import their heavy dependencies (torch, cv2) inside the commands, so `reoi --help`
+and `reoi serve segmentation` stay cheap.
+"""
+
+from __future__ import annotations
+
+import typer
+
+from sim.cli import app as sim_app
+from services.world_model.cli import train_app
+
+app = typer.Typer(help="ReOI: world-model plan verification robust to novel visual distractors.", no_args_is_help=True)
+app.add_typer(sim_app, name="sim", help="Kitchen simulator: scenes, datasets, world-model evaluation.")
+app.add_typer(train_app, name="train", help="Train the embedded models.")
+
+if __name__ == "__main__":  # pragma: no cover
+    app()
