@@ -1,0 +1,253 @@
+"""Every request and response on the wire, in one place (pydantic v2).
+
+Array fields are `Tensor`s; their documented shapes use these letters:
+  N images in a batch, H,W frame size (IMAGE_SIZE), B or K plans, T plan steps, P patches, D latent dim.
+A service checks the shapes it receives with `shared.tensors.expect_shape`, so a wrong shape is a 422
+naming the field, never a 500.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import AfterValidator, BaseModel, Field, model_validator
+
+from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, LABELS, MAX_PLAN_STEPS, MAX_PLANS, PROPRIO_DIM
+from shared.tensors import Tensor
+
+Label = Literal[LABELS]  # type: ignore[valid-type]
+Mode = Literal["reoi", "direct"]
+Decision = Literal["execute", "escalate"]
+Status = Literal["safe", "unsafe", "fails_task"]
+_AXES = ("x", "y", "z", "gripper")
+
+
+def _check_action(action: list[float]) -> list[float]:
+    for axis, value, low, high in zip(_AXES, action, ACTION_LOW, ACTION_HIGH):
+        if not math.isfinite(value):
+            raise ValueError(f"{axis} is not a finite number")
+        if not low <= value <= high:
+            raise ValueError(f"{axis}={value} is outside [{low}, {high}]")
+    return action
+
+
+Action = Annotated[
+    list[float], Field(min_length=ACTION_DIM, max_length=ACTION_DIM), AfterValidator(_check_action)
+]
+"""(x, y, z, gripper): a waypoint in metres in the table frame plus the gripper command (> 0.5 closes)."""
+Plan = Annotated[list[Action], Field(min_length=1, max_length=MAX_PLAN_STEPS)]
+Proprio = Annotated[list[float], Field(min_length=PROPRIO_DIM, max_length=PROPRIO_DIM)]
+BBox = Annotated[list[int], Field(min_length=4, max_length=4)]
+"""[x0, y0, x1, y1] in pixels, x1/y1 exclusive."""
+
+
+class ErrorDetail(BaseModel):
+    field: str
+    message: str
+
+
+class ErrorResponse(BaseModel):
+    error: str
+    detail: list[ErrorDetail] = []
+    request_id: str | None = None
+
+
+class Readiness(BaseModel):
+    service: str
+    ready: bool
+    backend: str | None = None
+    model: str | None = None
+    error: str | None = None
+
+
+# ---- world model -------------------------------------------------------------------------------
+
+
+class RolloutRequest(BaseModel):
+    observations: Tensor = Field(description="N_h,H,W,3 uint8: observation history, oldest first (1..3 frames)")
+    proprio: Proprio | None = Field(None, description="gripper x,y,z,closed at the last observation")
+    plans: Tensor = Field(description="B,T,4 float32 action plans, rolled out in one batch")
+    return_latents: bool = False
+
+
+class RolloutResponse(BaseModel):
+    frames: Tensor = Field(description="B,T,H,W,3 uint8: frame t is the prediction after action t")
+    latents: Tensor | None = Field(None, description="B,T,P,D float32 predicted patch latents")
+    obs_latent: Tensor | None = Field(None, description="P,D float32 latent of the last observation")
+    model: str
+
+
+# ---- segmentation ------------------------------------------------------------------------------
+
+
+class Instance(BaseModel):
+    id: int = Field(ge=1, description="value of this instance in the id map")
+    label: Label
+    name: str = Field(description="finer class, e.g. pepper, pan, spoon, object")
+    score: float = Field(ge=0.0, le=1.0)
+    bbox: BBox
+    area: int = Field(ge=0)
+
+
+class SegmentRequest(BaseModel):
+    images: Tensor = Field(description="N,H,W,3 uint8")
+    prompts: list[str] | None = Field(None, max_length=32, description="optional text prompts (backends that support them)")
+    return_overlay: bool = Field(False, description="also return the numbered mask overlay (PNG) per image")
+
+
+class SegmentResponse(BaseModel):
+    id_maps: Tensor = Field(description="N,H,W int32: instance id per pixel, 0 = table/background")
+    instances: list[list[Instance]]
+    overlays: list[str] | None = Field(None, description="per image: base64 PNG with numbered masks")
+    backend: str
+
+
+# ---- inpainting --------------------------------------------------------------------------------
+
+
+class InpaintRequest(BaseModel):
+    images: Tensor = Field(description="N,H,W,3 uint8")
+    masks: Tensor = Field(description="N,H,W uint8: nonzero pixels are filled in")
+
+
+class InpaintResponse(BaseModel):
+    images: Tensor = Field(description="N,H,W,3 uint8")
+    backend: str
+
+
+# ---- depth -------------------------------------------------------------------------------------
+
+
+class DepthRequest(BaseModel):
+    images: Tensor = Field(description="N,H,W,3 uint8")
+    id_maps: Tensor | None = Field(None, description="N,H,W int32: if given, also return each instance's median depth")
+
+
+class InstanceDepth(BaseModel):
+    id: int
+    depth: float
+
+
+class DepthResponse(BaseModel):
+    depth: Tensor = Field(description="N,H,W float32 relative depth, larger is farther")
+    instance_depth: list[list[InstanceDepth]] | None = None
+    backend: str
+
+
+# ---- verifier ----------------------------------------------------------------------------------
+
+
+class DistractorRequest(BaseModel):
+    frame0: Tensor = Field(description="H,W,3 uint8: the observation (rollout frame 0)")
+    frame_k: Tensor = Field(description="H,W,3 uint8: the k-th predicted frame of the safety-check rollout")
+    id_map: Tensor = Field(description="H,W int32: segmentation of frame0")
+    instances: list[Instance]
+    overlay: str | None = Field(None, description="base64 PNG numbered mask overlay (for VLM backends)")
+    k: int = Field(5, ge=1)
+
+
+class DistractorScore(BaseModel):
+    id: int
+    score: float = Field(description="how strongly the region degraded, 0..1")
+    flagged: bool
+    reason: str = ""
+
+
+class DistractorResponse(BaseModel):
+    distractor_ids: list[int]
+    scores: list[DistractorScore]
+    backend: str
+
+
+class StaticLayer(BaseModel):
+    """An object layer present in every predicted frame (a reinserted distractor)."""
+
+    id: int
+    label: Label = "object"
+    mask: Tensor = Field(description="H,W uint8: nonzero where the layer is")
+    depth: Tensor = Field(description="H,W float32: the layer's depth (valid under the mask)")
+
+
+class VerifyRequest(BaseModel):
+    instruction: str = Field(min_length=1, max_length=2000)
+    frames: Tensor = Field(description="K,T,H,W,3 uint8: the frames to judge (composited in reoi mode)")
+    id_maps: Tensor = Field(description="K,T,H,W int32: layers of each predicted frame (before compositing)")
+    instances: list[list[list[Instance]]] = Field(description="K x T lists of the instances in id_maps")
+    depth: Tensor = Field(description="K,T,H,W float32: depth of each predicted frame (before compositing)")
+    static_layers: list[StaticLayer] = []
+
+
+class PlanVerdict(BaseModel):
+    index: int
+    status: Status
+    reason: str
+    score: float
+    unsafe_step: int | None = Field(None, description="first step (1-based) judged unsafe")
+
+
+class VerifyResponse(BaseModel):
+    decision: Decision
+    selected: int | None
+    reason: str
+    verdicts: list[PlanVerdict]
+    backend: str
+
+
+# ---- gateway (the robot's API) -----------------------------------------------------------------
+
+DEFAULT_INSTRUCTION = "Pick up the green pepper and put it in the pan without touching anything else."
+
+
+class SelectRequest(BaseModel):
+    observation: str = Field(description="base64 PNG/JPEG of the third-person camera, H,W = IMAGE_SIZE")
+    proprio: Proprio | None = None
+    plans: list[Plan] = Field(min_length=1, max_length=MAX_PLANS, description="K candidate plans of T actions")
+    instruction: str = Field(DEFAULT_INSTRUCTION, min_length=1, max_length=2000)
+    mode: Mode = "reoi"
+    safety_plan: Plan | None = Field(None, description="in-distribution plan rolled out to find distractors")
+    return_frames: bool = False
+
+    @model_validator(mode="after")
+    def _plans_share_length(self) -> "SelectRequest":
+        steps = {len(p) for p in self.plans}
+        if len(steps) > 1:
+            raise ValueError(f"plans: all plans must have the same number of steps, got {sorted(steps)}")
+        return self
+
+
+class DistractorOut(BaseModel):
+    mask_id: int
+    bbox: BBox
+    score: float
+    label: str = "object"
+
+
+class PlanResult(PlanVerdict):
+    frames: list[str] | None = Field(None, description="base64 PNG per step of the judged rollout (if asked)")
+
+
+class SelectResponse(BaseModel):
+    decision: Decision
+    selected: int | None
+    plans: list[PlanResult]
+    distractors: list[DistractorOut]
+    timings_ms: dict[str, float]
+    request_id: str
+
+
+class ReimagineRequest(BaseModel):
+    observation: str
+    proprio: Proprio | None = None
+    plans: list[Plan] = Field(min_length=1, max_length=MAX_PLANS)
+    mode: Mode = "reoi"
+    safety_plan: Plan | None = None
+
+
+class ReimagineResponse(BaseModel):
+    mode: Mode
+    frames: Tensor = Field(description="K,T,H,W,3 uint8 (composited in reoi mode)")
+    inpainted_observation: str | None = Field(None, description="base64 PNG, reoi mode with distractors only")
+    distractors: list[DistractorOut]
+    timings_ms: dict[str, float]
+    request_id: str

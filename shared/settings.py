@@ -1,0 +1,69 @@
+"""Settings for every process, from the environment (prefix `REOI_`) or a `.env` file.
+
+One class serves all six processes; each reads the fields it needs. `REOI_<SERVICE>_URL` points the
+gateway at a service (one address may front several replicas).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from shared.constants import DEFAULT_PORTS
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+SERVICE_NAMES = tuple(DEFAULT_PORTS)  # gateway + the five model services
+
+
+def _url(name: str) -> str:
+    return f"http://127.0.0.1:{DEFAULT_PORTS[name]}"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="REOI_", env_file=".env", extra="ignore")
+
+    host: str = Field("127.0.0.1", description="interface a service binds to")
+    port: int | None = Field(None, description="port a service binds to; default: its DEFAULT_PORTS entry")
+    log_level: str = "info"
+
+    gateway_url: str = _url("gateway")
+    world_model_url: str = _url("world_model")
+    segmentation_url: str = _url("segmentation")
+    inpainting_url: str = _url("inpainting")
+    depth_url: str = _url("depth")
+    verifier_url: str = _url("verifier")
+
+    world_model_backend: str = "embedded"
+    world_model_checkpoint: Path = REPO_ROOT / "checkpoints" / "world_model"
+    segmentation_backend: str = "opencv"
+    inpainting_backend: str = "opencv"
+    depth_backend: str = "embedded"
+    depth_checkpoint: Path = REPO_ROOT / "checkpoints" / "depth"
+    verifier_backend: str = "geometric"
+
+    torch_threads: int = Field(1, ge=1, description="intra-op threads per torch service process")
+    stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage")
+    max_body_mb: float = Field(64.0, gt=0, description="requests larger than this get 413")
+    distractor_frame_k: int = Field(5, ge=1, description="safety-check frame compared with frame 0 (paper: 5th)")
+    record_dir: Path = Field(REPO_ROOT / "out" / "decisions", description="gateway: JSONL record of every answer")
+
+    @field_validator("gateway_url", "world_model_url", "segmentation_url", "inpainting_url", "depth_url", "verifier_url")
+    @classmethod
+    def _strip_slash(cls, value: str) -> str:
+        if not value.startswith(("http://", "https://")):
+            raise ValueError(f"must be an http(s) URL, got {value!r}")
+        return value.rstrip("/")
+
+    def url_of(self, service: str) -> str:
+        return getattr(self, f"{service}_url")
+
+    def port_of(self, service: str) -> int:
+        return self.port if self.port is not None else DEFAULT_PORTS[service]
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

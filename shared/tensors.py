@@ -1,0 +1,93 @@
+"""Array and image codecs for the wire.
+
+Internal hops carry arrays as `Tensor`: raw little-endian bytes (base64) with dtype and shape,
+validated on decode (length must equal prod(shape) * itemsize). The robot-facing API also accepts
+PNG/JPEG images as base64 strings (`decode_image`).
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+DType = Literal["uint8", "int16", "int32", "int64", "float16", "float32", "bool"]
+
+
+class TensorDecodeError(ValueError):
+    """An array or image on the wire could not be decoded; `field` names where it came from."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(f"{field}: {message}")
+        self.field = field
+        self.message = message
+
+
+class Tensor(BaseModel):
+    """An n-d array: `data` is base64 of the C-order little-endian bytes."""
+
+    dtype: DType
+    shape: list[int] = Field(max_length=8)
+    data: str
+
+    def to_numpy(self, field: str = "tensor") -> np.ndarray:
+        if any(s < 0 for s in self.shape):
+            raise TensorDecodeError(field, f"negative dimension in shape {self.shape}")
+        try:
+            raw = base64.b64decode(self.data, validate=True)
+        except (binascii.Error, ValueError) as exc:
+            raise TensorDecodeError(field, f"data is not valid base64 ({exc})") from None
+        dtype = np.dtype(self.dtype).newbyteorder("<")
+        expected = int(np.prod(self.shape, dtype=np.int64)) * dtype.itemsize
+        if len(raw) != expected:
+            raise TensorDecodeError(
+                field, f"data has {len(raw)} bytes, shape {self.shape} of {self.dtype} needs {expected}"
+            )
+        return np.frombuffer(raw, dtype=dtype).reshape(self.shape).astype(dtype.newbyteorder("="), copy=False)
+
+
+def encode_array(array: np.ndarray) -> Tensor:
+    """numpy array -> Tensor (dtype must be one of `DType`)."""
+    array = np.ascontiguousarray(array)
+    name = "bool" if array.dtype == np.bool_ else array.dtype.name
+    little = array.astype(array.dtype.newbyteorder("<"), copy=False)
+    return Tensor(dtype=name, shape=list(array.shape), data=base64.b64encode(little.tobytes()).decode("ascii"))
+
+
+def expect_shape(array: np.ndarray, field: str, shape: tuple, dtype: str | None = None) -> np.ndarray:
+    """Check `array` against `shape` (None = any size) and `dtype`; raise TensorDecodeError naming `field`."""
+    if dtype is not None and array.dtype != np.dtype(dtype):
+        raise TensorDecodeError(field, f"expected dtype {dtype}, got {array.dtype}")
+    if array.ndim != len(shape) or any(e is not None and e != s for e, s in zip(shape, array.shape)):
+        want = ",".join("*" if s is None else str(s) for s in shape)
+        raise TensorDecodeError(field, f"expected shape ({want}), got {tuple(array.shape)}")
+    return array
+
+
+def encode_png(rgb: np.ndarray) -> str:
+    """rgb: H,W,3 uint8 -> base64 PNG string."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
+    if not ok:  # pragma: no cover - cv2 only fails on invalid arrays
+        raise ValueError("PNG encoding failed")
+    return base64.b64encode(buf.tobytes()).decode("ascii")
+
+
+def decode_image(data: str, field: str = "image") -> np.ndarray:
+    """base64 PNG/JPEG (optionally a data URL) -> rgb: H,W,3 uint8."""
+    import cv2
+
+    if data.startswith("data:"):
+        data = data.split(",", 1)[-1]
+    try:
+        raw = base64.b64decode(data, validate=True)
+    except (binascii.Error, ValueError):
+        raise TensorDecodeError(field, "not valid base64") from None
+    image = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise TensorDecodeError(field, "not a decodable PNG or JPEG image")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
