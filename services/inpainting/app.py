@@ -1,0 +1,37 @@
+"""The inpainting service: `POST /v1/inpaint` fills the masked pixels of N frames."""
+
+from __future__ import annotations
+
+from typing import Annotated, Callable
+
+from fastapi import APIRouter, Depends, FastAPI
+
+from shared.contracts import ErrorResponse, InpaintRequest, InpaintResponse
+from shared.service import create_service_app, get_backend
+from shared.settings import Settings, get_settings
+
+from services.inpainting.backends import load_backend
+from services.inpainting.serving import InpaintingServing
+
+
+def get_serving(backend: Annotated[object, Depends(get_backend)]) -> InpaintingServing:
+    return InpaintingServing(backend)
+
+
+ServingDep = Annotated[InpaintingServing, Depends(get_serving)]
+router = APIRouter(prefix="/v1", tags=["inpainting"])
+
+
+@router.post(
+    "/inpaint", response_model=InpaintResponse,
+    responses={413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend loading"}},
+)
+def create_inpainting(request: InpaintRequest, serving: ServingDep) -> InpaintResponse:
+    return serving.inpaint(request)
+
+
+def create_app(settings: Settings | None = None, loader: Callable[[Settings], object] = load_backend) -> FastAPI:
+    return create_service_app(
+        "inpainting", settings or get_settings(), loader, router,
+        description="Fills masked pixels (removes distractors from an observation).",
+    )

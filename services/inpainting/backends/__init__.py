@@ -1,0 +1,15 @@
+"""Inpainting backends by name (`settings.inpainting_backend`)."""
+
+from __future__ import annotations
+
+from shared.settings import Settings
+
+KNOWN_BACKENDS = ("opencv",)
+
+
+def load_backend(settings: Settings):
+    if settings.inpainting_backend == "opencv":
+        from services.inpainting.backends.opencv import OpenCVInpainting
+
+        return OpenCVInpainting()
+    raise ValueError(f"unknown inpainting backend {settings.inpainting_backend!r}; known: {', '.join(KNOWN_BACKENDS)}")

@@ -1,0 +1,24 @@
+"""InpaintingServing: InpaintRequest -> InpaintResponse on a backend, with the shape checks."""
+
+from __future__ import annotations
+
+from shared.constants import IMAGE_SIZE
+from shared.contracts import InpaintRequest, InpaintResponse
+from shared.service import BadInput
+from shared.tensors import encode_array, expect_shape
+
+from services.inpainting.backends.base import InpaintingBackend
+
+
+class InpaintingServing:
+    def __init__(self, backend: InpaintingBackend):
+        self.backend = backend
+
+    def inpaint(self, request: InpaintRequest) -> InpaintResponse:
+        images = expect_shape(request.images.to_numpy("images"), "images", (None, IMAGE_SIZE, IMAGE_SIZE, 3), "uint8")
+        masks = expect_shape(request.masks.to_numpy("masks"), "masks", (None, IMAGE_SIZE, IMAGE_SIZE), "uint8")
+        if len(masks) != len(images):
+            raise BadInput("masks", f"got {len(masks)} masks for {len(images)} images")
+        if len(images) == 0:
+            raise BadInput("images", "empty batch")
+        return InpaintResponse(images=encode_array(self.backend.inpaint(images, masks)), backend=self.backend.name)
