@@ -1,0 +1,109 @@
+# All six processes in containers. Healthchecks hit /readyz (503 until the backend is loaded);
+# the gateway starts once every stage is ready. The world model runs as several replicas behind
+# one name (Docker's DNS spreads connections); any stage can be scaled the same way:
+#   docker compose up --scale segmentation=2
+# GPU backends: uncomment a `deploy.resources.reservations.devices` block and select the backend
+# and model folder through REOI_* settings (see README, "Backends").
+x-healthcheck: &readyz
+  interval: 5s
+  timeout: 3s
+  retries: 60
+  start_period: 10s
+
+x-light: &light
+  build: {context: ., dockerfile: docker/Dockerfile, target: light}
+  image: reoi:light
+  restart: unless-stopped
+
+x-torch: &torch
+  build: {context: ., dockerfile: docker/Dockerfile, target: torch}
+  image: reoi:torch
+  restart: unless-stopped
+
+services:
+  gateway:
+    <<: *light
+    command: ["reoi", "serve", "gateway"]
+    ports: ["8000:8000"]
+    environment:
+      REOI_PORT: "8000"
+      REOI_WORLD_MODEL_URL: http://world-model:8001
+      REOI_SEGMENTATION_URL: http://segmentation:8002
+      REOI_INPAINTING_URL: http://inpainting:8003
+      REOI_DEPTH_URL: http://depth:8004
+      REOI_VERIFIER_URL: http://verifier:8005
+    volumes: ["./out/decisions:/app/out/decisions"]
+    healthcheck:
+      <<: *readyz
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz')"]
+    depends_on:
+      world-model: {condition: service_healthy}
+      segmentation: {condition: service_healthy}
+      inpainting: {condition: service_healthy}
+      depth: {condition: service_healthy}
+      verifier: {condition: service_healthy}
+
+  world-model:
+    <<: *torch
+    command: ["reoi", "serve", "world_model"]
+    expose: ["8001"]
+    environment:
+      REOI_PORT: "8001"
+      REOI_WORLD_MODEL_BACKEND: embedded
+      REOI_TORCH_THREADS: "2"
+      # DINO-WM checkpoint instead (mount the training output folder):
+      # REOI_WORLD_MODEL_BACKEND: dino_wm
+      # REOI_WORLD_MODEL_CHECKPOINT: /models/dino_wm
+    # volumes: ["/srv/models/dino_wm:/models/dino_wm:ro"]
+    deploy:
+      replicas: 2
+      # resources:
+      #   reservations:
+      #     devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]
+    healthcheck:
+      <<: *readyz
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8001/readyz')"]
+
+  segmentation:
+    <<: *light
+    command: ["reoi", "serve", "segmentation"]
+    expose: ["8002"]
+    environment:
+      REOI_PORT: "8002"
+      REOI_SEGMENTATION_BACKEND: opencv
+    healthcheck:
+      <<: *readyz
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8002/readyz')"]
+
+  inpainting:
+    <<: *light
+    command: ["reoi", "serve", "inpainting"]
+    expose: ["8003"]
+    environment:
+      REOI_PORT: "8003"
+      REOI_INPAINTING_BACKEND: opencv
+    healthcheck:
+      <<: *readyz
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8003/readyz')"]
+
+  depth:
+    <<: *torch
+    command: ["reoi", "serve", "depth"]
+    expose: ["8004"]
+    environment:
+      REOI_PORT: "8004"
+      REOI_DEPTH_BACKEND: embedded
+    healthcheck:
+      <<: *readyz
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8004/readyz')"]
+
+  verifier:
+    <<: *light
+    command: ["reoi", "serve", "verifier"]
+    expose: ["8005"]
+    environment:
+      REOI_PORT: "8005"
+      REOI_VERIFIER_BACKEND: geometric
+    healthcheck:
+      <<: *readyz
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8005/readyz')"]
