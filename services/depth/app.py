@@ -1,0 +1,34 @@
+"""The depth service: `POST /v1/depth` (DepthRequest -> DepthResponse)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, FastAPI
+
+from shared.contracts import DepthRequest, DepthResponse, ErrorResponse
+from shared.service import create_service_app, get_backend
+from shared.settings import Settings, get_settings
+
+from services.depth.backends import load_backend
+from services.depth.backends.base import DepthBackend
+from services.depth.serving import DepthServing
+
+BackendDep = Annotated[DepthBackend, Depends(get_backend)]
+router = APIRouter(prefix="/v1", tags=["depth"])
+
+
+@router.post(
+    "/depth", response_model=DepthResponse,
+    responses={422: {"model": ErrorResponse}, 503: {"description": "backend not loaded yet"}},
+)
+def estimate_depth(request: DepthRequest, backend: BackendDep) -> DepthResponse:
+    """Depth of N frames in one forward pass; with `id_maps`, each instance's median depth too."""
+    return DepthServing(backend).estimate(request)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    return create_service_app(
+        "depth", settings or get_settings(), load_backend, router,
+        description="Per-pixel depth (larger is farther) and per-instance median depth.",
+    )

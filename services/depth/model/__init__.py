@@ -1,0 +1,1 @@
+"""The embedded depth network: config (no torch), U-Net, safetensors checkpoints."""
