@@ -1,0 +1,82 @@
+"""`reoi serve NAME` and `reoi up`: run one service, or all six as local processes."""
+
+from __future__ import annotations
+
+import signal
+import threading
+from typing import Annotated, Optional
+
+import typer
+
+from reoi.registry import SERVICES, get_spec, parse_names
+
+
+def serve(
+    name: Annotated[str, typer.Argument(help=f"one of: {', '.join(SERVICES)}")],
+    host: Annotated[Optional[str], typer.Option(help="interface to bind (default: settings.host)")] = None,
+    port: Annotated[Optional[int], typer.Option(help="port (default: REOI_PORT, else the port of REOI_<NAME>_URL)")] = None,
+) -> None:
+    """Run one service with uvicorn."""
+    import uvicorn
+
+    from reoi.stack import configured_port
+    from shared.settings import get_settings
+
+    try:
+        spec = get_spec(name)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="NAME") from None
+    settings = get_settings()
+    port = port or settings.port or configured_port(settings, spec.name)
+    uvicorn.run(spec.factory, factory=True, host=host or settings.host, port=port, log_level=settings.log_level)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def up(
+    only: Annotated[Optional[str], typer.Option(help="comma-separated subset, e.g. segmentation,inpainting")] = None,
+    wait: Annotated[bool, typer.Option("--wait/--no-wait", help="wait for every /readyz before printing the table")] = True,
+    timeout: Annotated[float, typer.Option(help="seconds to wait for readiness")] = 180.0,
+) -> None:
+    """Start the services as subprocesses, wait until ready, run until Ctrl-C, then stop them."""
+    from rich.console import Console
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from reoi.stack import Stack, StackError
+
+    try:
+        names = parse_names(only)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--only") from None
+    console = Console()
+    signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops the children too, like Ctrl-C
+    stack = Stack(names, ready_timeout_s=timeout).start()
+    try:
+        if wait:
+            with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(), console=console) as progress:
+                tasks = {n: progress.add_task(f"{n} starting", total=1) for n in names}
+
+                def _ready(name: str) -> None:
+                    progress.update(tasks[name], completed=1, description=f"[green]{name} ready")
+
+                stack.wait_ready(on_ready=_ready)
+        table = Table(title="reoi services" + ("" if wait else " (not waited for)"))
+        for column in ("service", "url", "log"):
+            table.add_column(column)
+        for name, svc in stack.services.items():
+            table.add_row(name, svc.url, str(svc.log_path))
+        console.print(table)
+        console.print("Ctrl-C stops them.")
+        idle = threading.Event()
+        while not idle.wait(1.0):
+            stack.check_alive()
+    except KeyboardInterrupt:
+        console.print("stopping...")
+    except StackError as exc:
+        console.print(f"[red]{exc}")
+        raise typer.Exit(1) from None
+    finally:
+        stack.stop()
