@@ -1,0 +1,145 @@
+"""Steps 1-7 of a request: predict each plan's frames and the layers the verifier judges.
+
+reoi:   roll out the safety-check plan | segment (with overlay) | depth of the observation
+        -> verifier /v1/distractors on frame 0 and frame k
+        -> none: as direct. Otherwise inpaint the (dilated) distractors, cut their layers from the
+           original observation, roll out all K plans from the inpainted observation (one batch),
+           segment | depth all K*T frames (one batch each), composite the layers back in.
+direct: roll out all K plans from the observation, segment | depth the frames, nothing composited.
+
+Shapes: observation H,W,3 uint8; plans K,T,4 float32; frames K,T,H,W,3 uint8; id_maps K,T,H,W int32;
+depth K,T,H,W float32. Every answer is checked against the request (`gateway.checks`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from dataclasses import dataclass, field
+from typing import Any, Awaitable
+
+import numpy as np
+
+from gateway import checks
+from gateway.compositing import DistractorLayer, composite
+from gateway.layers import cut_layers, inpaint_mask
+from gateway.safety import default_safety_plan
+from gateway.stages import Stages
+from shared.constants import IMAGE_SIZE
+from shared.contracts import (
+    DepthRequest, DistractorOut, DistractorRequest, InpaintRequest, Instance, RolloutRequest, SegmentRequest,
+)
+from shared.settings import Settings
+from shared.tensors import encode_array
+
+S = IMAGE_SIZE
+
+
+@dataclass
+class Run:
+    """What one request has learned so far (kept when a later stage fails)."""
+
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    distractors: list[DistractorOut] = field(default_factory=list)
+
+    async def timed(self, key: str, awaitable: Awaitable[Any]) -> Any:
+        start = time.perf_counter()
+        try:
+            return await awaitable
+        finally:
+            self.timings_ms[key] = round((time.perf_counter() - start) * 1e3, 3)
+
+
+@dataclass
+class Imagination:
+    frames: np.ndarray                   # K,T,H,W,3 uint8: what the verifier judges (composited if layers)
+    id_maps: np.ndarray                  # K,T,H,W int32: segmentation of the predicted frames (pre-composite)
+    instances: list[list[list[Instance]]]  # K x T lists of the instances in id_maps
+    depth: np.ndarray                    # K,T,H,W float32: depth of the predicted frames (pre-composite)
+    layers: list[DistractorLayer]        # the reinserted distractors ([] in direct mode or without any)
+    inpainted: np.ndarray | None = None  # H,W,3 uint8: the observation the plans were rolled out from, if changed
+
+
+async def gather_or_cancel(*awaitables: Awaitable[Any]) -> list[Any]:
+    """asyncio.gather that cancels the other calls as soon as one fails, then re-raises."""
+    tasks = [asyncio.ensure_future(a) for a in awaitables]
+    try:
+        return list(await asyncio.gather(*tasks))
+    except BaseException:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        raise
+
+
+class Imaginer:
+    def __init__(self, stages: Stages, settings: Settings):
+        self.stages = stages
+        self.settings = settings
+
+    async def imagine(
+        self, observation: np.ndarray, plans: np.ndarray, proprio: list[float] | None,
+        safety_plan: np.ndarray | None, mode: str, run: Run,
+    ) -> Imagination:
+        if mode == "direct":
+            return await self.predict(observation, plans, proprio, run)
+        if safety_plan is None:
+            safety_plan = default_safety_plan(proprio, self.settings.distractor_frame_k)
+        obs = encode_array(observation[None])
+        rollout, segmented, depth = await gather_or_cancel(
+            run.timed("rollout_safety", self.stages.rollout(
+                RolloutRequest(observations=obs, proprio=proprio, plans=encode_array(safety_plan[None])))),
+            run.timed("segment_obs", self.stages.segment(SegmentRequest(images=obs, return_overlay=True))),
+            run.timed("depth_obs", self.stages.depth(DepthRequest(images=obs))),
+        )
+        steps = len(safety_plan)
+        safety_frames = checks.decode("world_model", rollout.frames, "frames", (1, steps, S, S, 3), "uint8")[0]
+        id_map = checks.decode("segmentation", segmented.id_maps, "id_maps", (1, S, S), "int32")
+        checks.instance_lists("segmentation", segmented.instances, 1, id_map)
+        id_map, instances = id_map[0], segmented.instances[0]
+        obs_depth = checks.decode("depth", depth.depth, "depth", (1, S, S), "float32")[0]
+
+        k = min(self.settings.distractor_frame_k, steps)
+        flagged = await run.timed("distractors", self.stages.distractors(DistractorRequest(
+            frame0=encode_array(observation), frame_k=encode_array(safety_frames[k - 1]), id_map=encode_array(id_map),
+            instances=instances, overlay=(segmented.overlays or [None])[0], k=k,
+        )))
+        ids = checks.distractor_ids("verifier", flagged.distractor_ids, instances)
+        scores = {s.id: s.score for s in flagged.scores}
+        by_id = {inst.id: inst for inst in instances}
+        run.distractors = [
+            DistractorOut(mask_id=i, bbox=by_id[i].bbox, score=scores.get(i, 1.0), label=by_id[i].label) for i in ids
+        ]
+        if not ids:
+            return await self.predict(observation, plans, proprio, run)
+
+        mask = inpaint_mask(id_map, ids)
+        filled = await run.timed("inpaint", self.stages.inpaint(
+            InpaintRequest(images=obs, masks=encode_array(mask[None]))))
+        inpainted = checks.decode("inpainting", filled.images, "images", (1, S, S, 3), "uint8")[0]
+        layers = cut_layers(observation, id_map, obs_depth, instances, ids)
+        predicted = await self.predict(inpainted, plans, proprio, run)
+        predicted.frames = await run.timed(
+            "composite", asyncio.to_thread(composite, predicted.frames, predicted.depth, layers))
+        predicted.layers, predicted.inpainted = layers, inpainted
+        return predicted
+
+    async def predict(self, start: np.ndarray, plans: np.ndarray, proprio: list[float] | None, run: Run) -> Imagination:
+        """Roll all K plans out from `start` (one batch), then segment | depth the K*T frames."""
+        k, t = plans.shape[:2]
+        rollout = await run.timed("rollout_plans", self.stages.rollout(
+            RolloutRequest(observations=encode_array(start[None]), proprio=proprio, plans=encode_array(plans))))
+        frames = checks.decode("world_model", rollout.frames, "frames", (k, t, S, S, 3), "uint8")
+        flat = encode_array(frames.reshape(k * t, S, S, 3))
+        segmented, depth = await gather_or_cancel(
+            run.timed("segment_frames", self.stages.segment(SegmentRequest(images=flat))),
+            run.timed("depth_frames", self.stages.depth(DepthRequest(images=flat))),
+        )
+        id_maps = checks.decode("segmentation", segmented.id_maps, "id_maps", (k * t, S, S), "int32")
+        checks.instance_lists("segmentation", segmented.instances, k * t, id_maps)
+        depths = checks.decode("depth", depth.depth, "depth", (k * t, S, S), "float32")
+        instances = [segmented.instances[i * t:(i + 1) * t] for i in range(k)]
+        return Imagination(
+            frames=frames, id_maps=id_maps.reshape(k, t, S, S), instances=instances,
+            depth=depths.reshape(k, t, S, S), layers=[],
+        )
