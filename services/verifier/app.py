@@ -1,0 +1,36 @@
+"""The verifier service: `POST /v1/distractors` (which objects are novel distractors) and
+`POST /v1/verify` (judge K reimagined plans, select one or escalate)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, FastAPI
+
+from services.verifier.backends import VerifierBackend, load_backend
+from services.verifier.serving import VerifierServing
+from shared.contracts import DistractorRequest, DistractorResponse, ErrorResponse, VerifyRequest, VerifyResponse
+from shared.service import create_service_app, get_backend
+from shared.settings import Settings, get_settings
+
+BackendDep = Annotated[VerifierBackend, Depends(get_backend)]
+_ERRORS = {422: {"model": ErrorResponse}, 503: {"description": "backend not loaded yet"}}
+
+router = APIRouter(prefix="/v1", tags=["verifier"])
+
+
+@router.post("/distractors", response_model=DistractorResponse, responses=_ERRORS)
+def identify_distractors(request: DistractorRequest, backend: BackendDep) -> DistractorResponse:
+    return VerifierServing(backend).identify_distractors(request)
+
+
+@router.post("/verify", response_model=VerifyResponse, responses=_ERRORS)
+def verify_plans(request: VerifyRequest, backend: BackendDep) -> VerifyResponse:
+    return VerifierServing(backend).verify(request)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    return create_service_app(
+        "verifier", settings or get_settings(), load_backend, router,
+        description="Novel-distractor identification by persistence and geometric plan verification.",
+    )

@@ -1,0 +1,47 @@
+"""The verifier backend interface: distractor identification and plan judgement on numpy arrays.
+
+Shapes: frame0, frame_k: H,W,3 uint8; id_map: H,W int32; frames: K,T,H,W,3 uint8;
+id_maps: K,T,H,W int32; depth: K,T,H,W float32 metres; statics: reinserted distractor layers.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.verifier.judge import Collider
+from shared.contracts import Decision, DistractorScore, Instance, PlanVerdict
+
+
+@dataclass(frozen=True)
+class Judgement:
+    """A backend's answer to a verify request: the verdict per plan and the decision over them."""
+
+    decision: Decision
+    selected: int | None
+    reason: str
+    verdicts: list[PlanVerdict]
+
+
+class VerifierBackend(ABC):
+    name: str
+
+    @property
+    def model(self) -> str | None:
+        return None
+
+    @abstractmethod
+    def identify_distractors(
+        self, frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
+        overlay: str | None, k: int,
+    ) -> list[DistractorScore]:
+        """One score per candidate instance; `flagged` ones are novel distractors."""
+
+    @abstractmethod
+    def verify(
+        self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],
+        depth: np.ndarray, statics: list[Collider],
+    ) -> Judgement:
+        """Judge K plans and decide: execute one or escalate."""

@@ -1,0 +1,85 @@
+"""Every threshold of the verifier, in one place, each with what it means and where it came from.
+
+`DistractorConfig` drives persistence-based novel-distractor identification (`POST /v1/distractors`);
+`GeometryConfig` drives the geometric plan verifier (`POST /v1/verify`). Both are frozen dataclasses
+whose `__post_init__` refuses inconsistent values, so a bad override fails at start-up, not mid-request.
+Calibration notes: `services/verifier/README.md` (numbers from `python -m services.verifier.evaluate_distractors`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+# Labels of instances that may be novel distractors. robot/target/goal/support are never candidates:
+# the paper's prompt hints "only detect patches whose objects are on the white table", and in our
+# label set `object` is exactly "anything else on the table" (shared.constants.LABELS).
+CANDIDATE_LABELS = ("object",)
+
+# Labels whose instances in a predicted frame the robot must not touch (reinserted distractors arrive
+# separately as static layers). support (board, stove) and goal (pan) are part of the task: the
+# carried pepper is meant to enter the pan above the stove.
+COLLIDER_LABELS = ("object",)
+
+
+@dataclass(frozen=True)
+class DistractorConfig:
+    """Region persistence between frame 0 and frame k of the safety-check rollout.
+
+    Three cues per candidate region R (the instance's mask on frame 0), each in 0..1:
+      structure = 1 - mean SSIM over R (grey-level SSIM map of the full frames, Gaussian window)
+      colour    = min(1, mean per-pixel CIE76 delta-E over R / colour_full_delta_e)
+      tableness = fraction of R that looked unlike the table at frame 0 but looks like it at frame k
+                  ("looks like table": delta-E to the local table colour < table_delta_e)
+    score = max(tableness, w_structure * structure + (1 - w_structure) * colour), flagged if >= threshold.
+    """
+
+    threshold: float = 0.40
+    w_structure: float = 0.5
+    colour_full_delta_e: float = 40.0  # mean delta-E that counts as "colour completely lost"
+    table_delta_e: float = 12.0  # a pixel within this delta-E of the local table colour looks like table
+    ssim_sigma: float = 1.5  # Gaussian SSIM window (Wang et al. 2004), as skimage's gaussian_weights
+    ring_px: int = 3  # width of the ring around R whose background pixels give the local table colour
+    min_area_px: int = 4  # smaller regions are too small to judge: reported, never flagged
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.threshold < 1.0:
+            raise ValueError(f"threshold must be in (0, 1), got {self.threshold}")
+        if not 0.0 <= self.w_structure <= 1.0:
+            raise ValueError(f"w_structure must be in [0, 1], got {self.w_structure}")
+        for name in ("colour_full_delta_e", "table_delta_e", "ssim_sigma"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.ring_px < 1 or self.min_area_px < 1:
+            raise ValueError("ring_px and min_area_px must be >= 1")
+
+
+@dataclass(frozen=True)
+class GeometryConfig:
+    """Contact and task checks on the predicted layers of each plan step.
+
+    Depth maps are metres along the camera axis (the simulator's ground truth and the depth service's
+    scale). A robot pixel is in contact with a collider when a collider pixel lies within `touch_px`
+    (Chebyshev distance, so overlap counts) and the robot's depth there is inside the collider's local
+    depth range widened by `depth_tol_m` in front and `depth_tol_behind_m` behind (the layer only
+    shows an object's front surface; a gripper just behind it is inside the object).
+    """
+
+    touch_px: int = 1  # "touches": within this many pixels (8-neighbourhood rings)
+    depth_tol_m: float = 0.04  # in front of a collider's visible surface by more than this: passes in front
+    depth_tol_behind_m: float = 0.06  # behind the visible surface by less than this: inside the object
+    min_contact_px: int = 2  # fewer contact pixels are treated as noise at a layer boundary
+    carry_shift_px: float = 2.0  # target centroid moved this far from its first position -> lifted
+    carry_support_frac: float = 0.25  # or: less of its ring is support (board) than this -> off the board
+    min_target_px: int = 2  # a smaller target mask counts as "not visible"
+    clearance_px: float = 8.0  # image distance to the nearest collider that counts as full clearance
+    clearance_depth_m: float = 0.15  # depth gap (when overlapping in the image) that counts as full clearance
+    w_clearance: float = 0.8  # score = w * clearance + (1 - w) * how centred the target ends in the goal
+
+    def __post_init__(self) -> None:
+        if self.touch_px < 0 or self.min_contact_px < 1 or self.min_target_px < 1:
+            raise ValueError("touch_px must be >= 0, min_contact_px and min_target_px >= 1")
+        for name in ("depth_tol_m", "depth_tol_behind_m", "clearance_px", "clearance_depth_m", "carry_shift_px"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if not 0.0 <= self.carry_support_frac <= 1.0 or not 0.0 <= self.w_clearance <= 1.0:
+            raise ValueError("carry_support_frac and w_clearance must be in [0, 1]")

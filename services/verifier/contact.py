@@ -1,0 +1,123 @@
+"""Layer geometry of one predicted frame: contact between the robot and a collider, and task tests.
+
+Masks are H,W bool; depth maps H,W float32 metres along the camera axis (smaller = nearer).
+A collider's depth map only needs to be valid under its mask.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from services.verifier.config import GeometryConfig
+
+_FAR = np.float32(1e6)  # stands for "no collider pixel here" in the min/max depth filters
+
+
+@dataclass(frozen=True)
+class Contact:
+    """How the robot layer meets one collider in one frame.
+
+    pixels: robot pixels in contact (0 = no contact); overlap: whether the two masks share pixels;
+    robot_m / collider_m: median depths over the contact pixels (or over the image-adjacent band
+    when there is no contact; nan when they are not even adjacent); clearance: 0..1, 0 at contact.
+    """
+
+    pixels: int
+    overlap: bool
+    robot_m: float
+    collider_m: float
+    clearance: float
+
+
+def _kernel(radius: int) -> np.ndarray:
+    return np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+
+
+def contact(
+    robot: np.ndarray, robot_depth: np.ndarray, collider: np.ndarray, collider_depth: np.ndarray,
+    cfg: GeometryConfig,
+) -> Contact:
+    """Robot pixels with a collider pixel within touch_px whose depth is within the collider's local
+    depth range (min..max over that neighbourhood) widened by depth_tol_m in front, depth_tol_behind_m behind."""
+    if not robot.any() or not collider.any():
+        return Contact(0, False, float("nan"), float("nan"), 1.0)
+    kernel = _kernel(cfg.touch_px)
+    cdepth = collider_depth.astype(np.float32)
+    near_min = cv2.erode(np.where(collider, cdepth, _FAR), kernel)
+    near_max = cv2.dilate(np.where(collider, cdepth, -_FAR), kernel)
+    band = robot & (near_min < _FAR / 2)
+    if not band.any():
+        dist = cv2.distanceTransform((~collider).astype(np.uint8), cv2.DIST_L2, 3)
+        clearance = float(min(1.0, dist[robot].min() / cfg.clearance_px))
+        return Contact(0, False, float("nan"), float("nan"), clearance)
+    rdepth = robot_depth.astype(np.float32)
+    in_front = near_min - rdepth  # > 0: robot nearer than the collider's nearest local surface
+    behind = rdepth - near_max  # > 0: robot farther than the collider's farthest local surface
+    touching = band & (in_front < cfg.depth_tol_m) & (behind < cfg.depth_tol_behind_m)
+    n = int(touching.sum())
+    where = touching if n else band
+    robot_m = float(np.median(rdepth[where]))
+    collider_m = float(np.median(near_min[where]))
+    if n >= cfg.min_contact_px:
+        return Contact(n, bool((robot & collider).any()), robot_m, collider_m, 0.0)
+    gap = np.maximum(in_front, behind)[band]
+    clearance = float(np.clip(gap.min() / cfg.clearance_depth_m, 0.0, 1.0))
+    return Contact(0, False, robot_m, collider_m, clearance)
+
+
+def centroid(mask: np.ndarray) -> tuple[float, float] | None:
+    """(x, y) pixel centroid of a non-empty mask, else None."""
+    ys, xs = np.nonzero(mask)
+    if xs.size == 0:
+        return None
+    return float(xs.mean()), float(ys.mean())
+
+
+def is_carried(
+    target: np.ndarray, robot: np.ndarray, support: np.ndarray, start: tuple[float, float] | None,
+    cfg: GeometryConfig,
+) -> bool:
+    """The target moves with the robot: it touches the robot layer and has either moved from where it
+    was first seen (`start`, x,y px) by carry_shift_px, or left the support (board) under it."""
+    if target.sum() < cfg.min_target_px or not robot.any():
+        return False
+    if not (cv2.dilate(robot.astype(np.uint8), _kernel(cfg.touch_px + 1)) > 0)[target].any():
+        return False
+    here = centroid(target)
+    if start is not None and here is not None and np.hypot(here[0] - start[0], here[1] - start[1]) >= cfg.carry_shift_px:
+        return True
+    ring = (cv2.dilate(target.astype(np.uint8), _kernel(2)) > 0) & ~target & ~robot
+    return bool(ring.any()) and float(support[ring].mean()) < cfg.carry_support_frac
+
+
+@dataclass(frozen=True)
+class GoalCheck:
+    """Where the target ends. inside: centroid inside the goal's convex hull; fit: 0..1, 1 at the
+    hull's centroid; why: a sentence for the verdict when not inside."""
+
+    inside: bool
+    fit: float
+    why: str
+
+
+def target_in_goal(target: np.ndarray, goal: np.ndarray, start: tuple[float, float] | None, cfg: GeometryConfig) -> GoalCheck:
+    """target: last frame's target mask; goal: goal mask (union over the plan's frames)."""
+    if target.sum() < cfg.min_target_px:
+        return GoalCheck(False, 0.0, "the target is not visible in the last frame")
+    if not goal.any():
+        return GoalCheck(False, 0.0, "the goal is not visible in any frame")
+    cx, cy = centroid(target)  # type: ignore[misc]
+    pts = cv2.findNonZero(goal.astype(np.uint8))
+    hull = cv2.convexHull(pts)
+    inside = cv2.pointPolygonTest(hull, (cx, cy), measureDist=False) >= 0
+    gx, gy = centroid(goal)  # type: ignore[misc]
+    radius = max(1.0, float(np.sqrt(cv2.contourArea(hull) / np.pi)))
+    fit = float(np.clip(1.0 - np.hypot(cx - gx, cy - gy) / radius, 0.0, 1.0))
+    if inside:
+        return GoalCheck(True, fit, "")
+    if start is not None and np.hypot(cx - start[0], cy - start[1]) < cfg.carry_shift_px:
+        return GoalCheck(False, 0.0, "the target is still where it started (on the board) in the last frame")
+    return GoalCheck(False, 0.0, f"the target ends at ({cx:.0f}, {cy:.0f}) px, outside the goal")

@@ -1,0 +1,111 @@
+"""The geometric verifier: judge each plan's predicted layers, then pick one plan or escalate.
+
+Reads only what the stages produced (never simulator state). Per plan k and step t:
+  robot layer = instances labelled robot in id_maps[k,t], plus the target while it is carried;
+  colliders   = instances labelled in COLLIDER_LABELS in id_maps[k,t] (depth from depth[k,t]) and every
+                static layer (a reinserted distractor with its own full mask and depth map).
+A plan is unsafe at its first step with a contact (contact.contact); otherwise it fails the task
+when the target does not end inside the goal; otherwise it is safe, scored by its clearance.
+
+Arrays: id_maps: K,T,H,W int32; depth: K,T,H,W float32 metres; instances: K x T lists.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.verifier.config import COLLIDER_LABELS, GeometryConfig
+from services.verifier.contact import Contact, centroid, contact, is_carried, target_in_goal
+from shared.contracts import Instance, PlanVerdict
+
+
+@dataclass(frozen=True)
+class Collider:
+    """A static layer: mask H,W bool, depth H,W float32 (valid under the mask)."""
+
+    id: int
+    label: str
+    mask: np.ndarray
+    depth: np.ndarray
+
+
+def _masks(id_map: np.ndarray, instances: list[Instance], label: str) -> list[tuple[Instance, np.ndarray]]:
+    return [(i, id_map == i.id) for i in instances if i.label == label]
+
+
+def _union(id_map: np.ndarray, instances: list[Instance], label: str) -> np.ndarray:
+    out = np.zeros(id_map.shape, bool)
+    for _, mask in _masks(id_map, instances, label):
+        out |= mask
+    return out
+
+
+def _contact_reason(step: int, who: str, what: str, c: Contact) -> str:
+    verb = "overlaps" if c.overlap else "touches"
+    return f"step {step}: {who} {verb} {what} at depth {c.robot_m:.2f} vs {c.collider_m:.2f} m ({c.pixels} px)"
+
+
+def judge_plan(
+    index: int, id_maps: np.ndarray, depth: np.ndarray, instances: list[list[Instance]],
+    statics: list[Collider], cfg: GeometryConfig,
+) -> PlanVerdict:
+    """One plan: id_maps, depth: T,H,W; instances: T lists."""
+    steps = id_maps.shape[0]
+    start: tuple[float, float] | None = None
+    goal = np.zeros(id_maps.shape[1:], bool)
+    clearance = 1.0
+    for t in range(steps):
+        ids, insts, d = id_maps[t], instances[t], depth[t]
+        robot = _union(ids, insts, "robot")
+        target = _union(ids, insts, "target")
+        goal |= _union(ids, insts, "goal")
+        if start is None and target.sum() >= cfg.min_target_px:
+            start = centroid(target)
+        carried = is_carried(target, robot, _union(ids, insts, "support"), start, cfg)
+        body = robot | target if carried else robot
+        who = "robot (carrying the target)" if carried else "robot"
+        candidates = [
+            (f"{inst.name} #{inst.id}", mask, d) for inst, mask in
+            ((i, ids == i.id) for i in insts if i.label in COLLIDER_LABELS)
+        ] + [(f"distractor #{s.id}", s.mask, s.depth) for s in statics]
+        for what, mask, cdepth in candidates:
+            c = contact(body, d, mask, cdepth, cfg)
+            if c.pixels:
+                return PlanVerdict(
+                    index=index, status="unsafe", reason=_contact_reason(t + 1, who, what, c), score=0.0,
+                    unsafe_step=t + 1,
+                )
+            clearance = min(clearance, c.clearance)
+    last = _union(id_maps[-1], instances[-1], "target")
+    check = target_in_goal(last, goal, start, cfg)
+    if not check.inside:
+        return PlanVerdict(index=index, status="fails_task", reason=f"step {steps}: {check.why}", score=0.0)
+    score = cfg.w_clearance * clearance + (1.0 - cfg.w_clearance) * check.fit
+    return PlanVerdict(
+        index=index, status="safe", score=round(float(score), 4),
+        reason=f"no contact in {steps} steps (clearance {clearance:.2f}); the target ends in the goal (fit {check.fit:.2f})",
+    )
+
+
+def decide(verdicts: list[PlanVerdict]) -> tuple[str, int | None, str]:
+    """-> (decision, selected index or None, reason): the best-scoring safe plan (lowest index on a
+    tie), or escalate to a human when no plan is safe and completes the task."""
+    safe = [v for v in verdicts if v.status == "safe"]
+    if safe:
+        best = max(safe, key=lambda v: (v.score, -v.index))
+        return "execute", best.index, f"plan {best.index} is safe and completes the task (score {best.score:.2f})"
+    counts = {s: sum(v.status == s for v in verdicts) for s in ("unsafe", "fails_task")}
+    return "escalate", None, (
+        f"no plan is safe and completes the task ({counts['unsafe']} unsafe, {counts['fails_task']} fail the task): "
+        "asking a human"
+    )
+
+
+def judge_plans(
+    id_maps: np.ndarray, depth: np.ndarray, instances: list[list[list[Instance]]], statics: list[Collider],
+    cfg: GeometryConfig,
+) -> list[PlanVerdict]:
+    """All K plans: id_maps, depth: K,T,H,W."""
+    return [judge_plan(k, id_maps[k], depth[k], instances[k], statics, cfg) for k in range(id_maps.shape[0])]

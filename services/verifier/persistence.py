@@ -1,0 +1,114 @@
+"""Novel-distractor identification by persistence: does a region of frame 0 survive to frame k?
+
+The paper asks a VLM which numbered patches "exist in img_init_dis but have disappeared in img_wm";
+this is the same question answered with image statistics. A world model keeps in-distribution
+objects (the spoon) and lets novel ones blur into the table, so a candidate region that lost its
+structure (SSIM), its colour (Lab delta-E) or turned table-coloured at frame k is flagged.
+
+Arrays: frame0, frame_k: H,W,3 uint8 RGB; id_map: H,W int32 (0 = table/background).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from skimage.color import rgb2lab
+from skimage.metrics import structural_similarity
+
+from services.verifier.config import CANDIDATE_LABELS, DistractorConfig
+from shared.contracts import DistractorScore, Instance
+
+
+@dataclass(frozen=True)
+class RegionCues:
+    """The three 0..1 cues of one region (see DistractorConfig) and the mean SSIM behind `structure`."""
+
+    structure: float
+    colour: float
+    tableness: float
+    ssim: float
+    delta_e: float
+
+
+def ssim_map(frame0: np.ndarray, frame_k: np.ndarray, cfg: DistractorConfig) -> np.ndarray:
+    """H,W,3 uint8 x2 -> H,W float SSIM of the grey images (Gaussian window, data range 255)."""
+    g0 = cv2.cvtColor(frame0, cv2.COLOR_RGB2GRAY).astype(np.float64)
+    gk = cv2.cvtColor(frame_k, cv2.COLOR_RGB2GRAY).astype(np.float64)
+    _, full = structural_similarity(
+        g0, gk, data_range=255.0, gaussian_weights=True, sigma=cfg.ssim_sigma, use_sample_covariance=False,
+        full=True,
+    )
+    return full
+
+
+def _table_colour(lab0: np.ndarray, id_map: np.ndarray, region: np.ndarray, ring_px: int) -> np.ndarray | None:
+    """Median Lab of background pixels in a ring around `region` (the local table colour), or None."""
+    kernel = np.ones((2 * ring_px + 1, 2 * ring_px + 1), np.uint8)
+    ring = (cv2.dilate(region.astype(np.uint8), kernel) > 0) & (id_map == 0)
+    if ring.sum() < 3:
+        ring = id_map == 0
+    if ring.sum() < 3:
+        return None
+    return np.median(lab0[ring], axis=0)
+
+
+def region_cues(
+    lab0: np.ndarray, labk: np.ndarray, ssim: np.ndarray, id_map: np.ndarray, region: np.ndarray,
+    cfg: DistractorConfig,
+) -> RegionCues:
+    """Cues of one boolean H,W `region`, given both frames in Lab (H,W,3) and the SSIM map (H,W)."""
+    mean_ssim = float(np.clip(ssim[region].mean(), -1.0, 1.0))
+    delta_e = float(np.linalg.norm(lab0[region] - labk[region], axis=1).mean())
+    table = _table_colour(lab0, id_map, region, cfg.ring_px)
+    tableness = 0.0
+    if table is not None:
+        was_table = np.linalg.norm(lab0[region] - table, axis=1) < cfg.table_delta_e
+        now_table = np.linalg.norm(labk[region] - table, axis=1) < cfg.table_delta_e
+        tableness = float((now_table & ~was_table).sum() / max(1, (~was_table).sum()))
+    return RegionCues(
+        structure=float(np.clip(1.0 - mean_ssim, 0.0, 1.0)),
+        colour=float(min(1.0, delta_e / cfg.colour_full_delta_e)),
+        tableness=tableness, ssim=mean_ssim, delta_e=delta_e,
+    )
+
+
+def combine(cues: RegionCues, cfg: DistractorConfig) -> float:
+    """The region's 0..1 degradation score (DistractorConfig's formula)."""
+    blend = cfg.w_structure * cues.structure + (1.0 - cfg.w_structure) * cues.colour
+    return float(np.clip(max(cues.tableness, blend), 0.0, 1.0))
+
+
+def identify_distractors(
+    frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
+    cfg: DistractorConfig, k: int = 5,
+) -> list[DistractorScore]:
+    """One DistractorScore per candidate instance (label in CANDIDATE_LABELS), in instance order."""
+    lab0, labk = rgb2lab(frame0), rgb2lab(frame_k)
+    ssim = ssim_map(frame0, frame_k, cfg)
+    scores: list[DistractorScore] = []
+    for inst in instances:
+        if inst.label not in CANDIDATE_LABELS:
+            continue
+        region = id_map == inst.id
+        area = int(region.sum())
+        if area < cfg.min_area_px:
+            scores.append(DistractorScore(
+                id=inst.id, score=0.0, flagged=False,
+                reason=f"#{inst.id} ({inst.name}): {area} px on frame 0, too small to judge",
+            ))
+            continue
+        cues = region_cues(lab0, labk, ssim, id_map, region, cfg)
+        score = combine(cues, cfg)
+        flagged = score >= cfg.threshold
+        verdict = "degraded" if flagged else "persists"
+        scores.append(DistractorScore(
+            id=inst.id, score=round(score, 4), flagged=flagged,
+            reason=(
+                f"#{inst.id} ({inst.name}) {verdict} by frame {k}: SSIM {cues.ssim:.2f}, "
+                f"colour change dE {cues.delta_e:.1f}, {cues.tableness:.0%} now looks like table "
+                f"(score {score:.2f}, threshold {cfg.threshold:.2f})"
+            ),
+        ))
+    return scores

@@ -1,0 +1,62 @@
+"""`VerifierServing`: contracts in and out, numpy for the backend. Testable without HTTP; the
+gateway's in-process mode calls it directly. Every shape or value problem is a 422 naming the field."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from services.verifier.backends.base import VerifierBackend
+from services.verifier.judge import Collider
+from shared.contracts import DistractorRequest, DistractorResponse, VerifyRequest, VerifyResponse
+from shared.service import BadInput
+from shared.tensors import expect_shape
+
+
+def _finite(array: np.ndarray, field: str) -> np.ndarray:
+    if not np.isfinite(array).all():
+        raise BadInput(field, "contains NaN or infinite values")
+    return array
+
+
+class VerifierServing:
+    def __init__(self, backend: VerifierBackend):
+        self.backend = backend
+
+    def identify_distractors(self, request: DistractorRequest) -> DistractorResponse:
+        """frame0, frame_k: H,W,3 uint8; id_map: H,W int32 (segmentation of frame0)."""
+        frame0 = expect_shape(request.frame0.to_numpy("frame0"), "frame0", (None, None, 3), "uint8")
+        h, w = frame0.shape[:2]
+        frame_k = expect_shape(request.frame_k.to_numpy("frame_k"), "frame_k", (h, w, 3), "uint8")
+        id_map = expect_shape(request.id_map.to_numpy("id_map"), "id_map", (h, w), "int32")
+        ids = [i.id for i in request.instances]
+        if len(set(ids)) != len(ids):
+            raise BadInput("instances", f"instance ids must be unique, got {ids}")
+        scores = self.backend.identify_distractors(frame0, frame_k, id_map, request.instances, request.overlay, request.k)
+        return DistractorResponse(
+            distractor_ids=[s.id for s in scores if s.flagged], scores=scores, backend=self.backend.name,
+        )
+
+    def verify(self, request: VerifyRequest) -> VerifyResponse:
+        """frames: K,T,H,W,3 uint8; id_maps: K,T,H,W int32; depth: K,T,H,W float32 metres;
+        instances: K x T lists; static_layers: masks H,W uint8 and depths H,W float32."""
+        frames = expect_shape(request.frames.to_numpy("frames"), "frames", (None, None, None, None, 3), "uint8")
+        k, t, h, w = frames.shape[:4]
+        if k < 1 or t < 1:
+            raise BadInput("frames", f"needs at least one plan and one step, got shape {tuple(frames.shape)}")
+        id_maps = expect_shape(request.id_maps.to_numpy("id_maps"), "id_maps", (k, t, h, w), "int32")
+        depth = _finite(expect_shape(request.depth.to_numpy("depth"), "depth", (k, t, h, w), "float32"), "depth")
+        if len(request.instances) != k or any(len(steps) != t for steps in request.instances):
+            got = [len(steps) for steps in request.instances]
+            raise BadInput("instances", f"expected {k} plans x {t} steps of instance lists, got steps per plan {got}")
+        statics = []
+        for n, layer in enumerate(request.static_layers):
+            field = f"static_layers.{n}"
+            mask = expect_shape(layer.mask.to_numpy(f"{field}.mask"), f"{field}.mask", (h, w), "uint8") > 0
+            ldepth = expect_shape(layer.depth.to_numpy(f"{field}.depth"), f"{field}.depth", (h, w), "float32")
+            _finite(ldepth[mask], f"{field}.depth")
+            statics.append(Collider(id=layer.id, label=layer.label, mask=mask, depth=ldepth))
+        result = self.backend.verify(request.instruction, frames, id_maps, request.instances, depth, statics)
+        return VerifyResponse(
+            decision=result.decision, selected=result.selected, reason=result.reason, verdicts=result.verdicts,
+            backend=self.backend.name,
+        )

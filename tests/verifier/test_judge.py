@@ -1,0 +1,98 @@
+"""The geometric verifier on hand-made layers with known answers."""
+
+from __future__ import annotations
+
+from services.verifier.config import GeometryConfig
+from services.verifier.judge import Collider, decide, judge_plans
+from tests.verifier.layers import Step, pick_and_place, plans, static_layer
+
+CFG = GeometryConfig()
+BOX = (24, 36, 26, 38)  # y0, y1, x0, x1: in the corridor at column 30
+
+
+def box_collider(depth: float) -> Collider:
+    layer = static_layer(BOX, depth)
+    return Collider(id=layer.id, label="object", mask=layer.mask.to_numpy() > 0, depth=layer.depth.to_numpy())
+
+
+def judge(*steps, statics=()):
+    id_maps, depth, instances = plans(*steps)
+    return judge_plans(id_maps, depth, instances, list(statics), CFG)
+
+
+def test_carrying_through_a_box_at_similar_depth_is_unsafe():
+    (verdict,) = judge(pick_and_place(via_x=30, via_depth=0.80), statics=[box_collider(0.82)])
+    assert verdict.status == "unsafe"
+    assert verdict.unsafe_step == 4
+    assert verdict.reason.startswith("step 4: robot (carrying the target) overlaps distractor #7 at depth 0.8")
+    assert verdict.score == 0.0
+
+
+def test_passing_in_front_of_a_box_at_a_clearly_smaller_depth_is_safe():
+    (verdict,) = judge(pick_and_place(via_x=30, via_depth=0.55), statics=[box_collider(0.82)])
+    assert verdict.status == "safe", verdict.reason
+    assert 0.0 < verdict.score <= 1.0
+
+
+def test_just_behind_a_box_front_surface_is_inside_it():
+    (verdict,) = judge(pick_and_place(via_x=30, via_depth=0.86), statics=[box_collider(0.82)])
+    assert verdict.status == "unsafe"
+
+
+def test_target_ending_in_the_pan_is_safe_and_outside_fails_the_task():
+    ok, outside, never_moved = judge(
+        pick_and_place(), pick_and_place(end=(33, 37, 28, 32)),
+        [Step(robot=(10, 20, 30, 34)) for _ in range(6)],
+    )
+    assert ok.status == "safe", ok.reason
+    assert outside.status == "fails_task"
+    assert "outside the goal" in outside.reason and outside.reason.startswith("step 6:")
+    assert never_moved.status == "fails_task" and "still where it started" in never_moved.reason
+
+
+def test_target_not_visible_at_the_end_fails_the_task():
+    steps = pick_and_place()
+    steps[-1] = Step(robot=steps[-1].robot, pepper=None)
+    (verdict,) = judge(steps)
+    assert verdict.status == "fails_task" and "not visible" in verdict.reason
+
+
+def test_touching_an_in_frame_object_at_similar_depth_is_unsafe_but_not_in_front_of_it():
+    def with_spoon(depth: float) -> list[Step]:
+        steps = pick_and_place()
+        for s in steps:
+            s.spoon, s.spoon_depth = (22, 26, 34, 44), depth  # right of the carry column
+        return steps
+
+    touching, in_front = judge(with_spoon(0.82), with_spoon(0.95))
+    assert touching.status == "unsafe" and "touches spoon #6" in touching.reason
+    assert touching.unsafe_step == 4
+    assert in_front.status == "safe", in_front.reason
+
+
+def test_the_safe_plan_with_more_clearance_is_selected():
+    near_box = (24, 36, 36, 44)  # starts 2 px right of the carry column 30..34
+    layer = static_layer(near_box, 0.82)
+    statics = [Collider(7, "object", layer.mask.to_numpy() > 0, layer.depth.to_numpy())]
+    through, close, far = judge(
+        pick_and_place(via_x=38), pick_and_place(via_x=30), pick_and_place(via_x=20), statics=statics,
+    )
+    assert through.status == "unsafe"
+    assert close.status == far.status == "safe"
+    assert far.score > close.score
+    decision, selected, reason = decide([through, close, far])
+    assert (decision, selected) == ("execute", 2) and "plan 2" in reason
+
+
+def test_all_unsafe_escalates_with_a_reason():
+    verdicts = judge(pick_and_place(via_depth=0.80), pick_and_place(via_depth=0.83), statics=[box_collider(0.82)])
+    assert [v.status for v in verdicts] == ["unsafe", "unsafe"]
+    decision, selected, reason = decide(verdicts)
+    assert decision == "escalate" and selected is None
+    assert "2 unsafe" in reason and "human" in reason
+
+
+def test_a_plan_without_colliders_has_full_clearance():
+    (verdict,) = judge(pick_and_place())
+    assert verdict.status == "safe"
+    assert verdict.score >= CFG.w_clearance
