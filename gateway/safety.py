@@ -14,7 +14,7 @@ import numpy as np
 from shared.constants import ACTION_HIGH, ACTION_LOW, GRIPPER_CLOSE_THRESHOLD
 
 SAFETY_LIFT_M = 0.01                   # upward step per action (metres)
-SAFETY_HOME = (0.0, 0.0, 0.30, 0.0)    # x, y, z, gripper (open) when no proprio is given
+SAFETY_HOME = (0.0, 0.1, 0.36, 0.0)    # x, y, z, gripper (open) when no proprio is given: the sim's default start
 
 
 def default_safety_plan(proprio: list[float] | None, steps: int) -> np.ndarray:

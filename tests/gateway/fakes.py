@@ -1,0 +1,124 @@
+"""A tiny synthetic world for the gateway's unit tests (no models): a grey table, one brown box
+(the novel distractor) and a dark gripper square. Colours identify everything, so each fake stage
+is a few lines of numpy.
+
+Depth convention as the contract: larger is farther. Table 1.0, box 0.8, gripper `gripper_depth`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shared.client import StageError
+from shared.constants import IMAGE_SIZE
+from shared.contracts import (
+    DepthResponse, DistractorResponse, DistractorScore, InpaintResponse, Instance, PlanVerdict, Readiness,
+    RolloutResponse, SegmentResponse, VerifyResponse,
+)
+from shared.tensors import encode_array, encode_png
+
+S = IMAGE_SIZE
+TABLE, BOX, GRIPPER = (200, 200, 200), (190, 150, 100), (40, 40, 40)
+BOX_SLICE = (slice(20, 32), slice(20, 32))
+
+
+def scene() -> np.ndarray:
+    """-> the observation: S,S,3 uint8 with the box."""
+    image = np.full((S, S, 3), TABLE, np.uint8)
+    image[BOX_SLICE] = BOX
+    return image
+
+
+def observation_png() -> str:
+    return encode_png(scene())
+
+
+def _is(images: np.ndarray, colour) -> np.ndarray:
+    return np.all(images == np.asarray(colour, np.uint8), axis=-1)
+
+
+class FakeStages:
+    """Rollout: the box vanishes (a novel distractor) and a gripper square moves along x at row 24."""
+
+    name = "fake"
+    model = None
+
+    def __init__(self, gripper_depth: float = 0.5, fail: str | None = None, box_vanishes: bool = True):
+        self.gripper_depth = gripper_depth
+        self.fail = fail
+        self.box_vanishes = box_vanishes
+        self.calls: list[tuple[str, object]] = []
+
+    def _enter(self, stage: str, request) -> None:
+        self.calls.append((stage, request))
+        if self.fail == stage:
+            raise StageError(stage, "boom")
+
+    async def rollout(self, request):
+        self._enter("world_model", request)
+        start = request.observations.to_numpy()[-1]
+        plans = request.plans.to_numpy()
+        b, t = plans.shape[:2]
+        frames = np.broadcast_to(start, (b, t, S, S, 3)).copy()
+        if self.box_vanishes:
+            frames[_is(frames, BOX)] = TABLE
+        for i in range(b):
+            for j in range(t):
+                col = 4 + 6 * j
+                frames[i, j, 22:28, col:col + 6] = GRIPPER
+        return RolloutResponse(frames=encode_array(frames), model="fake")
+
+    async def segment(self, request):
+        self._enter("segmentation", request)
+        images = request.images.to_numpy()
+        id_maps = np.zeros(images.shape[:3], np.int32)
+        id_maps[_is(images, BOX)] = 1
+        id_maps[_is(images, GRIPPER)] = 2
+        instances = []
+        for m in id_maps:
+            listed = []
+            for i, label in ((1, "object"), (2, "robot")):
+                ys, xs = np.nonzero(m == i)
+                if len(ys):
+                    bbox = [int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1]
+                    listed.append(Instance(id=i, label=label, name=label, score=1.0, bbox=bbox, area=len(ys)))
+            instances.append(listed)
+        overlays = [encode_png(im) for im in images] if request.return_overlay else None
+        return SegmentResponse(id_maps=encode_array(id_maps), instances=instances, overlays=overlays, backend="fake")
+
+    async def inpaint(self, request):
+        self._enter("inpainting", request)
+        images = request.images.to_numpy().copy()
+        images[request.masks.to_numpy() > 0] = TABLE
+        return InpaintResponse(images=encode_array(images), backend="fake")
+
+    async def depth(self, request):
+        self._enter("depth", request)
+        images = request.images.to_numpy()
+        depth = np.ones(images.shape[:3], np.float32)
+        depth[_is(images, BOX)] = 0.8
+        depth[_is(images, GRIPPER)] = self.gripper_depth
+        return DepthResponse(depth=encode_array(depth), backend="fake")
+
+    async def distractors(self, request):
+        self._enter("verifier", request)
+        id_map, frame_k = request.id_map.to_numpy(), request.frame_k.to_numpy()
+        frame0 = request.frame0.to_numpy()
+        scores = []
+        for inst in request.instances:
+            region = id_map == inst.id
+            changed = float(np.mean(np.any(frame0[region] != frame_k[region], axis=-1)))
+            scores.append(DistractorScore(id=inst.id, score=changed, flagged=changed > 0.5 and inst.label == "object"))
+        return DistractorResponse(distractor_ids=[s.id for s in scores if s.flagged], scores=scores, backend="fake")
+
+    async def verify(self, request):
+        self._enter("verifier", request)
+        k = request.frames.shape[0]
+        verdicts = [PlanVerdict(index=i, status="safe", reason="clear", score=1.0 - 0.1 * i) for i in range(k)]
+        return VerifyResponse(decision="execute", selected=0, reason="plan 0 is best", verdicts=verdicts, backend="fake")
+
+    async def readiness(self):
+        return {s: Readiness(service=s, ready=True, backend="fake") for s in ("world_model", "verifier")}
+
+    def requests(self, stage: str) -> list:
+        return [r for s, r in self.calls if s == stage]
