@@ -1,0 +1,37 @@
+"""The segmentation service: `POST /v1/segment` gives instance masks (and numbered overlays) for N frames."""
+
+from __future__ import annotations
+
+from typing import Annotated, Callable
+
+from fastapi import APIRouter, Depends, FastAPI
+
+from shared.contracts import ErrorResponse, SegmentRequest, SegmentResponse
+from shared.service import create_service_app, get_backend
+from shared.settings import Settings, get_settings
+
+from services.segmentation.backends import load_backend
+from services.segmentation.serving import SegmentationServing
+
+
+def get_serving(backend: Annotated[object, Depends(get_backend)]) -> SegmentationServing:
+    return SegmentationServing(backend)
+
+
+ServingDep = Annotated[SegmentationServing, Depends(get_serving)]
+router = APIRouter(prefix="/v1", tags=["segmentation"])
+
+
+@router.post(
+    "/segment", response_model=SegmentResponse,
+    responses={413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend loading"}},
+)
+def create_segmentation(request: SegmentRequest, serving: ServingDep) -> SegmentResponse:
+    return serving.segment(request)
+
+
+def create_app(settings: Settings | None = None, loader: Callable[[Settings], object] = load_backend) -> FastAPI:
+    return create_service_app(
+        "segmentation", settings or get_settings(), loader, router,
+        description="Instance segmentation of table-top frames: known classes plus novel `object`s.",
+    )

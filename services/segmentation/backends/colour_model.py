@@ -1,0 +1,94 @@
+"""Shading-robust colour classification of pixels against the known classes' prototypes.
+
+A surface of base colour p renders as about `p * s` (s = shade, `shade_range` covers light, ambient
+and blob shadows), so a pixel x is compared with the ray through p: s* = clamp(x.p / p.p) and the
+distance is |x - s* p| in RGB units. Every quantised RGB value's nearest class and distance are
+precomputed once into lookup tables, so classifying a batch is two array look-ups.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+PROTOTYPES_FILE = Path(__file__).with_name("prototypes.json")
+QUANT_SHIFT = 2                 # the tables index RGB >> 2: 64 levels a channel
+UNKNOWN = 255                   # class index of a pixel no prototype explains
+
+
+@dataclass(frozen=True)
+class Prototype:
+    name: str                   # class, e.g. "pepper_stem"
+    rgb: tuple[int, int, int]   # unlit base colour
+    instance: str | None        # instance it belongs to, e.g. "pepper"; None = background
+    off_table_only: bool        # floor / wall: background only outside the table
+
+
+@dataclass(frozen=True)
+class Prototypes:
+    classes: tuple[Prototype, ...]
+    instance_labels: dict[str, str]          # instance name -> label (shared.constants.LABELS)
+    shade_range: tuple[float, float]
+
+    @classmethod
+    def load(cls, path: Path = PROTOTYPES_FILE) -> "Prototypes":
+        data = json.loads(Path(path).read_text())
+        classes = tuple(
+            Prototype(name, tuple(c["rgb"]), c["instance"], c["where"] == "off_table")
+            for name, c in data["classes"].items()
+        )
+        for proto in classes:
+            if proto.instance is not None and proto.instance not in data["instances"]:
+                raise ValueError(f"{path}: class {proto.name} names unknown instance {proto.instance!r}")
+        return cls(classes, dict(data["instances"]), tuple(data["shade_range"]))
+
+    @property
+    def instance_names(self) -> tuple[str, ...]:
+        return tuple(self.instance_labels)
+
+
+def shaded_distance(pixels: np.ndarray, rgb: tuple[int, int, int], shade_range: tuple[float, float]) -> np.ndarray:
+    """pixels: M,3 float -> M float: distance from each pixel to the nearest shade of `rgb`."""
+    base = np.asarray(rgb, np.float32)
+    shade = np.clip(pixels @ base / float(base @ base), *shade_range)
+    return np.linalg.norm(pixels - shade[:, None] * base, axis=1) / np.clip(shade, 0.5, 1.0)
+
+
+class ColourModel:
+    """Lookup tables over quantised RGB: nearest class (index into `prototypes.classes`) and distance.
+
+    Two tables: `on_table` (floor and wall excluded) and `off_table` (all classes).
+    """
+
+    def __init__(self, prototypes: Prototypes, max_distance: float):
+        self.prototypes = prototypes
+        self.max_distance = max_distance
+        levels = 256 >> QUANT_SHIFT
+        axis = (np.arange(levels, dtype=np.float32) + 0.5) * (1 << QUANT_SHIFT)
+        grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)   # L^3,3
+        dist = np.stack([shaded_distance(grid, p.rgb, prototypes.shade_range) for p in prototypes.classes], 1)
+        self.off_table_class, self.off_table_dist = self._tables(dist)
+        dist[:, [i for i, p in enumerate(prototypes.classes) if p.off_table_only]] = np.inf
+        self.on_table_class, self.on_table_dist = self._tables(dist)
+
+    def _tables(self, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        nearest = dist.argmin(1)
+        best = dist[np.arange(len(dist)), nearest]
+        cls = np.where(best <= self.max_distance, nearest, UNKNOWN).astype(np.uint8)
+        return cls, np.minimum(best, 255).astype(np.uint8)
+
+    @staticmethod
+    def index(images: np.ndarray) -> np.ndarray:
+        """images: ...,3 uint8 -> ... int32 table index."""
+        q = (images >> QUANT_SHIFT).astype(np.int32)
+        bits = 8 - QUANT_SHIFT
+        return (q[..., 0] << (2 * bits)) | (q[..., 1] << bits) | q[..., 2]
+
+    def classify(self, index: np.ndarray, on_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """index: ... int32 (from `index`), on_table: ... bool -> class: ... uint8, distance: ... uint8."""
+        cls = np.where(on_table, self.on_table_class[index], self.off_table_class[index])
+        dist = np.where(on_table, self.on_table_dist[index], self.off_table_dist[index])
+        return cls, dist

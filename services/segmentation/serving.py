@@ -1,0 +1,27 @@
+"""SegmentationServing: SegmentRequest -> SegmentResponse on a backend, with shape checks and overlays."""
+
+from __future__ import annotations
+
+from shared.constants import IMAGE_SIZE
+from shared.contracts import SegmentRequest, SegmentResponse
+from shared.service import BadInput
+from shared.tensors import encode_array, encode_png, expect_shape
+
+from services.segmentation.backends.base import SegmentationBackend
+from services.segmentation.overlay import render_overlay
+
+
+class SegmentationServing:
+    def __init__(self, backend: SegmentationBackend):
+        self.backend = backend
+
+    def segment(self, request: SegmentRequest) -> SegmentResponse:
+        images = expect_shape(request.images.to_numpy("images"), "images", (None, IMAGE_SIZE, IMAGE_SIZE, 3), "uint8")
+        if len(images) == 0:
+            raise BadInput("images", "empty batch")
+        id_maps, instances = self.backend.segment(images, request.prompts)
+        overlays = None
+        if request.return_overlay:
+            overlays = [encode_png(render_overlay(im, ids, inst)) for im, ids, inst in zip(images, id_maps, instances)]
+        return SegmentResponse(id_maps=encode_array(id_maps.astype("int32")), instances=instances,
+                               overlays=overlays, backend=self.backend.name)
