@@ -17,6 +17,7 @@ import numpy as np
 from shared.constants import ACTION_HIGH, ACTION_LOW
 from sim.distractor_spec import DistractorSpec
 from sim.sampling import sample_scene
+from sim.scene import Distractor
 from sim.simulator import Simulator
 
 SHAPES = ("box", "cylinder", "ellipsoid", "polygon")
@@ -24,8 +25,8 @@ PATTERNS = ("solid", "solid", "stripes", "checker")
 SPEC_SIZE = (0.04, 0.24)          # metres: footprint extent range of random kinds
 SPEC_HEIGHT = (0.03, 0.28)
 GRIPPER_Z = (0.02, ACTION_HIGH[2])
-NEAR_OBJECT_XY = 0.16             # a "near" pose is within this of an object's centre
-NEAR_FRACTION = 0.5               # share of poses placed next to an object
+NEAR_OBJECT_XY = 0.16             # a "near" pose is within this of a distractor's centre (x, y)
+NEAR_FRACTION = 0.6               # share of poses placed next to a distractor
 
 
 @dataclass
@@ -67,22 +68,24 @@ def random_specs(rng: np.random.Generator, n: int) -> list[DistractorSpec]:
     return [random_spec(rng, i) for i in range(n)]
 
 
-def object_centres(sim: Simulator) -> np.ndarray:
-    """K,2 table xy of the pepper, the pan and every distractor (where the gripper goes to occlude)."""
-    scene = sim.scene
-    xy = [scene.layout.pepper[:2], scene.layout.pan.center] + [d.center for d in scene.distractors]
-    return np.asarray(xy, dtype=np.float64)
+def near_pose(rng: np.random.Generator, target: Distractor) -> np.ndarray:
+    """(3,) a gripper position next to `target`: half just behind it and low (so it is partly hidden),
+    half anywhere around it."""
+    centre = np.asarray(target.center, dtype=np.float64)
+    if rng.random() < 0.5:
+        xy = centre + (rng.uniform(-0.06, 0.06), target.footprint_radius + rng.uniform(0.0, 0.1))
+        return np.array([xy[0], xy[1], rng.uniform(GRIPPER_Z[0], target.height + 0.04)])
+    xy = centre + rng.uniform(-NEAR_OBJECT_XY, NEAR_OBJECT_XY, 2)
+    return np.array([xy[0], xy[1], rng.uniform(GRIPPER_Z[0], GRIPPER_Z[1] * 0.7)])
 
 
 def random_gripper(rng: np.random.Generator, sim: Simulator) -> np.ndarray:
-    """(3,) a gripper position: anywhere in the action box, or next to an object (in front/behind/above)."""
-    if rng.random() < NEAR_FRACTION:
-        centres = object_centres(sim)
-        xy = centres[int(rng.integers(len(centres)))] + rng.uniform(-NEAR_OBJECT_XY, NEAR_OBJECT_XY, 2)
+    """(3,) a gripper position: anywhere in the action box, or next to a distractor (in front/behind/above)."""
+    if sim.scene.distractors and rng.random() < NEAR_FRACTION:
+        grip = near_pose(rng, sim.scene.distractors[int(rng.integers(len(sim.scene.distractors)))])
     else:
-        xy = rng.uniform(ACTION_LOW[:2], ACTION_HIGH[:2])
-    xy = np.clip(xy, ACTION_LOW[:2], ACTION_HIGH[:2])
-    return np.array([xy[0], xy[1], rng.uniform(*GRIPPER_Z)])
+        grip = np.r_[rng.uniform(ACTION_LOW[:2], ACTION_HIGH[:2]), rng.uniform(*GRIPPER_Z)]
+    return np.clip(grip, ACTION_LOW[:3], ACTION_HIGH[:3])
 
 
 def pose_robot(sim: Simulator, gripper: np.ndarray, closed: bool, holding: bool) -> None:
