@@ -1,4 +1,67 @@
 """`reoi sim ...` commands (owned by the simulator)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
 import typer
 
 app = typer.Typer(no_args_is_help=True)
+
+
+@app.command()
+def generate(
+    out: Path = typer.Option(..., help="output directory (manifest.json + shard_XXX.npz)"),
+    demos: int = typer.Option(200, help="scripted demonstrations (kind 0)"),
+    explore: int = typer.Option(300, help="random exploration trajectories (kind 1)"),
+    steps: int = typer.Option(24, help="actions per trajectory (T); T+1 frames"),
+    seed: int = typer.Option(0, help="master seed (scene seeds are drawn from it)"),
+    shard_size: int = typer.Option(100, help="episodes per shard"),
+    with_gt: bool = typer.Option(False, "--with-gt", help="also store depth and instance maps"),
+    distractors: Optional[Path] = typer.Option(None, help="distractor JSON file (evaluation sets only)"),
+) -> None:
+    """Generate a trajectory dataset (the world-model training format, see sim/README.md)."""
+    import time
+
+    from tqdm import tqdm
+
+    from sim.dataset import write_dataset
+    from sim.distractor_spec import load_distractors
+
+    specs = load_distractors(distractors) if distractors else None
+    started = time.perf_counter()
+    with tqdm(total=demos + explore, unit="ep", desc=f"generate {out}") as bar:
+        manifest = write_dataset(out, demos, explore, steps=steps, seed=seed, shard_size=shard_size, with_gt=with_gt,
+                                 distractors=specs, distractor_file=str(distractors) if distractors else None,
+                                 on_episode=bar.update)
+    typer.echo(f"wrote {manifest.episodes} episodes x {steps} steps in {len(manifest.shards)} shards to {out} "
+               f"({time.perf_counter() - started:.1f} s)")
+
+
+@app.command()
+def preview(
+    out: Path = typer.Option(Path("out/sim_preview.png"), help="PNG contact sheet to write"),
+    distractors: Optional[Path] = typer.Option(None, help="distractor JSON file (default: the shipped default.json)"),
+    seed: int = typer.Option(0, help="first scene seed"),
+    count: int = typer.Option(4, help="scenes per row"),
+) -> None:
+    """Render scenes without (top row) and with (bottom row) novel distractors."""
+    from sim.distractor_spec import DEFAULT_FILE, load_distractors
+    from sim.preview import write_preview
+
+    specs = load_distractors(distractors or DEFAULT_FILE)
+    typer.echo(f"wrote {write_preview(out, seed=seed, count=count, distractors=specs)}")
+
+
+@app.command("check-distractors")
+def check_distractors(path: Path = typer.Argument(..., help="distractor JSON file")) -> None:
+    """Validate a distractor file; exits non-zero naming the bad entry and field."""
+    from sim.distractor_spec import DistractorFileError, load_distractors
+
+    try:
+        specs = load_distractors(path)
+    except DistractorFileError as err:
+        typer.echo(str(err), err=True)
+        raise typer.Exit(1)
+    typer.echo(f"{path}: {len(specs)} distractors: {', '.join(s.name for s in specs)}")
