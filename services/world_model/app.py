@@ -1,0 +1,37 @@
+"""The world-model service: `POST /v1/rollout` predicts the frames of B action plans in one batch."""
+
+from __future__ import annotations
+
+from typing import Annotated, Callable
+
+from fastapi import APIRouter, Depends, FastAPI
+
+from shared.contracts import ErrorResponse, RolloutRequest, RolloutResponse
+from shared.service import create_service_app, get_backend
+from shared.settings import Settings, get_settings
+
+from services.world_model.backends import load_backend
+from services.world_model.serving import WorldModelServing
+
+
+def get_serving(backend: Annotated[object, Depends(get_backend)]) -> WorldModelServing:
+    return WorldModelServing(backend)
+
+
+ServingDep = Annotated[WorldModelServing, Depends(get_serving)]
+router = APIRouter(prefix="/v1", tags=["world-model"])
+
+
+@router.post(
+    "/rollout", response_model=RolloutResponse,
+    responses={413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend loading"}},
+)
+def create_rollout(request: RolloutRequest, serving: ServingDep) -> RolloutResponse:
+    return serving.rollout(request)
+
+
+def create_app(settings: Settings | None = None, loader: Callable[[Settings], object] = load_backend) -> FastAPI:
+    return create_service_app(
+        "world_model", settings or get_settings(), loader, router,
+        description="Action-conditioned video prediction: B plans from one observation history.",
+    )

@@ -1,0 +1,22 @@
+"""The world-model backend interface: roll out B action plans from one observation history."""
+
+from __future__ import annotations
+
+import abc
+
+import numpy as np
+
+
+class WorldModelBackend(abc.ABC):
+    name: str = "base"
+    max_history: int = 3          # observation frames the model conditions on (1..max_history accepted)
+
+    @property
+    def model(self) -> str | None:
+        return None
+
+    @abc.abstractmethod
+    def rollout(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> dict[str, np.ndarray]:
+        """observations: N_h,H,W,3 uint8 (oldest first), plans: B,T,4 float32, proprio: (4,) float32 or None
+        -> dict(frames: B,T,H,W,3 uint8 (frame t after action t), latents: B,T,P,D float32,
+                obs_latent: P,D float32 latent of the last observation)."""

@@ -1,0 +1,62 @@
+"""WorldModelServing: RolloutRequest -> RolloutResponse on a backend, with the input checks.
+
+observations: N_h,H,W,3 uint8 with 1..backend.max_history frames; plans: B,T,4 float32 with
+1 <= B <= MAX_PLANS, 1 <= T <= MAX_PLAN_STEPS, finite and within ACTION_LOW..ACTION_HIGH.
+Any violation is a 422 naming the field.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, IMAGE_SIZE, MAX_PLAN_STEPS, MAX_PLANS
+from shared.contracts import RolloutRequest, RolloutResponse
+from shared.service import BadInput
+from shared.tensors import encode_array, expect_shape
+
+from services.world_model.backends.base import WorldModelBackend
+
+_AXES = ("x", "y", "z", "gripper")
+
+
+def check_plans(plans: np.ndarray) -> np.ndarray:
+    """plans: B,T,4 float32 -> itself, or BadInput('plans', ...) naming the first bad entry."""
+    expect_shape(plans, "plans", (None, None, ACTION_DIM), "float32")
+    batch, steps = plans.shape[:2]
+    if not 1 <= batch <= MAX_PLANS:
+        raise BadInput("plans", f"need 1..{MAX_PLANS} plans, got {batch}")
+    if not 1 <= steps <= MAX_PLAN_STEPS:
+        raise BadInput("plans", f"need 1..{MAX_PLAN_STEPS} steps per plan, got {steps}")
+    if not np.isfinite(plans).all():
+        b, t, a = np.argwhere(~np.isfinite(plans))[0]
+        raise BadInput("plans", f"plan {b} step {t}: {_AXES[a]} is not a finite number")
+    low, high = np.asarray(ACTION_LOW, np.float32), np.asarray(ACTION_HIGH, np.float32)
+    outside = (plans < low) | (plans > high)
+    if outside.any():
+        b, t, a = np.argwhere(outside)[0]
+        raise BadInput("plans", f"plan {b} step {t}: {_AXES[a]}={plans[b, t, a]:g} is outside [{low[a]:g}, {high[a]:g}]")
+    return plans
+
+
+class WorldModelServing:
+    def __init__(self, backend: WorldModelBackend):
+        self.backend = backend
+
+    def rollout(self, request: RolloutRequest) -> RolloutResponse:
+        observations = expect_shape(
+            request.observations.to_numpy("observations"), "observations", (None, IMAGE_SIZE, IMAGE_SIZE, 3), "uint8"
+        )
+        if not 1 <= len(observations) <= self.backend.max_history:
+            raise BadInput("observations", f"need 1..{self.backend.max_history} frames, got {len(observations)}")
+        plans = check_plans(request.plans.to_numpy("plans"))
+        proprio = None
+        if request.proprio is not None:
+            proprio = np.asarray(request.proprio, np.float32)
+            if not np.isfinite(proprio).all():
+                raise BadInput("proprio", "must be finite numbers")
+        out = self.backend.rollout(observations, plans, proprio)
+        latents = obs_latent = None
+        if request.return_latents:
+            latents, obs_latent = encode_array(out["latents"].astype(np.float32)), encode_array(out["obs_latent"].astype(np.float32))
+        return RolloutResponse(frames=encode_array(out["frames"]), latents=latents, obs_latent=obs_latent,
+                               model=self.backend.model or self.backend.name)
