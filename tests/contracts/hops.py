@@ -1,0 +1,111 @@
+"""Recorded hops: what the gateway sent each stage and what the stage answered, as JSON files.
+
+    recordings/manifest.json                      scene seed, K, T, backends, how to regenerate
+    recordings/<mode>/select.json                 {"request": SelectRequest, "response": SelectResponse}
+    recordings/<mode>/NN_<service>_<op>.json      {"service", "path", "status", "request", "response"}
+
+`RecordingTransport` captures hops (recorder side); `replay_transports` answers the gateway from
+them through httpx.MockTransport (consumer side), matching a request to a recording by service,
+path and the shapes of its tensors, so the replayed answer is the one recorded for that call.
+Faults (500, timeout, garbage) can be injected per (service, path).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+import httpx
+
+RECORDINGS = Path(__file__).resolve().parent / "recordings"
+MODES = ("reoi", "direct")
+
+
+@dataclass
+class Hop:
+    service: str
+    path: str
+    status: int
+    request: dict
+    response: dict
+
+    @property
+    def op(self) -> str:
+        return self.path.rsplit("/", 1)[-1]
+
+
+def signature(body: dict) -> dict:
+    """The shapes of a body's top-level tensors (what tells two calls of one path apart)."""
+    return {k: v["shape"] for k, v in body.items() if isinstance(v, dict) and "shape" in v and "data" in v}
+
+
+class RecordingTransport(httpx.AsyncBaseTransport):
+    """Passes requests to `inner` (e.g. an ASGITransport of the real service) and keeps each hop."""
+
+    def __init__(self, service: str, inner: httpx.AsyncBaseTransport, hops: list[Hop]):
+        self.service, self.inner, self.hops = service, inner, hops
+
+    async def handle_async_request(self, request: httpx.Request) -> httpx.Response:
+        body = await request.aread()
+        response = await self.inner.handle_async_request(request)
+        content = await response.aread()
+        if request.method == "POST":
+            self.hops.append(Hop(self.service, request.url.path, response.status_code, json.loads(body), json.loads(content)))
+        return httpx.Response(response.status_code, headers=response.headers, content=content)
+
+
+def save(mode: str, select: dict, hops: list[Hop], root: Path = RECORDINGS) -> None:
+    folder = root / mode
+    folder.mkdir(parents=True, exist_ok=True)
+    for old in folder.glob("*.json"):
+        old.unlink()
+    (folder / "select.json").write_text(json.dumps(select, separators=(",", ":")))
+    for n, hop in enumerate(hops, 1):
+        (folder / f"{n:02d}_{hop.service}_{hop.op}.json").write_text(json.dumps(asdict(hop), separators=(",", ":")))
+
+
+def load_hops(mode: str, root: Path = RECORDINGS) -> list[Hop]:
+    return [Hop(**json.loads(p.read_text())) for p in sorted((root / mode).glob("[0-9]*_*.json"))]
+
+
+def load_select(mode: str, root: Path = RECORDINGS) -> dict:
+    return json.loads((root / mode / "select.json").read_text())
+
+
+Fault = Callable[[httpx.Request], httpx.Response]
+
+
+def fault(kind: str) -> Fault:
+    """'500' -> a 500 answer; 'timeout' -> httpx.ReadTimeout; 'garbage' -> 200 with a non-contract body."""
+    def answer(request: httpx.Request) -> httpx.Response:
+        if kind == "500":
+            return httpx.Response(500, json={"error": "internal error"})
+        if kind == "timeout":
+            raise httpx.ReadTimeout("replayed timeout", request=request)
+        if kind == "garbage":
+            return httpx.Response(200, content=b'{"frames": "not a tensor", "garbage": true}')
+        raise ValueError(kind)
+    return answer
+
+
+def replay_transports(hops: list[Hop], faults: dict[tuple[str, str], Fault] | None = None) -> dict[str, httpx.MockTransport]:
+    """One MockTransport per service answering from `hops` (404 for a call nobody recorded)."""
+    faults = faults or {}
+
+    def handler_for(service: str) -> Callable[[httpx.Request], httpx.Response]:
+        def handle(request: httpx.Request) -> httpx.Response:
+            if (service, request.url.path) in faults:
+                return faults[(service, request.url.path)](request)
+            if request.method == "GET":
+                return httpx.Response(200, json={"service": service, "ready": True, "backend": "replay"})
+            body = json.loads(request.content)
+            for hop in hops:
+                if hop.service == service and hop.path == request.url.path and signature(hop.request) == signature(body):
+                    return httpx.Response(hop.status, json=hop.response)
+            return httpx.Response(404, json={"error": f"no recorded {service} {request.url.path} for {signature(body)}"})
+        return handle
+
+    return {service: httpx.MockTransport(handler_for(service)) for service in {h.service for h in hops} | {"world_model",
+            "segmentation", "inpainting", "depth", "verifier"}}
