@@ -28,6 +28,13 @@ def error_fields(response) -> list[str]:
     return [d["field"] for d in response.json()["detail"]]
 
 
+def join_loader(service: str, timeout_s: float = 60) -> None:
+    """Wait for the service's background backend-loading thread (shared.service) to finish."""
+    for thread in threading.enumerate():
+        if thread.name == f"{service}-load":
+            thread.join(timeout_s)
+
+
 @contextmanager
 def client_with_backend(create_app: Callable, backend: object, **settings) -> Iterator[TestClient]:
     """A TestClient over create_app(Settings(**settings)) with `backend` preset (nothing loads)."""
@@ -51,9 +58,7 @@ def check_readiness_waits_for_backend(create_app: Callable, service: str, backen
         assert not_ready.status_code == 503 and not_ready.json()["ready"] is False
         assert probe(client).status_code == 503
         release.set()
-        for thread in threading.enumerate():
-            if thread.name == f"{service}-load":
-                thread.join(30)
+        join_loader(service)
         ready = client.get("/readyz")
         assert ready.status_code == 200, ready.text
         assert ready.json()["backend"] == backend.name

@@ -32,7 +32,7 @@ class EmbeddedWorldModel(WorldModelBackend):
         self.max_history = self.net.cfg.num_hist
         meta_path = checkpoint / META_FILE
         meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
-        steps = meta.get("steps") or meta.get("step")
+        steps = meta.get("steps", meta.get("step"))
         self._model = f"{checkpoint.name}" + (f"@{steps}" if steps is not None else "")
 
     @property
