@@ -12,6 +12,7 @@ from sim.cli import app as sim_app
 from services.world_model.cli import train_app
 from services.depth.cli import train_depth_command
 from reoi.serve_cli import serve, up
+from reoi.demo import demo
 
 app = typer.Typer(help="ReOI: world-model plan verification robust to novel visual distractors.", no_args_is_help=True)
 app.add_typer(sim_app, name="sim", help="Kitchen simulator: scenes, datasets, world-model evaluation.")
@@ -19,6 +20,7 @@ app.add_typer(train_app, name="train", help="Train the embedded models.")
 train_app.command("depth")(train_depth_command)
 app.command()(serve)
 app.command()(up)
+app.command()(demo)
 
 if __name__ == "__main__":  # pragma: no cover
     app()

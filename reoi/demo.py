@@ -63,3 +63,60 @@ def make_scene(seed: int = DEMO_SEED, plans: int = DEMO_PLANS, steps: int = DEMO
     sampled, modes = sample_plans(sim.scene.layout, plans, np.random.default_rng(seed), horizon=steps, start=obs.proprio[:3])
     proprio = [round(float(v), 4) for v in obs.proprio]
     return DemoScene(sim=sim, observation=obs.rgb, proprio=proprio, plans=sampled, modes=modes)
+
+
+# ---- running it --------------------------------------------------------------------------------
+
+
+def _post(client, path: str, body: dict) -> dict:
+    response = client.post(path, json=body)
+    if response.status_code != 200:
+        raise RuntimeError(f"{path} answered {response.status_code}: {response.text[:500]}")
+    return response.json()
+
+
+def _without_frames(answer: dict) -> dict:
+    plans = [{**p, "frames": f"<{len(p['frames'])} PNGs, see report.html>" if p.get("frames") else None}
+             for p in answer["plans"]]
+    return {**answer, "plans": plans}
+
+
+def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: float = 300.0) -> dict:
+    """Start the stack, ask once, write request.json / decision.json / report.html; -> the decision."""
+    import httpx
+
+    from reoi.demo_report import write_report
+    from reoi.registry import SERVICES
+    from reoi.stack import Stack, free_port
+    from shared.tensors import encode_array
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scene = make_scene(seed)
+    env = {"REOI_RECORD_DIR": str(out_dir / "decisions"), "REOI_STAGE_TIMEOUT_S": "120"}
+    ports = {name: free_port() for name in SERVICES}
+    print(f"starting {', '.join(SERVICES)} (logs in {out_dir / 'logs'}) ...", flush=True)
+    with Stack(SERVICES, ports=ports, log_dir=out_dir / "logs", env=env, ready_timeout_s=ready_timeout_s) as stack:
+        with httpx.Client(base_url=stack.urls["gateway"], timeout=600, trust_env=False) as client:
+            body = scene.select_body(mode="reoi", return_frames=True)
+            (out_dir / "request.json").write_text(json.dumps(body))
+            decision = _post(client, "/v1/select", body)
+            (out_dir / "decision.json").write_text(json.dumps(decision, indent=1))
+            print(json.dumps(_without_frames(decision), indent=1), flush=True)
+            reimagine = {k: body[k] for k in ("observation", "proprio", "plans")}
+            direct_frames = _post(client, "/v1/reimagine", {**reimagine, "mode": "direct"})
+            reoi_frames = _post(client, "/v1/reimagine", {**reimagine, "mode": "reoi"})
+            baseline = _post(client, "/v1/select", {**body, "mode": "direct", "return_frames": False})
+            segmented = _post(client, stack.urls["segmentation"] + "/v1/segment",
+                              {"images": encode_array(scene.observation[None]).model_dump(), "return_overlay": True})
+    path = write_report(out_dir, scene, decision, baseline, direct_frames, reoi_frames, segmented)
+    print(f"wrote {out_dir / 'request.json'}, {out_dir / 'decision.json'} and {path}")
+    return decision
+
+
+def demo(
+    seed: int = DEMO_SEED,
+    out: Path = OUT_DIR,
+) -> None:
+    """Run the six services locally, send one /v1/select for a sim scene with novel distractors, write an HTML report."""
+    run_demo(seed=seed, out_dir=out)
