@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from sim.scene import Distractor
 
@@ -25,7 +25,8 @@ DEFAULT_FILE = DISTRACTOR_DIR / "default.json"
 ALT_FILE = DISTRACTOR_DIR / "alt.json"
 
 Range = tuple[float, float]
-Color = tuple[int, int, int]
+Channel = Annotated[int, Field(ge=0, le=255)]
+Color = tuple[Channel, Channel, Channel]
 
 
 class DistractorFileError(ValueError):
@@ -44,21 +45,28 @@ class DistractorSpec(BaseModel):
     shape: Literal["box", "cylinder", "ellipsoid", "polygon"]
     size: list[Range] | None = Field(default=None, min_length=2, max_length=2)
     height: Range
-    colors: list[tuple[int, int, int]] = Field(min_length=1)
+    colors: list[Color] = Field(min_length=1)
     pattern: Literal["solid", "stripes", "checker"] = "solid"
-    pattern_colors: list[tuple[int, int, int]] | None = None
+    pattern_colors: list[Color] | None = None
     vertices: list[tuple[float, float]] | None = None
+
+    @field_validator("size")
+    @classmethod
+    def _sizes(cls, v: list[Range] | None) -> list[Range] | None:
+        for r in v or []:
+            _check_range(r, "size")
+        return v
+
+    @field_validator("height")
+    @classmethod
+    def _height(cls, v: Range) -> Range:
+        _check_range(v, "height")
+        return v
 
     @model_validator(mode="after")
     def _consistent(self) -> "DistractorSpec":
-        for c in self.colors + (self.pattern_colors or []):
-            if not all(0 <= v <= 255 for v in c):
-                raise ValueError(f"colour components must be in 0..255, got {list(c)}")
         if self.size is None and self.shape != "polygon":
-            raise ValueError("size is required for shape " + self.shape)
-        for r in self.size or []:
-            _check_range(r, "size")
-        _check_range(self.height, "height")
+            raise ValueError("size: required for shape " + self.shape)
         if self.shape == "polygon" and (not self.vertices or len(self.vertices) < 3):
             raise ValueError("vertices: a polygon needs at least 3 [x, y] vertices")
         if self.shape != "polygon" and self.vertices:

@@ -1,0 +1,43 @@
+"""Candidate-plan sampler: shapes, the promised mix of outcomes; demos and explorations."""
+
+from __future__ import annotations
+
+import numpy as np
+from sim_test_scenes import corridor_box, make_scene
+
+from shared.constants import ACTION_HIGH, ACTION_LOW
+from sim.exploration import explore_trajectory
+from sim.plans import PLAN_MODES, sample_demo, sample_plans
+from sim.simulator import Simulator
+
+
+def test_plans_shape_bounds_and_modes():
+    layout = make_scene().layout
+    plans, modes = sample_plans(layout, 8, np.random.default_rng(0))
+    assert plans.shape == (8, 8, 4) and plans.dtype == np.float32
+    assert np.all(plans >= np.array(ACTION_LOW, np.float32)) and np.all(plans <= np.array(ACTION_HIGH, np.float32))
+    assert sorted(modes) == sorted(m.name for m in PLAN_MODES)
+    longer, _ = sample_plans(layout, 3, np.random.default_rng(0), horizon=16)
+    assert longer.shape == (3, 16, 4)
+
+
+def test_mix_has_safe_successes_collisions_and_failures():
+    sim = Simulator(make_scene([corridor_box()]))
+    plans, modes = sample_plans(sim.scene.layout, 8, np.random.default_rng(1))
+    records = {m: sim.rollout(p).record for p, m in zip(plans, modes)}
+    assert records["direct_high"].success and not records["direct_high"].collision
+    assert records["direct_low"].collision and "test_box" in records["direct_low"].collided_with
+    assert not records["miss_grasp"].grasped and not records["miss_grasp"].success
+    assert records["drop_early"].grasped and not records["drop_early"].success
+
+
+def test_demos_and_explorations_are_valid_and_mostly_useful():
+    sim = Simulator(make_scene())
+    start = np.asarray(sim.scene.gripper_start)
+    rng = np.random.default_rng(2)
+    demos = [sample_demo(sim.scene.layout, rng, start)[0] for _ in range(6)]
+    explores = [explore_trajectory(sim.scene.layout, rng, start) for _ in range(6)]
+    for actions in demos + explores:
+        assert actions.shape == (24, 4) and actions.dtype == np.float32
+    assert sum(sim.rollout(a).record.grasped for a in demos) >= 3
+    assert sum(sim.rollout(a).record.grasped for a in explores) >= 1
