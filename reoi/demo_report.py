@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-SCALE = 4          # the annotated distractor image is drawn at this many screen pixels per pixel
+ANNOTATED_PX = 256  # side of the annotated distractor image
 THUMB_PX = 112     # shown width of one frame
 
 
@@ -34,9 +34,10 @@ def annotate_distractors(overlay_png: str | None, observation: np.ndarray, distr
     from shared.tensors import decode_image
 
     base = decode_image(overlay_png) if overlay_png else observation
-    big = cv2.resize(base, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_NEAREST)
+    big = cv2.resize(base, (ANNOTATED_PX, ANNOTATED_PX), interpolation=cv2.INTER_NEAREST)
+    scale = ANNOTATED_PX / observation.shape[1]        # bboxes are in observation pixels
     for d in distractors:
-        x0, y0, x1, y1 = (v * SCALE for v in d["bbox"])
+        x0, y0, x1, y1 = (int(round(v * scale)) for v in d["bbox"])
         cv2.rectangle(big, (x0, y0), (x1 - 1, y1 - 1), (255, 0, 0), 2)
         cv2.putText(big, f"#{d['mask_id']}", (x0, max(12, y0 - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 0, 0), 1)
     return big
