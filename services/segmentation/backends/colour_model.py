@@ -24,7 +24,7 @@ class Prototype:
     name: str                   # class, e.g. "pepper_stem"
     rgb: tuple[int, int, int]   # unlit base colour
     instance: str | None        # instance it belongs to, e.g. "pepper"; None = background
-    off_table_only: bool        # floor / wall: background only outside the table
+    where: str                  # "anywhere" | "off_table" (floor, wall) | "on_table" (board, pan, ...)
 
 
 @dataclass(frozen=True)
@@ -37,10 +37,12 @@ class Prototypes:
     def load(cls, path: Path = PROTOTYPES_FILE) -> "Prototypes":
         data = json.loads(Path(path).read_text())
         classes = tuple(
-            Prototype(name, tuple(c["rgb"]), c["instance"], c["where"] == "off_table")
+            Prototype(name, tuple(c["rgb"]), c["instance"], c["where"])
             for name, c in data["classes"].items()
         )
         for proto in classes:
+            if proto.where not in ("anywhere", "off_table", "on_table"):
+                raise ValueError(f"{path}: class {proto.name} has unknown where={proto.where!r}")
             if proto.instance is not None and proto.instance not in data["instances"]:
                 raise ValueError(f"{path}: class {proto.name} names unknown instance {proto.instance!r}")
         return cls(classes, dict(data["instances"]), tuple(data["shade_range"]))
@@ -60,7 +62,8 @@ def shaded_distance(pixels: np.ndarray, rgb: tuple[int, int, int], shade_range: 
 class ColourModel:
     """Lookup tables over quantised RGB: nearest class (index into `prototypes.classes`) and distance.
 
-    Two tables: `on_table` (floor and wall excluded) and `off_table` (all classes).
+    `any_class` over all classes; for classifying, `on_table` (without the "off_table" classes) and
+    `off_table` (without the "on_table" ones).
     """
 
     def __init__(self, prototypes: Prototypes, max_distance: float):
@@ -70,9 +73,14 @@ class ColourModel:
         axis = (np.arange(levels, dtype=np.float32) + 0.5) * (1 << QUANT_SHIFT)
         grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)   # L^3,3
         dist = np.stack([shaded_distance(grid, p.rgb, prototypes.shade_range) for p in prototypes.classes], 1)
-        self.off_table_class, self.off_table_dist = self._tables(dist)
-        dist[:, [i for i, p in enumerate(prototypes.classes) if p.off_table_only]] = np.inf
-        self.on_table_class, self.on_table_dist = self._tables(dist)
+        self.any_class, _ = self._tables(dist)
+        self.on_table_class, self.on_table_dist = self._tables(self._without(dist, "off_table"))
+        self.off_table_class, self.off_table_dist = self._tables(self._without(dist, "on_table"))
+
+    def _without(self, dist: np.ndarray, where: str) -> np.ndarray:
+        out = dist.copy()
+        out[:, [i for i, p in enumerate(self.prototypes.classes) if p.where == where]] = np.inf
+        return out
 
     def _tables(self, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         nearest = dist.argmin(1)

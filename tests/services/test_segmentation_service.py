@@ -1,0 +1,176 @@
+"""Segmentation service: HTTP layer over a fake backend, input errors, overlays, the OpenCV backend
+on generated images and on simulator renders (which must never be imported by the service)."""
+
+from __future__ import annotations
+
+import base64
+
+import numpy as np
+import pytest
+
+from services.segmentation.app import create_app
+from services.segmentation.backends.base import SegmentationBackend
+from services.segmentation.backends.opencv import OpenCVSegmentation
+from services.segmentation.overlay import OVERLAY_SIZE
+from shared.constants import IMAGE_SIZE
+from shared.contracts import Instance, SegmentResponse
+from shared.tensors import decode_image
+
+from tests.services.conftest import check_readiness_waits_for_backend, client_with_backend, error_fields, frames, tensor_json
+
+TABLE = (214, 212, 204)
+
+
+class FakeSegmentation(SegmentationBackend):
+    """One square `object` instance per image."""
+
+    name = "fake"
+
+    def segment(self, images, prompts=None):
+        id_maps = np.zeros(images.shape[:3], np.int32)
+        id_maps[:, 8:16, 8:16] = 1
+        one = Instance(id=1, label="object", name="object", score=0.9, bbox=[8, 8, 16, 16], area=64)
+        return id_maps, [[one] for _ in images]
+
+
+@pytest.fixture(scope="module")
+def opencv() -> OpenCVSegmentation:
+    return OpenCVSegmentation()
+
+
+def test_segment_with_overlays_through_http():
+    with client_with_backend(create_app, FakeSegmentation()) as client:
+        response = client.post("/v1/segment", json={"images": tensor_json(frames(3)), "return_overlay": True})
+    assert response.status_code == 200, response.text
+    out = SegmentResponse.model_validate(response.json())
+    assert out.id_maps.to_numpy().shape == (3, IMAGE_SIZE, IMAGE_SIZE) and out.id_maps.dtype == "int32"
+    assert [len(i) for i in out.instances] == [1, 1, 1] and out.backend == "fake"
+    assert len(out.overlays) == 3
+    assert decode_image(out.overlays[0]).shape == (OVERLAY_SIZE, OVERLAY_SIZE, 3)
+
+
+def test_no_overlays_unless_asked():
+    with client_with_backend(create_app, FakeSegmentation()) as client:
+        assert client.post("/v1/segment", json={"images": tensor_json(frames(1))}).json()["overlays"] is None
+
+
+@pytest.mark.parametrize(
+    "images, status",
+    [
+        (dict(dtype="uint8", shape=[1, IMAGE_SIZE, IMAGE_SIZE, 3], data="@@not base64@@"), 422),
+        (tensor_json(frames(1).astype(np.float32)), 422),                        # wrong dtype
+        (tensor_json(frames(1)[:, :32]), 422),                                   # wrong shape
+        (tensor_json(np.zeros((0, IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8)), 422),  # empty batch
+        (dict(dtype="uint8", shape=[2, IMAGE_SIZE, IMAGE_SIZE, 3], data=tensor_json(frames(1))["data"]), 422),
+    ],
+)
+def test_bad_images_are_422_naming_the_field(images, status):
+    with client_with_backend(create_app, FakeSegmentation()) as client:
+        response = client.post("/v1/segment", json={"images": images})
+    assert response.status_code == status and error_fields(response) == ["images"]
+
+
+def test_oversized_body_is_413():
+    with client_with_backend(create_app, FakeSegmentation(), max_body_mb=0.05) as client:
+        assert client.post("/v1/segment", json={"images": tensor_json(frames(8))}).status_code == 413
+
+
+def test_readiness_waits_for_the_backend():
+    check_readiness_waits_for_backend(create_app, "segmentation", FakeSegmentation(),
+                                      lambda client: client.post("/v1/segment", json={"images": tensor_json(frames(1))}))
+
+
+def test_service_never_imports_torch_or_sim():
+    import subprocess
+    import sys
+
+    code = ("import sys, services.segmentation.app, services.segmentation.backends.opencv, services.inpainting.app, "
+            "services.inpainting.backends.opencv; bad = [m for m in ('torch', 'sim') if m in sys.modules]; "
+            "assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_generated_scene_known_classes_and_a_novel_object(opencv):
+    image = np.zeros((IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8)
+    image[:] = (88, 92, 104)                                     # wall
+    image[20:] = (np.array(TABLE) * 0.9).astype(np.uint8)        # table top
+    image[30:38, 10:18] = (40, 168, 52)                          # pepper
+    image[28:42, 30:44] = (int(34 * 0.9), int(34 * 0.9), int(36 * 0.9))   # pan
+    image[44:54, 48:58] = (124, 70, 178)                         # a purple pot: novel
+    image[50:54, 4:8] = (150, 84, 48)                            # 16 px of board: found, not an object
+    id_maps, instances = opencv.segment(image[None])
+    by_name = {i.name: i for i in instances[0]}
+    assert by_name["pepper"].label == "target" and by_name["pepper"].bbox == [10, 30, 18, 38]
+    assert by_name["pan"].label == "goal" and by_name["pan"].area == 14 * 14
+    assert by_name["object"].bbox == [48, 44, 58, 54] and by_name["object"].score > 0.5
+    assert [i.id for i in instances[0]] == list(range(1, len(instances[0]) + 1))
+    labels = [i.label for i in instances[0]]
+    assert labels == sorted(labels, key=["robot", "target", "goal", "support", "object"].index)
+    assert (id_maps[0][image.sum(-1) == (np.array(TABLE) * 0.9).astype(np.uint8).sum()] == 0).all()
+
+
+def test_shaded_table_and_blur_rims_are_not_objects(opencv):
+    image = np.zeros((IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8)
+    shade = np.linspace(0.55, 1.05, IMAGE_SIZE)[:, None, None]
+    image[:] = (np.array(TABLE) * shade).astype(np.uint8)        # table, dark to bright
+    image[20:30, 20:30] = (40, 168, 52)
+    blurred = __import__("cv2").GaussianBlur(image, (5, 5), 1.2)
+    _, instances = opencv.segment(np.stack([image, blurred]))
+    for found in instances:
+        assert [i.name for i in found] == ["pepper"]
+
+
+sim = pytest.importorskip("sim.simulator")
+
+
+@pytest.fixture(scope="module")
+def sim_renders():
+    from sim.distractor_spec import DEFAULT_FILE, load_distractors
+
+    specs = load_distractors(DEFAULT_FILE)
+    observations = [sim.Simulator.from_seed(seed, specs if seed % 2 else None) for seed in range(6)]
+    return [(s, s.observe()) for s in observations]
+
+
+def _iou(a, b) -> float:
+    return float(np.logical_and(a, b).sum() / max(1, np.logical_or(a, b).sum()))
+
+
+def test_sim_renders_pepper_pan_robot_found(opencv, sim_renders):
+    images = np.stack([o.rgb for _, o in sim_renders])
+    id_maps, instances = opencv.segment(images)
+    for (simulator, observation), id_map, found in zip(sim_renders, id_maps, instances):
+        names = {i.name: i.id for i in found}
+        truth = {i.name: i.id for i in simulator.instance_table}
+        for name in ("robot", "pepper", "pan"):
+            assert name in names, (simulator.scene.seed, [i.name for i in found])
+            assert _iou(id_map == names[name], observation.instances == truth[name]) > 0.5, name
+
+
+def test_sim_novel_distractors_become_objects(opencv, sim_renders):
+    """Most of every visible distractor is `object` pixels (two touching distractors may share one id)."""
+    with_distractors = [(s, o) for s, o in sim_renders if s.scene.distractors]
+    id_maps, instances = opencv.segment(np.stack([o.rgb for _, o in with_distractors]))
+    known = {"robot", "pepper", "pan", "cutting_board", "stove", "spoon"}
+    checked = 0
+    for (simulator, observation), id_map, found in zip(with_distractors, id_maps, instances):
+        objects = np.isin(id_map, [i.id for i in found if i.name == "object"])
+        for info in simulator.instance_table:
+            truth = observation.instances == info.id
+            if info.name not in known and truth.sum() >= 20:
+                assert objects[truth].mean() > 0.6, (simulator.scene.seed, info.name)
+                checked += 1
+        assert objects[np.isin(observation.instances, [0, 1, 2, 3])].mean() < 0.05    # not table, robot, pepper, pan
+    assert checked > 0
+
+
+def test_overlay_numbers_each_instance(opencv, sim_renders):
+    from services.segmentation.overlay import render_overlay
+
+    _, observation = sim_renders[1]
+    id_maps, instances = opencv.segment(observation.rgb[None])
+    overlay = render_overlay(observation.rgb, id_maps[0], instances[0])
+    assert overlay.shape == (OVERLAY_SIZE, OVERLAY_SIZE, 3) and overlay.dtype == np.uint8
+    white = (overlay == 255).all(-1)                            # id digits are drawn in white
+    assert white.sum() > 10 * len(instances[0])
+    assert base64.b64decode(__import__("shared.tensors", fromlist=["encode_png"]).encode_png(overlay))[:4] == b"\x89PNG"
