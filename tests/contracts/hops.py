@@ -1,8 +1,11 @@
 """Recorded hops: what the gateway sent each stage and what the stage answered, as JSON files.
 
     recordings/manifest.json                      scene seed, K, T, backends, how to regenerate
-    recordings/<mode>/select.json                 {"request": SelectRequest, "response": SelectResponse}
-    recordings/<mode>/NN_<service>_<op>.json      {"service", "path", "status", "request", "response"}
+    recordings/<mode>/select.json.gz              {"request": SelectRequest, "response": SelectResponse}
+    recordings/<mode>/NN_<service>_<op>.json.gz   {"service", "path", "status", "request", "response"}
+
+Hops are numbered in the order the gateway started them. The JSON is gzipped (tensors are base64
+and id maps are mostly zeros: ~10x smaller); read one with `zcat FILE | python -m json.tool`.
 
 `RecordingTransport` captures hops (recorder side); `replay_transports` answers the gateway from
 them through httpx.MockTransport (consumer side), matching a request to a recording by service,
@@ -12,6 +15,7 @@ Faults (500, timeout, garbage) can be injected per (service, path).
 
 from __future__ import annotations
 
+import gzip
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -49,29 +53,38 @@ class RecordingTransport(httpx.AsyncBaseTransport):
 
     async def handle_async_request(self, request: httpx.Request) -> httpx.Response:
         body = await request.aread()
+        slot = len(self.hops)
+        self.hops.append(None)  # type: ignore[arg-type] - keeps the order calls started in
         response = await self.inner.handle_async_request(request)
         content = await response.aread()
-        if request.method == "POST":
-            self.hops.append(Hop(self.service, request.url.path, response.status_code, json.loads(body), json.loads(content)))
+        self.hops[slot] = Hop(self.service, request.url.path, response.status_code, json.loads(body), json.loads(content))
         return httpx.Response(response.status_code, headers=response.headers, content=content)
+
+
+def _write(path: Path, value: dict) -> None:
+    path.write_bytes(gzip.compress(json.dumps(value, separators=(",", ":")).encode(), compresslevel=9, mtime=0))
+
+
+def _read(path: Path) -> dict:
+    return json.loads(gzip.decompress(path.read_bytes()))
 
 
 def save(mode: str, select: dict, hops: list[Hop], root: Path = RECORDINGS) -> None:
     folder = root / mode
     folder.mkdir(parents=True, exist_ok=True)
-    for old in folder.glob("*.json"):
+    for old in folder.glob("*.json.gz"):
         old.unlink()
-    (folder / "select.json").write_text(json.dumps(select, separators=(",", ":")))
+    _write(folder / "select.json.gz", select)
     for n, hop in enumerate(hops, 1):
-        (folder / f"{n:02d}_{hop.service}_{hop.op}.json").write_text(json.dumps(asdict(hop), separators=(",", ":")))
+        _write(folder / f"{n:02d}_{hop.service}_{hop.op}.json.gz", asdict(hop))
 
 
 def load_hops(mode: str, root: Path = RECORDINGS) -> list[Hop]:
-    return [Hop(**json.loads(p.read_text())) for p in sorted((root / mode).glob("[0-9]*_*.json"))]
+    return [Hop(**_read(p)) for p in sorted((root / mode).glob("[0-9]*_*.json.gz"))]
 
 
 def load_select(mode: str, root: Path = RECORDINGS) -> dict:
-    return json.loads((root / mode / "select.json").read_text())
+    return _read(root / mode / "select.json.gz")
 
 
 Fault = Callable[[httpx.Request], httpx.Response]
