@@ -63,6 +63,10 @@ def _verdict(plan: dict) -> str:
 
 def write_report(out_dir: Path, scene, decision: dict, baseline: dict, direct: dict, reimagined: dict,
                  segmented: dict) -> Path:
+    """-> out_dir/report.html; also out_dir/images/: observation, distractors, inpainted and per plan a
+    sheet plan_K.png (rows: simulator truth, direct rollout, ReOI judged frames)."""
+    from shared.tensors import decode_image
+
     images = out_dir / "images"
     images.mkdir(parents=True, exist_ok=True)
     futures = scene.true_futures()
@@ -102,7 +106,8 @@ def write_report(out_dir: Path, scene, decision: dict, baseline: dict, direct: d
             _strip([_png(f) for f in direct_k], "direct rollout"),
             _strip(plan.get("frames") or [], "ReOI (judged)"),
         ]
-        sheet = np.concatenate([np.concatenate(list(true_rgb), 1), np.concatenate(list(direct_k), 1)], 0)
+        judged = [decode_image(f) for f in plan.get("frames") or []] or list(np.zeros_like(direct_k))
+        sheet = np.concatenate([np.concatenate(list(rows_k), 1) for rows_k in (true_rgb, direct_k, judged)], 0)
         (images / f"plan_{k}.png").write_bytes(base64.b64decode(_png(sheet)))
         sections.append(
             f"<h2>plan {k} <small>({html.escape(mode)})</small>{pick}</h2>"
