@@ -7,13 +7,17 @@ Per frame:
   2. every pixel gets its nearest known class through `ColourModel` (lookup tables), or UNKNOWN when
      no prototype explains its colour within `MAX_DISTANCE`.
   3. known classes merge into their instance (pepper + stem = pepper); each known instance is one
-     mask of its main components (`_main_parts`: one robot, one pan, ... per scene).
+     mask of its main components (`_main_parts`: one robot, one pan, ... per scene); solid objects'
+     masks are eroded first (a 1-2 px line of board colour is the orange-and-table mix at an edge).
   4. a small known-colour patch mostly surrounded by UNKNOWN pixels is part of that novel object
      (the shaded side of a purple pot can be as dark as the robot's slate-blue gripper).
   5. UNKNOWN pixels are opened (removes the 1-px colour-mix rims of anti-aliased or blurred edges),
      closed (joins striped or checkered objects), and every component of at least `MIN_OBJECT_AREA`
      px is one `object` instance: a novel object on or above the table. The edge pixels the opening
-     removed join the instance next to them.
+     removed join the instance next to them, and so does a near-known-colour blob touching a known
+     instance (the smeared rim of a blurred frame).
+  6. a watershed on the image grows every instance's confident pixels (and the background's) over
+     the uncertain ones, so mixed edge pixels end where the colour edge is.
 Instances are numbered 1..n by label (shared.constants.LABELS order), then by decreasing area.
 """
 
@@ -29,10 +33,13 @@ from services.segmentation.backends.base import SegmentationBackend
 from services.segmentation.backends.colour_model import UNKNOWN, ColourModel, Prototypes
 
 MAX_DISTANCE = 34.0       # shade-normalised RGB distance within which a pixel is a known class
+SOLID_INSTANCES = ("cutting_board",)   # seeded from its eroded colour mask (edge mixes look like wood)
 MIN_KNOWN_AREA = 3        # px: smaller components of a known class are dropped (noise)
 FRAGMENT_FRACTION = 0.25  # a known instance keeps components of at least this fraction of its largest
 ABSORB_MAX_AREA = 20      # px: a smaller known-colour patch mostly surrounded by unknown colour ...
 ABSORB_RING_FRACTION = 0.5  # ... (this fraction of its 1-px ring) is part of that novel object
+SEED_FRACTION = 0.75      # pixels within this fraction of MAX_DISTANCE seed the watershed
+BLUR_DISTANCE = 50.0      # unknown blobs nearer than this to a known colour, touching it, are its blur
 MIN_OBJECT_AREA = 8       # px: smaller unknown-colour components are not objects
 TABLE_CLOSE_PX = 5        # closing kernel of the table mask before its hull
 OBJECT_NAME = "object"
@@ -72,7 +79,7 @@ class OpenCVSegmentation(SegmentationBackend):
         classes, distance = self.colours.classify(index, on_table)
         groups = self._group_of_class[classes]                                      # N,H,W
         id_maps = np.zeros(images.shape[:3], np.int32)
-        instances = [self._segment_one(g, d, out) for g, d, out in zip(groups, distance, id_maps)]
+        instances = [self._segment_one(*one) for one in zip(images, groups, distance, id_maps)]
         return id_maps, instances
 
     def table_region(self, index: np.ndarray) -> np.ndarray:
@@ -95,14 +102,44 @@ class OpenCVSegmentation(SegmentationBackend):
         cv2.floodFill(free, flood, (0, 0), 2)                                # 2 = reachable from outside
         return free[1:-1, 1:-1] != 2
 
+    def _blur_owner(self, mask: np.ndarray, distance: np.ndarray, found: list) -> int | None:
+        """The index in `found` of the known instance an unknown component is a blurred part of, or None.
+
+        A blurred edge (or a world-model prediction's smeared object) mixes a known colour with its
+        surroundings: near-known colours (median distance < BLUR_DISTANCE) touching a known instance.
+        """
+        if np.median(distance[mask]) >= BLUR_DISTANCE:
+            return None
+        contacts = [_contact(mask, known_mask) for _, _, known_mask, _ in found]
+        best = int(np.argmax(contacts)) if contacts else -1
+        return best if best >= 0 and contacts[best] > 0 else None
+
+    def _watershed(self, image: np.ndarray, groups: np.ndarray, distance: np.ndarray, found: list) -> np.ndarray:
+        """-> H,W int32 id map: the confident pixels of each instance (found[i] -> id i+1) and of the
+        background seed a watershed on the image; every uncertain pixel (a colour mix at an edge, blur)
+        joins the region it is not separated from by a colour edge."""
+        confident = distance < SEED_FRACTION * self.max_distance
+        markers = np.where((groups == 0) & confident, 1, 0).astype(np.int32)     # 1 = background
+        for i, (label, _, mask, _) in enumerate(found):
+            markers[mask & (confident | (label == "object"))] = i + 2
+        cv2.watershed(np.ascontiguousarray(image), markers)
+        edges = markers == -1
+        markers[edges] = cv2.dilate(markers.astype(np.float32), _SQUARE3)[edges].astype(np.int32)
+        return np.maximum(markers - 1, 0)
+
     # --- per frame -------------------------------------------------------------------------------
-    def _segment_one(self, groups: np.ndarray, distance: np.ndarray, id_map: np.ndarray) -> list[Instance]:
-        """groups, distance: H,W uint8; fills id_map (H,W int32) in place."""
+    def _segment_one(self, image: np.ndarray, groups: np.ndarray, distance: np.ndarray, id_map: np.ndarray) -> list[Instance]:
+        """image: H,W,3 uint8, groups, distance: H,W uint8; fills id_map (H,W int32) in place."""
         found: list[tuple[str, str, np.ndarray, float]] = []           # label, name, mask, score
         groups = _absorb_fragments(groups, self._unknown_group)
         taken = np.zeros(groups.shape, bool)
         for k, name in enumerate(self._names):
-            mask = _main_parts(groups == k + 1, MIN_KNOWN_AREA, keep_all=name == "robot")
+            mask = groups == k + 1
+            if not mask.any():
+                continue
+            if name in SOLID_INSTANCES:                    # a thin patch of their colour is an edge mix
+                mask = cv2.erode(mask.astype(np.uint8), _CROSS3).astype(bool)
+            mask = _main_parts(mask, MIN_KNOWN_AREA, keep_all=name == "robot")
             if mask.any():
                 score = float(np.clip(1.0 - distance[mask].mean() / self.max_distance, 0.0, 1.0))
                 found.append((self.prototypes.instance_labels[name], name, mask, 0.5 + 0.5 * score))
@@ -112,21 +149,24 @@ class OpenCVSegmentation(SegmentationBackend):
         unknown[taken] = 0
         count, labels, stats, _ = cv2.connectedComponentsWithStats(unknown, connectivity=8)
         for c in range(1, count):
-            if stats[c, cv2.CC_STAT_AREA] >= MIN_OBJECT_AREA:
-                mask = labels == c
-                excess = distance[mask].mean() / self.max_distance - 1.0     # how far beyond any known colour
-                found.append(("object", OBJECT_NAME, mask, 0.5 + 0.5 * float(np.clip(excess, 0.0, 1.0))))
+            if stats[c, cv2.CC_STAT_AREA] < MIN_OBJECT_AREA:
+                continue
+            mask = labels == c
+            owner = self._blur_owner(mask, distance, found)
+            if owner is not None:                                            # a blurred rim, not an object
+                label, name, known_mask, score = found[owner]
+                found[owner] = (label, name, known_mask | mask, score)
+                continue
+            excess = distance[mask].mean() / self.max_distance - 1.0         # how far beyond any known colour
+            found.append(("object", OBJECT_NAME, mask, 0.5 + 0.5 * float(np.clip(excess, 0.0, 1.0))))
         found.sort(key=lambda f: (LABELS.index(f[0]), -int(f[2].sum())))
-        for i, (_, _, mask, _) in enumerate(found, start=1):
-            id_map[mask] = i
-        rims = (raw_unknown > 0) & (id_map == 0)          # mixed-colour edge pixels the opening removed
-        id_map[rims] = cv2.dilate(id_map.astype(np.float32), _SQUARE3)[rims].astype(np.int32)
+        id_map[:] = self._watershed(image, groups, distance, found)
         instances = []
         for i, (label, name, _, score) in enumerate(found, start=1):
             mask = id_map == i
             x, y, w, h = cv2.boundingRect(mask.astype(np.uint8))
-            instances.append(Instance(id=i, label=label, name=name, score=round(score, 4),
-                                      bbox=[x, y, x + w, y + h], area=int(mask.sum())))
+            instances.append(Instance.model_construct(   # values valid by construction: skip validation
+                id=i, label=label, name=name, score=round(score, 4), bbox=[x, y, x + w, y + h], area=int(mask.sum())))
         return instances
 
 
@@ -143,20 +183,25 @@ def _main_parts(mask: np.ndarray, min_area: int, keep_all: bool = False) -> np.n
     return keep[labels]
 
 
+def _contact(mask: np.ndarray, other: np.ndarray) -> int:
+    """Pixels of `other` (H,W bool) in the 1-px ring around `mask` (H,W bool)."""
+    return int((cv2.dilate(mask.astype(np.uint8), _SQUARE3).astype(bool) & other).sum())
+
+
 def _absorb_fragments(groups: np.ndarray, unknown_group: int) -> np.ndarray:
     """groups: H,W uint8 -> a copy where known-colour patches (4-connected, of any known classes) of
-    < ABSORB_MAX_AREA px whose 1-px ring is mostly `unknown_group` become `unknown_group`."""
+    < ABSORB_MAX_AREA px whose 1-px ring is mostly `unknown_group` become `unknown_group`.
+
+    Rings are attributed in one pass: a ring pixel belongs to the largest patch label next to it."""
     known = ((groups > 0) & (groups != unknown_group)).astype(np.uint8)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(known, connectivity=4)
-    out = groups.copy()
-    height, width = groups.shape
-    for c in range(1, count):
-        x, y, w, h, area = stats[c]
-        if area >= ABSORB_MAX_AREA:
-            continue
-        x0, y0, x1, y1 = max(x - 1, 0), max(y - 1, 0), min(x + w + 1, width), min(y + h + 1, height)
-        part = labels[y0:y1, x0:x1] == c
-        ring = cv2.dilate(part.astype(np.uint8), _SQUARE3).astype(bool) & ~part
-        if ring.any() and (groups[y0:y1, x0:x1][ring] == unknown_group).mean() > ABSORB_RING_FRACTION:
-            out[y0:y1, x0:x1][part] = unknown_group
-    return out
+    small = stats[:, cv2.CC_STAT_AREA] < ABSORB_MAX_AREA
+    small[0] = False
+    if not small.any():
+        return groups
+    ring_owner = np.where(labels == 0, cv2.dilate(labels.astype(np.float32), _SQUARE3).astype(np.int32), 0)
+    ring = ring_owner > 0
+    ring_size = np.bincount(ring_owner[ring], minlength=count)
+    ring_unknown = np.bincount(ring_owner[ring], weights=(groups[ring] == unknown_group), minlength=count)
+    absorbed = small & (ring_size > 0) & (ring_unknown > ABSORB_RING_FRACTION * np.maximum(ring_size, 1))
+    return np.where(absorbed[labels], np.uint8(unknown_group), groups)
