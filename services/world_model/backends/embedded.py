@@ -1,8 +1,8 @@
 """The embedded world model (services/world_model/model) on CPU torch, loaded from a checkpoint folder.
 
-torch is imported here only, when the backend is built; intra-op threads = settings.torch_threads.
-All B plans go through the model in one batch: the observation history is shared, so it is encoded
-once per request and broadcast.
+Wraps the model's own `WorldModelRuntime`; torch is imported only when this backend is built, with
+intra-op threads = settings.torch_threads. All B plans go through the model in one batched rollout
+(the observation history is shared and broadcast).
 """
 
 from __future__ import annotations
@@ -19,35 +19,27 @@ class EmbeddedWorldModel(WorldModelBackend):
     name = "embedded"
 
     def __init__(self, checkpoint: Path, torch_threads: int = 1):
-        import torch
-
-        from services.world_model.model.checkpoint import CONFIG_FILE, META_FILE, load_checkpoint
+        from services.world_model.model.checkpoint import CONFIG_FILE, META_FILE
+        from services.world_model.model.runtime import WorldModelRuntime
 
         checkpoint = Path(checkpoint)
         if not (checkpoint / CONFIG_FILE).exists():
             raise FileNotFoundError(f"no world-model checkpoint in {checkpoint} (train one: `reoi train world-model`)")
-        torch.set_num_threads(torch_threads)
-        self._torch = torch
-        self.net = load_checkpoint(checkpoint, device="cpu")
-        self.max_history = self.net.cfg.num_hist
+        self.runtime = WorldModelRuntime.from_checkpoint(checkpoint, threads=torch_threads)
+        self.max_history = self.runtime.cfg.num_hist
         meta_path = checkpoint / META_FILE
         meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
         steps = meta.get("steps", meta.get("step"))
-        self._model = f"{checkpoint.name}" + (f"@{steps}" if steps is not None else "")
+        self._model = checkpoint.name + (f"@{steps}" if steps is not None else "")
 
     @property
     def model(self) -> str:
         return self._model
 
     def rollout(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> dict[str, np.ndarray]:
-        torch = self._torch
-        batch = len(plans)
-        history = torch.from_numpy(np.ascontiguousarray(observations)).permute(0, 3, 1, 2).float() / 127.5 - 1.0
-        history = history[None].expand(batch, -1, -1, -1, -1)                       # B,N_h,3,H,W in [-1,1]
-        proprio0 = None if proprio is None else torch.from_numpy(np.asarray(proprio, np.float32))[None].expand(batch, -1)
-        out = self.net.rollout(history, proprio0, torch.from_numpy(np.ascontiguousarray(plans, np.float32)))
+        out = self.runtime.rollout_numpy(observations, plans, proprio)
         return {
-            "frames": out["frames"].numpy(),
-            "latents": out["latents"].float().numpy(),
-            "obs_latent": out["obs_latent"][0].float().numpy(),
+            "frames": out["frames"],                                    # B,T,H,W,3 uint8
+            "latents": out["latents"].astype(np.float32, copy=False),   # B,T,P,D
+            "obs_latent": out["obs_latent"][0].astype(np.float32),      # P,D (shared history: same for all b)
         }
