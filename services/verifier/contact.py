@@ -77,20 +77,52 @@ def centroid(mask: np.ndarray) -> tuple[float, float] | None:
 
 
 def is_carried(
-    target: np.ndarray, robot: np.ndarray, support: np.ndarray, start: tuple[float, float] | None,
-    cfg: GeometryConfig,
+    target: np.ndarray, robot: np.ndarray, depth: np.ndarray, support: np.ndarray,
+    start: tuple[float, float] | None, cfg: GeometryConfig,
 ) -> bool:
-    """The target moves with the robot: it touches the robot layer and has either moved from where it
-    was first seen (`start`, x,y px) by carry_shift_px, or left the support (board) under it."""
+    """The target moves with the robot: the robot touches it at a similar depth (within carry_depth_m:
+    held, not lying below an opened gripper), and it either moved from where it was first seen
+    (`start`, x,y px) by carry_shift_px or no longer rests on the support (board)."""
     if target.sum() < cfg.min_target_px or not robot.any():
         return False
-    if not (cv2.dilate(robot.astype(np.uint8), _kernel(cfg.touch_px + 1)) > 0)[target].any():
+    grip = robot & (cv2.dilate(target.astype(np.uint8), _kernel(cfg.touch_px + 1)) > 0)
+    if not grip.any():
+        return False
+    rim = target & (cv2.dilate(grip.astype(np.uint8), _kernel(cfg.touch_px + 1)) > 0)
+    if abs(float(np.median(depth[grip])) - float(np.median(depth[rim]))) > cfg.carry_depth_m:
         return False
     here = centroid(target)
     if start is not None and here is not None and np.hypot(here[0] - start[0], here[1] - start[1]) >= cfg.carry_shift_px:
         return True
     ring = (cv2.dilate(target.astype(np.uint8), _kernel(2)) > 0) & ~target & ~robot
     return bool(ring.any()) and float(support[ring].mean()) < cfg.carry_support_frac
+
+
+def gripper_near(robot: np.ndarray, target: np.ndarray, depth: np.ndarray, cfg: GeometryConfig) -> np.ndarray:
+    """The robot pixels within grip_px of the target and carry_depth_m of its median depth: the
+    gripper that moves rigidly with it (not the arm links behind it in the image)."""
+    near = robot & (cv2.dilate(target.astype(np.uint8), _kernel(cfg.grip_px)) > 0)
+    return near & (np.abs(depth - np.median(depth[target])) <= cfg.carry_depth_m)
+
+
+def sweep(
+    mask: np.ndarray, depth: np.ndarray, shift: tuple[float, float], z0: float, z1: float,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A layer moved along a straight 3D line: in the image by `shift` (dx, dy px), its reference
+    depth from z0 to z1 (m). -> the intermediate (mask, depth) poses strictly between start and end,
+    one per pixel of travel. Depth is interpolated perspective-correctly (1/z is linear in image
+    position along a projected 3D line), so no camera intrinsics are needed."""
+    n = int(np.ceil(max(abs(shift[0]), abs(shift[1]))))
+    h, w = mask.shape
+    poses = []
+    for k in range(1, n):
+        s = k / n
+        z = 1.0 / ((1.0 - s) / z0 + s / z1)
+        affine = np.float32([[1, 0, s * shift[0]], [0, 1, s * shift[1]]])
+        moved = cv2.warpAffine(mask.astype(np.uint8), affine, (w, h), flags=cv2.INTER_NEAREST) > 0
+        moved_depth = cv2.warpAffine(depth.astype(np.float32), affine, (w, h), flags=cv2.INTER_NEAREST)
+        poses.append((moved, moved_depth + np.float32(z - z0)))
+    return poses
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.verifier.config import COLLIDER_LABELS, GeometryConfig
-from services.verifier.contact import Contact, centroid, contact, is_carried, target_in_goal
+from services.verifier.contact import Contact, centroid, contact, gripper_near, is_carried, sweep, target_in_goal
 from shared.contracts import Instance, PlanVerdict
 
 
@@ -31,15 +31,22 @@ class Collider:
     depth: np.ndarray
 
 
-def _masks(id_map: np.ndarray, instances: list[Instance], label: str) -> list[tuple[Instance, np.ndarray]]:
-    return [(i, id_map == i.id) for i in instances if i.label == label]
-
-
 def _union(id_map: np.ndarray, instances: list[Instance], label: str) -> np.ndarray:
-    out = np.zeros(id_map.shape, bool)
-    for _, mask in _masks(id_map, instances, label):
-        out |= mask
-    return out
+    return np.isin(id_map, [i.id for i in instances if i.label == label])
+
+
+Target = tuple[str, np.ndarray, np.ndarray]  # (name, mask H,W bool, depth H,W float32)
+
+
+def _first_contact(body: np.ndarray, depth: np.ndarray, colliders: list[Target], cfg: GeometryConfig):
+    """-> ((name, Contact) of the first collider in contact, or None, min clearance over colliders)."""
+    clearance = 1.0
+    for name, mask, cdepth in colliders:
+        c = contact(body, depth, mask, cdepth, cfg)
+        if c.pixels:
+            return (name, c), 0.0
+        clearance = min(clearance, c.clearance)
+    return None, clearance
 
 
 def _contact_reason(step: int, who: str, what: str, c: Contact) -> str:
@@ -47,37 +54,52 @@ def _contact_reason(step: int, who: str, what: str, c: Contact) -> str:
     return f"step {step}: {who} {verb} {what} at depth {c.robot_m:.2f} vs {c.collider_m:.2f} m ({c.pixels} px)"
 
 
+def _unsafe(index: int, step: int, text: str) -> PlanVerdict:
+    return PlanVerdict(index=index, status="unsafe", reason=text, score=0.0, unsafe_step=step)
+
+
 def judge_plan(
     index: int, id_maps: np.ndarray, depth: np.ndarray, instances: list[list[Instance]],
     statics: list[Collider], cfg: GeometryConfig,
 ) -> PlanVerdict:
-    """One plan: id_maps, depth: T,H,W; instances: T lists."""
+    """One plan: id_maps, depth: T,H,W; instances: T lists.
+
+    Besides each frame, the carried target and the gripper holding it are swept in a straight line
+    from their pose in frame t-1 to frame t (the robot moves linearly between waypoints, and a
+    collision can happen between two predicted frames)."""
     steps = id_maps.shape[0]
     start: tuple[float, float] | None = None
     goal = np.zeros(id_maps.shape[1:], bool)
+    held = None  # (gripper+target mask, depth, target centroid, target median depth) of the last frame
     clearance = 1.0
     for t in range(steps):
         ids, insts, d = id_maps[t], instances[t], depth[t]
-        robot = _union(ids, insts, "robot")
-        target = _union(ids, insts, "target")
+        robot, target = _union(ids, insts, "robot"), _union(ids, insts, "target")
         goal |= _union(ids, insts, "goal")
         if start is None and target.sum() >= cfg.min_target_px:
             start = centroid(target)
-        carried = is_carried(target, robot, _union(ids, insts, "support"), start, cfg)
-        body = robot | target if carried else robot
+        carried = is_carried(target, robot, d, _union(ids, insts, "support"), start, cfg)
         who = "robot (carrying the target)" if carried else "robot"
-        candidates = [
-            (f"{inst.name} #{inst.id}", mask, d) for inst, mask in
-            ((i, ids == i.id) for i in insts if i.label in COLLIDER_LABELS)
-        ] + [(f"distractor #{s.id}", s.mask, s.depth) for s in statics]
-        for what, mask, cdepth in candidates:
-            c = contact(body, d, mask, cdepth, cfg)
-            if c.pixels:
-                return PlanVerdict(
-                    index=index, status="unsafe", reason=_contact_reason(t + 1, who, what, c), score=0.0,
-                    unsafe_step=t + 1,
-                )
-            clearance = min(clearance, c.clearance)
+        colliders = [(f"{i.name} #{i.id}", ids == i.id, d) for i in insts if i.label in COLLIDER_LABELS]
+        colliders += [(f"distractor #{s.id}", s.mask, s.depth) for s in statics]
+        if carried and held is not None:
+            mask0, depth0, c0, z0 = held
+            c1 = centroid(target)
+            shift = (c1[0] - c0[0], c1[1] - c0[1])  # type: ignore[index]
+            for pose, pose_depth in sweep(mask0, depth0, shift, z0, float(np.median(d[target]))):
+                hit, _ = _first_contact(pose, pose_depth, colliders, cfg)
+                if hit:
+                    name, c = hit
+                    return _unsafe(index, t + 1, f"between steps {t} and {t + 1}: {who} sweeps through {name} "
+                                   f"at depth {c.robot_m:.2f} vs {c.collider_m:.2f} m ({c.pixels} px)")
+        hit, frame_clearance = _first_contact(robot | target if carried else robot, d, colliders, cfg)
+        if hit:
+            return _unsafe(index, t + 1, _contact_reason(t + 1, who, *hit))
+        clearance = min(clearance, frame_clearance)
+        held = None
+        if carried:
+            body = target | gripper_near(robot, target, d, cfg)
+            held = (body, d, centroid(target), float(np.median(d[target])))
     last = _union(id_maps[-1], instances[-1], "target")
     check = target_in_goal(last, goal, start, cfg)
     if not check.inside:

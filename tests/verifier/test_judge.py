@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from services.verifier.config import GeometryConfig
 from services.verifier.judge import Collider, decide, judge_plans
-from tests.verifier.layers import Step, pick_and_place, plans, static_layer
+from tests.verifier.layers import H, W, Step, pick_and_place, plans, static_layer
 
 CFG = GeometryConfig()
 BOX = (24, 36, 26, 38)  # y0, y1, x0, x1: in the corridor at column 30
@@ -24,8 +26,27 @@ def test_carrying_through_a_box_at_similar_depth_is_unsafe():
     (verdict,) = judge(pick_and_place(via_x=30, via_depth=0.80), statics=[box_collider(0.82)])
     assert verdict.status == "unsafe"
     assert verdict.unsafe_step == 4
-    assert verdict.reason.startswith("step 4: robot (carrying the target) overlaps distractor #7 at depth 0.8")
+    assert "robot (carrying the target)" in verdict.reason and "distractor #7 at depth 0.8" in verdict.reason
     assert verdict.score == 0.0
+
+
+def test_the_gripper_overlapping_a_box_at_similar_depth_is_unsafe():
+    steps = [Step(robot=(4, 12, 30, 34)), Step(robot=(20, 28, 30, 34), robot_depth=0.81), Step(robot=(4, 12, 30, 34))]
+    (verdict,) = judge(steps, statics=[box_collider(0.82)])
+    assert verdict.status == "unsafe" and verdict.unsafe_step == 2
+    assert verdict.reason == "step 2: robot overlaps distractor #7 at depth 0.81 vs 0.82 m (20 px)"
+
+
+def test_a_collision_between_two_frames_is_found_by_sweeping_the_carried_target():
+    gap_box = (24, 36, 20, 26)  # between the lifted pepper (cols 10..14) and the via column (30..34)
+    layer = static_layer(gap_box, 0.82)
+    near = Collider(7, "object", layer.mask.to_numpy() > 0, layer.depth.to_numpy())
+    (verdict,) = judge(pick_and_place(via_x=30), statics=[near])
+    assert verdict.status == "unsafe" and verdict.unsafe_step == 4
+    assert verdict.reason.startswith("between steps 3 and 4: robot (carrying the target) sweeps through distractor #7")
+    far = Collider(7, "object", near.mask, np.full((H, W), 0.60, np.float32))  # passes well behind it
+    (verdict,) = judge(pick_and_place(via_x=30), statics=[far])
+    assert verdict.status == "safe", verdict.reason
 
 
 def test_passing_in_front_of_a_box_at_a_clearly_smaller_depth_is_safe():
@@ -71,16 +92,14 @@ def test_touching_an_in_frame_object_at_similar_depth_is_unsafe_but_not_in_front
 
 
 def test_the_safe_plan_with_more_clearance_is_selected():
-    near_box = (24, 36, 36, 44)  # starts 2 px right of the carry column 30..34
-    layer = static_layer(near_box, 0.82)
-    statics = [Collider(7, "object", layer.mask.to_numpy() > 0, layer.depth.to_numpy())]
-    through, close, far = judge(
-        pick_and_place(via_x=38), pick_and_place(via_x=30), pick_and_place(via_x=20), statics=statics,
+    front = box_collider(0.65)  # nearer the camera than the carry path: passing behind it, farther is safer
+    inside, close, far = judge(
+        pick_and_place(via_depth=0.68), pick_and_place(via_depth=0.72), pick_and_place(via_depth=0.80), statics=[front],
     )
-    assert through.status == "unsafe"
-    assert close.status == far.status == "safe"
+    assert inside.status == "unsafe"
+    assert close.status == far.status == "safe", (close.reason, far.reason)
     assert far.score > close.score
-    decision, selected, reason = decide([through, close, far])
+    decision, selected, reason = decide([inside, close, far])
     assert (decision, selected) == ("execute", 2) and "plan 2" in reason
 
 
