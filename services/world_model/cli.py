@@ -1,4 +1,50 @@
-"""`reoi train ...` commands (owned by the world-model service)."""
+"""`reoi train ...` commands (owned by the world-model service). torch is imported inside the commands."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
 import typer
 
 train_app = typer.Typer(no_args_is_help=True)
+
+DEFAULT_CONFIG = Path(__file__).parent / "train_default.json"
+
+
+@train_app.command("world-model")
+def train_world_model(
+    data: Path = typer.Option(Path("data/train"), help="training dataset folder (shard_*.npz, see sim/README.md)"),
+    out: Path = typer.Option(Path("runs/wm"), help="run folder: state/, checkpoint/, samples/, log.jsonl"),
+    config: Optional[Path] = typer.Option(None, help="JSON/YAML with `model` and `train` sections "
+                                                      "(default: the shipped services/world_model/train_default.json)"),
+    val: Optional[Path] = typer.Option(Path("data/val"), help="held-out dataset for the per-epoch rollout SSIM (skipped if absent)"),
+    minutes: Optional[float] = typer.Option(None, help="wall-time budget of training steps (overrides the config)"),
+    epochs: Optional[int] = typer.Option(None, help="epoch budget (overrides the config; with --minutes, the first reached)"),
+    resume: bool = typer.Option(False, "--resume", help="continue from the run folder's state/"),
+    seed: Optional[int] = typer.Option(None, help="random seed (overrides the config)"),
+    threads: Optional[int] = typer.Option(None, help="torch intra-op threads (overrides the config)"),
+    export: Optional[Path] = typer.Option(None, help="also write the final checkpoint here (e.g. checkpoints/world_model)"),
+) -> None:
+    """Train the embedded DINO-WM-style world model; the run folder's checkpoint/ is the result."""
+    import shutil
+
+    from services.world_model.train import CHECKPOINT_DIR, train
+    from services.world_model.train_config import RunConfig
+
+    rc = RunConfig.load(config or DEFAULT_CONFIG)
+    t = rc.train
+    if minutes is not None or epochs is not None:
+        t.minutes, t.epochs = minutes, epochs
+    if seed is not None:
+        t.seed = seed
+    if threads is not None:
+        t.threads = threads
+    t.__post_init__()
+    record = train(data, out, rc, resume=resume, val=val, log=typer.echo)
+    if export is not None:
+        export.mkdir(parents=True, exist_ok=True)
+        for f in (out / CHECKPOINT_DIR).iterdir():
+            shutil.copy2(f, export / f.name)
+        typer.echo(f"exported checkpoint to {export}")
+    typer.echo(f"done: {record}")

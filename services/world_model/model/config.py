@@ -1,0 +1,111 @@
+"""World-model architecture config: a plain dataclass (no torch), stored as the checkpoint's `config.json`.
+
+Names follow DINO-WM's hyperparameter table where one exists (num_hist, num_pred, action_emb_dim,
+proprio_emb_dim, concat_dim, frameskip); the rest describe our small embedded encoder/decoder/predictor.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from shared.constants import ACTION_DIM, IMAGE_SIZE, PROPRIO_DIM
+
+
+@dataclass
+class NormStats:
+    """Per-dimension mean/std of actions and proprio over the training set (DINO-WM's normalize_action)."""
+
+    action_mean: list[float] = field(default_factory=lambda: [0.0] * ACTION_DIM)
+    action_std: list[float] = field(default_factory=lambda: [1.0] * ACTION_DIM)
+    proprio_mean: list[float] = field(default_factory=lambda: [0.0] * PROPRIO_DIM)
+    proprio_std: list[float] = field(default_factory=lambda: [1.0] * PROPRIO_DIM)
+
+    def __post_init__(self) -> None:
+        for name, n in (("action", ACTION_DIM), ("proprio", PROPRIO_DIM)):
+            mean, std = getattr(self, f"{name}_mean"), getattr(self, f"{name}_std")
+            if len(mean) != n or len(std) != n:
+                raise ValueError(f"{name} stats must have {n} entries, got {len(mean)}/{len(std)}")
+            if any(s <= 0 for s in std):
+                raise ValueError(f"{name}_std must be positive, got {std}")
+
+
+@dataclass
+class WorldModelConfig:
+    """Shapes and sizes of the world model. `P = grid**2` patch tokens of `latent_dim` per frame."""
+
+    image_size: int = IMAGE_SIZE
+    action_dim: int = ACTION_DIM
+    proprio_dim: int = PROPRIO_DIM
+    grid: int = 8  # patch grid side: P = grid * grid latent tokens per frame
+    latent_dim: int = 48  # D: visual feature size per patch
+    encoder_channels: tuple[int, ...] = (32, 64)  # conv widths before the last stride-2 conv to `grid`
+    decoder_channels: tuple[int, ...] = (96, 64, 32)  # widths from grid resolution up to the image
+    decoder_res_up: bool = True  # a residual block after the first upsampling (costly at 2x grid resolution)
+    action_emb_dim: int = 10
+    proprio_emb_dim: int = 10
+    concat_dim: int = 1  # 1: embeddings concatenated to each patch's features (DINO-WM concat_dim=1)
+    num_action_repeat: int = 1
+    num_proprio_repeat: int = 1
+    num_hist: int = 3
+    num_pred: int = 1
+    frameskip: int = 1
+    pred_width: int = 128  # transformer width (tokens are projected from/to the concatenated token dim)
+    pred_depth: int = 4
+    pred_heads: int = 4
+    pred_mlp_ratio: float = 2.0
+    residual_pred: bool = True  # predictor outputs a delta added to the current frame's tokens
+    norm: NormStats = field(default_factory=NormStats)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.norm, dict):
+            self.norm = NormStats(**self.norm)
+        self.encoder_channels = tuple(self.encoder_channels)
+        self.decoder_channels = tuple(self.decoder_channels)
+        down = self.image_size // self.grid
+        if self.image_size % self.grid or down & (down - 1) or down < 2:
+            raise ValueError(f"image_size/grid must be a power of two >= 2, got {self.image_size}/{self.grid}")
+        n_down = down.bit_length() - 1
+        if len(self.encoder_channels) != n_down - 1:
+            raise ValueError(f"encoder_channels needs {n_down - 1} entries for {n_down} stride-2 convs")
+        if len(self.decoder_channels) != n_down:
+            raise ValueError(f"decoder_channels needs {n_down} entries for {n_down} upsamplings")
+        if self.concat_dim != 1 or self.num_action_repeat != 1 or self.num_proprio_repeat != 1:
+            raise ValueError("only concat_dim=1 with repeat 1 is implemented")
+        if self.num_pred != 1 or self.frameskip != 1:
+            raise ValueError("only num_pred=1, frameskip=1 are implemented (as in the paper's table)")
+        if self.num_hist < 1:
+            raise ValueError("num_hist must be >= 1")
+        if self.pred_width % self.pred_heads:
+            raise ValueError("pred_width must be divisible by pred_heads")
+        if min(self.latent_dim, self.action_emb_dim, self.proprio_emb_dim, self.pred_depth) < 1:
+            raise ValueError("dimensions must be positive")
+
+    @property
+    def num_patches(self) -> int:
+        return self.grid * self.grid
+
+    @property
+    def token_dim(self) -> int:
+        """Visual + proprio + action features of one patch token (concat_dim=1)."""
+        return self.latent_dim + self.proprio_emb_dim + self.action_emb_dim
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "WorldModelConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown world-model config keys: {sorted(unknown)}")
+        return cls(**data)
+
+    def save(self, path: Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+
+    @classmethod
+    def load(cls, path: Path) -> "WorldModelConfig":
+        return cls.from_dict(json.loads(Path(path).read_text()))

@@ -1,0 +1,30 @@
+"""Differentiable image losses. `ssim` mirrors skimage's default (7x7 uniform window, K1=0.01, K2=0.03, sample covariance)."""
+
+from __future__ import annotations
+
+import torch
+from torch.nn import functional as F
+
+
+def ssim(x: torch.Tensor, y: torch.Tensor, win: int = 7) -> torch.Tensor:
+    """x, y: N,C,H,W in [0,1] -> mean SSIM (scalar), per channel then averaged, border-cropped like skimage."""
+    c1, c2 = 0.01**2, 0.03**2
+    cov_norm = win * win / (win * win - 1)
+    def pool(t: torch.Tensor) -> torch.Tensor:  # separable 7x7 mean, valid region only (skimage crops the border)
+        return F.avg_pool2d(F.avg_pool2d(t, (win, 1), stride=1), (1, win), stride=1)
+
+    mx, my = pool(x), pool(y)
+    vx = cov_norm * (pool(x * x) - mx * mx)
+    vy = cov_norm * (pool(y * y) - my * my)
+    vxy = cov_norm * (pool(x * y) - mx * my)
+    s = ((2 * mx * my + c1) * (2 * vxy + c2)) / ((mx * mx + my * my + c1) * (vx + vy + c2))
+    return s.mean()
+
+
+def pixel_loss(pred: torch.Tensor, target: torch.Tensor, ssim_weight: float) -> torch.Tensor:
+    """pred, target: ...,3,H,W in [-1,1] -> MSE + ssim_weight * (1 - SSIM)."""
+    loss = F.mse_loss(pred, target)
+    if ssim_weight > 0:
+        p, t = (pred.flatten(0, -4) + 1) / 2, (target.flatten(0, -4) + 1) / 2
+        loss = loss + ssim_weight * (1 - ssim(p, t))
+    return loss

@@ -1,0 +1,67 @@
+"""`WorldModelRuntime`: the numpy-in, numpy-out wrapper the world-model service uses.
+
+    rt = WorldModelRuntime.from_checkpoint("checkpoints/world_model", threads=2)
+    out = rt.rollout_numpy(observations, plans)   # observations: N_h,H,W,3 or B,N_h,H,W,3 uint8; plans: B,T,4
+    out["frames"]  # B,T,H,W,3 uint8 (frame t+1 after action t)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from services.world_model.model.checkpoint import load_checkpoint
+from services.world_model.model.world_model import WorldModel
+
+
+class WorldModelRuntime:
+    def __init__(self, model: WorldModel, threads: int | None = None, device: str = "cpu"):
+        if threads is not None:
+            if threads < 1:
+                raise ValueError("threads must be >= 1")
+            torch.set_num_threads(threads)
+        self.model = model.to(device).eval()
+        self.device = torch.device(device)
+        self.cfg = model.cfg
+
+    @classmethod
+    def from_checkpoint(cls, folder: str | Path, threads: int | None = None, device: str = "cpu") -> "WorldModelRuntime":
+        return cls(load_checkpoint(Path(folder), device=device), threads=threads, device=device)
+
+    @property
+    def image_size(self) -> int:
+        return self.cfg.image_size
+
+    def rollout_numpy(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None = None,
+                      history_actions: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """observations: N_h,H,W,3 uint8 (shared by all plans) or B,N_h,H,W,3 (N_h in 1..num_hist, oldest first);
+        plans: B,T,4 float32 raw actions; proprio: 4 or B,4 of the latest frame, or None (estimated);
+        history_actions: N_h-1,4 or B,N_h-1,4, or None.
+        -> dict(frames: B,T,H,W,3 uint8, latents: B,T,P,D float32, proprio: B,T,4 float32, obs_latent: B,P,D float32).
+        """
+        obs = np.asarray(observations)
+        plans = np.asarray(plans, dtype=np.float32)
+        if plans.ndim != 3 or plans.shape[-1] != self.cfg.action_dim:
+            raise ValueError(f"plans must be B,T,{self.cfg.action_dim}, got {plans.shape}")
+        b = plans.shape[0]
+        if obs.ndim == 4:
+            obs = np.broadcast_to(obs[None], (b, *obs.shape))
+        s = self.cfg.image_size
+        if obs.ndim != 5 or obs.shape[0] != b or obs.shape[2:] != (s, s, 3) or obs.dtype != np.uint8:
+            raise ValueError(f"observations must be N_h,{s},{s},3 or {b},N_h,{s},{s},3 uint8, got {obs.shape} {obs.dtype}")
+        with torch.inference_mode():
+            x = torch.from_numpy(np.ascontiguousarray(obs)).to(self.device).movedim(-1, -3).float() / 127.5 - 1
+            p = self._per_plan(proprio, b, 1)
+            h = self._per_plan(history_actions, b, 2)
+            out = self.model.rollout(x, p, torch.from_numpy(plans).to(self.device), h)
+        return {k: v.cpu().numpy() for k, v in out.items()}
+
+    def _per_plan(self, arr: np.ndarray | None, b: int, ndim: int) -> torch.Tensor | None:
+        if arr is None:
+            return None
+        arr = np.asarray(arr, dtype=np.float32)
+        if arr.ndim == ndim:
+            arr = np.broadcast_to(arr[None], (b, *arr.shape))
+        return torch.from_numpy(np.ascontiguousarray(arr)).to(self.device)

@@ -1,0 +1,104 @@
+"""Training data for the world model: loads the dataset contract's shards into memory and samples windows.
+
+Contract (sim/): a folder of `shard_*.npz`, each with obs: N,T+1,H,W,3 uint8 (frame 0 before the first action),
+actions: N,T,4 float32, proprio: N,T+1,4 float32, kind: N int8, scene_seed: N int64.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from services.world_model.model.config import NormStats
+
+
+@dataclass
+class Episodes:
+    """obs: N,T+1,H,W,3 uint8; actions: N,T,4; proprio: N,T+1,4; kind: N; scene_seed: N."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    proprio: np.ndarray
+    kind: np.ndarray
+    scene_seed: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.obs)
+
+    @property
+    def horizon(self) -> int:
+        return self.actions.shape[1]
+
+
+def load_episodes(folder: Path, limit: int | None = None) -> Episodes:
+    shards = sorted(Path(folder).glob("shard_*.npz"))
+    if not shards:
+        raise FileNotFoundError(f"no shard_*.npz in {folder}")
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "actions", "proprio", "kind", "scene_seed")}
+    for shard in shards:
+        with np.load(shard, allow_pickle=False) as z:
+            for k in parts:
+                parts[k].append(z[k])
+    eps = Episodes(**{k: np.concatenate(v) for k, v in parts.items()})
+    if eps.obs.dtype != np.uint8 or eps.obs.ndim != 5 or eps.actions.shape[1] + 1 != eps.obs.shape[1]:
+        raise ValueError(f"{folder}: shards do not match the dataset contract")
+    if limit is not None:
+        eps = Episodes(**{k: getattr(eps, k)[:limit] for k in parts})
+    return eps
+
+
+def compute_norm_stats(eps: Episodes, min_std: float = 1e-2) -> NormStats:
+    a = eps.actions.reshape(-1, eps.actions.shape[-1]).astype(np.float64)
+    p = eps.proprio.reshape(-1, eps.proprio.shape[-1]).astype(np.float64)
+    return NormStats(
+        action_mean=a.mean(0).tolist(), action_std=np.maximum(a.std(0), min_std).tolist(),
+        proprio_mean=p.mean(0).tolist(), proprio_std=np.maximum(p.std(0), min_std).tolist(),
+    )
+
+
+class WindowSampler:
+    """Samples windows of L = num_hist + K frames (K autoregressive training steps).
+
+    With probability `p_pad` a window starts at an episode's frame 0 with 1..num_hist-1 repeats of it in front
+    (what a rollout from a single observation sees); a repeated frame's action is "hold" = its own proprio.
+    With probability `p_infer` the history frames' actions are replaced by the next frame's proprio, the
+    stand-in a rollout uses when the caller gives no history actions.
+    """
+
+    def __init__(self, eps: Episodes, num_hist: int, rollout_steps: int, p_pad: float, p_infer: float):
+        self.eps, self.n, self.length = eps, num_hist, num_hist + rollout_steps
+        if self.length > eps.horizon + 1:
+            raise ValueError(f"window of {self.length} frames is longer than the episodes ({eps.horizon + 1})")
+        self.p_pad, self.p_infer = p_pad, p_infer
+
+    @property
+    def windows_per_epoch(self) -> int:
+        return len(self.eps) * (self.eps.horizon + 2 - self.length)
+
+    def indices(self, rng: np.random.Generator) -> np.ndarray:
+        """-> L frame indices into one episode (with repeats when padded)."""
+        if self.n > 1 and rng.random() < self.p_pad:
+            n_pad = int(rng.integers(1, self.n))
+            return np.concatenate([np.zeros(n_pad, int), np.arange(self.length - n_pad)])
+        start = int(rng.integers(0, self.eps.horizon + 2 - self.length))
+        return np.arange(start, start + self.length)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """-> obs: B,L,H,W,3 uint8; actions: B,L-1,4 raw; proprio: B,L,4 raw."""
+        e = self.eps
+        ep = rng.integers(0, len(e), batch_size)
+        obs, acts, props = [], [], []
+        for i in ep:
+            idx = self.indices(rng)
+            prop = e.proprio[i, idx]
+            act = e.actions[i, np.minimum(idx[:-1], e.horizon - 1)].copy()
+            repeat = idx[1:] == idx[:-1]
+            act[repeat] = prop[:-1][repeat]
+            if rng.random() < self.p_infer:
+                act[: self.n - 1] = prop[1 : self.n]
+            obs.append(e.obs[i, idx])
+            acts.append(act)
+            props.append(prop)
+        return {"obs": np.stack(obs), "actions": np.stack(acts).astype(np.float32), "proprio": np.stack(props).astype(np.float32)}
