@@ -2,10 +2,10 @@
 
     python -m services.segmentation.evaluate [--scenes 50] [--predictions/--no-predictions]
 
-Three sets of frames, each the first observation and the frames after steps 4 and 8 of one sampled
-plan: clean scenes, scenes with novel distractors (sim/distractors/default.json), and, if the world
-model checkpoint exists, the world model's predicted frames of the same plans (blurry, scored against
-the simulator's frames). Distractor instances are matched to `object` instances by best IoU.
+Sets of frames, each the first observation and the frames after steps 4 and 8 of one sampled plan:
+clean scenes, scenes with novel distractors (sim/distractors/default.json), the same renders blurred
+(`degrade`: a stand-in for a world model's soft predictions), and, if the world-model checkpoint
+exists, its predicted frames of the same plans (scored against the simulator's frames). Distractor instances are matched to `object` instances by best IoU.
 Evaluation only: the service never imports `sim`.
 """
 
@@ -22,6 +22,16 @@ from shared.settings import get_settings
 FRAME_STEPS = (4, 8)         # plan steps whose frames are scored besides the first observation
 DETECTED_IOU = 0.5           # a ground-truth instance counts as found at this IoU
 FALSE_OBJECT_IOU = 0.2       # an `object` instance overlapping no real object this much is false
+BLUR_SIGMA = 1.0             # px: Gaussian blur of the degraded renders
+
+
+def degrade(frames: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """frames: F,H,W,3 uint8 -> blurred, slightly desaturated, noisy copies (F,H,W,3 uint8)."""
+    import cv2
+
+    soft = np.stack([cv2.GaussianBlur(f, (0, 0), BLUR_SIGMA) for f in frames]).astype(np.float32)
+    soft = 0.92 * soft + 0.08 * soft.mean(-1, keepdims=True) + rng.normal(0, 3, soft.shape)
+    return np.clip(soft, 0, 255).astype(np.uint8)
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -96,23 +106,26 @@ def main(
     seg = OpenCVSegmentation()
     world_model = _load_world_model() if predictions else None
     specs = load_distractors(DEFAULT_FILE)
-    sets = {"renders": defaultdict(list), "renders + novel distractors": defaultdict(list)}
-    if world_model is not None:
-        sets["world-model predictions (clean scenes)"] = defaultdict(list)
+    rng = np.random.default_rng(0)
+    sets: dict[str, dict] = defaultdict(lambda: defaultdict(list))
+
+    def score(title: str, rgb: np.ndarray, inst: np.ndarray, names: dict) -> None:
+        pred_maps, pred_instances = seg.segment(rgb)
+        for f in range(len(rgb)):
+            score_frame(pred_maps[f], pred_instances[f], inst[f], names, sets[title])
+
     for seed in range(scenes):
-        for title, distractors in (("renders", None), ("renders + novel distractors", specs)):
+        for kind, distractors in (("clean", None), ("novel distractors", specs)):
             first, plan, rgb, inst, names = _frames(seed, distractors)
-            pred_maps, pred_instances = seg.segment(rgb)
-            for f in range(len(rgb)):
-                score_frame(pred_maps[f], pred_instances[f], inst[f], names, sets[title])
-            if world_model is not None and distractors is None:
+            score(f"renders, {kind}", rgb, inst, names)
+            score(f"blurred renders (sigma {BLUR_SIGMA:g} px), {kind}", degrade(rgb, rng), inst, names)
+            if world_model is not None:
                 out = world_model.rollout(first.rgb[None], plan[None], first.proprio)
                 predicted = out["frames"][0][[s - 1 for s in FRAME_STEPS]]
-                pred_maps, pred_instances = seg.segment(predicted)
-                for f, _ in enumerate(FRAME_STEPS):
-                    score_frame(pred_maps[f], pred_instances[f], inst[f + 1], names, sets["world-model predictions (clean scenes)"])
+                score(f"world-model predictions, {kind}", predicted, inst[1:], names)
     for title, stats in sets.items():
-        _report(f"{title}: {scenes} scenes x {1 + len(FRAME_STEPS)} frames", stats)
+        frames_per_scene = len(FRAME_STEPS) if title.startswith("world") else 1 + len(FRAME_STEPS)
+        _report(f"{title}: {scenes} scenes x {frames_per_scene} frames", stats)
     if predictions and world_model is None:
         print("\n(no world-model checkpoint: predictions not scored)")
 

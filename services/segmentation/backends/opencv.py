@@ -131,7 +131,7 @@ class OpenCVSegmentation(SegmentationBackend):
     def _segment_one(self, image: np.ndarray, groups: np.ndarray, distance: np.ndarray, id_map: np.ndarray) -> list[Instance]:
         """image: H,W,3 uint8, groups, distance: H,W uint8; fills id_map (H,W int32) in place."""
         found: list[tuple[str, str, np.ndarray, float]] = []           # label, name, mask, score
-        groups = _absorb_fragments(groups, self._unknown_group)
+        groups = _absorb_fragments(groups, distance, self._unknown_group)
         taken = np.zeros(groups.shape, bool)
         for k, name in enumerate(self._names):
             mask = groups == k + 1
@@ -188,9 +188,10 @@ def _contact(mask: np.ndarray, other: np.ndarray) -> int:
     return int((cv2.dilate(mask.astype(np.uint8), _SQUARE3).astype(bool) & other).sum())
 
 
-def _absorb_fragments(groups: np.ndarray, unknown_group: int) -> np.ndarray:
-    """groups: H,W uint8 -> a copy where known-colour patches (4-connected, of any known classes) of
-    < ABSORB_MAX_AREA px whose 1-px ring is mostly `unknown_group` become `unknown_group`.
+def _absorb_fragments(groups: np.ndarray, distance: np.ndarray, unknown_group: int) -> np.ndarray:
+    """groups, distance: H,W uint8 -> a copy of groups where known-colour patches (4-connected, of any
+    known classes) of < ABSORB_MAX_AREA px whose 1-px ring is mostly novel colour (`unknown_group`
+    at least BLUR_DISTANCE from every known colour: not a blurred rim) become `unknown_group`.
 
     Rings are attributed in one pass: a ring pixel belongs to the largest patch label next to it."""
     known = ((groups > 0) & (groups != unknown_group)).astype(np.uint8)
@@ -202,6 +203,7 @@ def _absorb_fragments(groups: np.ndarray, unknown_group: int) -> np.ndarray:
     ring_owner = np.where(labels == 0, cv2.dilate(labels.astype(np.float32), _SQUARE3).astype(np.int32), 0)
     ring = ring_owner > 0
     ring_size = np.bincount(ring_owner[ring], minlength=count)
-    ring_unknown = np.bincount(ring_owner[ring], weights=(groups[ring] == unknown_group), minlength=count)
+    novel = (groups[ring] == unknown_group) & (distance[ring] >= BLUR_DISTANCE)
+    ring_unknown = np.bincount(ring_owner[ring], weights=novel, minlength=count)
     absorbed = small & (ring_size > 0) & (ring_unknown > ABSORB_RING_FRACTION * np.maximum(ring_size, 1))
     return np.where(absorbed[labels], np.uint8(unknown_group), groups)
