@@ -11,10 +11,11 @@ from shared.service import create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.inpainting.backends import load_backend
+from services.inpainting.backends.base import InpaintingBackend
 from services.inpainting.serving import InpaintingServing
 
 
-def get_serving(backend: Annotated[object, Depends(get_backend)]) -> InpaintingServing:
+def get_serving(backend: Annotated[InpaintingBackend, Depends(get_backend)]) -> InpaintingServing:
     return InpaintingServing(backend)
 
 
@@ -26,7 +27,8 @@ router = APIRouter(prefix="/v1", tags=["inpainting"])
     "/inpaint", response_model=InpaintResponse,
     responses={413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend loading"}},
 )
-def create_inpainting(request: InpaintRequest, serving: ServingDep) -> InpaintResponse:
+def inpaint_images(request: InpaintRequest, serving: ServingDep) -> InpaintResponse:
+    """Fill the masked pixels of N frames."""
     return serving.inpaint(request)
 
 

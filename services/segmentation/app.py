@@ -11,10 +11,11 @@ from shared.service import create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.segmentation.backends import load_backend
+from services.segmentation.backends.base import SegmentationBackend
 from services.segmentation.serving import SegmentationServing
 
 
-def get_serving(backend: Annotated[object, Depends(get_backend)]) -> SegmentationServing:
+def get_serving(backend: Annotated[SegmentationBackend, Depends(get_backend)]) -> SegmentationServing:
     return SegmentationServing(backend)
 
 
@@ -26,7 +27,8 @@ router = APIRouter(prefix="/v1", tags=["segmentation"])
     "/segment", response_model=SegmentResponse,
     responses={413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend loading"}},
 )
-def create_segmentation(request: SegmentRequest, serving: ServingDep) -> SegmentResponse:
+def segment_images(request: SegmentRequest, serving: ServingDep) -> SegmentResponse:
+    """Instance id maps of N frames (and, if asked, the numbered overlay per frame)."""
     return serving.segment(request)
 
 

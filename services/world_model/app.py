@@ -11,10 +11,11 @@ from shared.service import create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.world_model.backends import load_backend
+from services.world_model.backends.base import WorldModelBackend
 from services.world_model.serving import WorldModelServing
 
 
-def get_serving(backend: Annotated[object, Depends(get_backend)]) -> WorldModelServing:
+def get_serving(backend: Annotated[WorldModelBackend, Depends(get_backend)]) -> WorldModelServing:
     return WorldModelServing(backend)
 
 
@@ -26,7 +27,8 @@ router = APIRouter(prefix="/v1", tags=["world-model"])
     "/rollout", response_model=RolloutResponse,
     responses={413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend loading"}},
 )
-def create_rollout(request: RolloutRequest, serving: ServingDep) -> RolloutResponse:
+def roll_out_plans(request: RolloutRequest, serving: ServingDep) -> RolloutResponse:
+    """Predicted frames of B plans from one observation history, in one batched rollout."""
     return serving.rollout(request)
 
 
