@@ -69,12 +69,23 @@ class RolloutRequest(BaseModel):
     proprio: Proprio | None = Field(None, description="gripper x,y,z,closed at the last observation")
     plans: Tensor = Field(description="B,T,4 float32 action plans, rolled out in one batch")
     return_latents: bool = False
+    return_trust: bool = Field(False, description="also check each (observation, plan) against the trust region")
+
+
+class TrustResult(BaseModel):
+    """Whether an (observation, plan) pair lies in the world model's trust region (Knuth et al. 2021)."""
+
+    in_region: bool
+    distance: float = Field(description="distance to the nearest trusted training point (region units)")
+    radius: float = Field(description="the region's ball radius r")
+    error_bound: float = Field(description="the region's bound L*b + e on the latent prediction error")
 
 
 class RolloutResponse(BaseModel):
     frames: Tensor = Field(description="B,T,H,W,3 uint8: frame t is the prediction after action t")
     latents: Tensor | None = Field(None, description="B,T,P,D float32 predicted patch latents")
     obs_latent: Tensor | None = Field(None, description="P,D float32 latent of the last observation")
+    trust: list[TrustResult] | None = Field(None, description="per plan, when return_trust (503 if no region)")
     model: str
 
 
