@@ -5,14 +5,22 @@ from __future__ import annotations
 import pytest
 
 from reoi.registry import SERVICES
-from reoi.stack import Stack, free_port
+from reoi.stack import Stack, StackError, free_port
 
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
     out = tmp_path_factory.mktemp("e2e")
-    with Stack(SERVICES, ports={name: free_port() for name in SERVICES}, log_dir=out / "logs",
-               env={"REOI_RECORD_DIR": str(out / "decisions"), "REOI_STAGE_TIMEOUT_S": "60"},
-               ready_timeout_s=300) as running:   # waits on every /readyz
-        running.out_dir = out
+    running = Stack(SERVICES, ports={name: free_port() for name in SERVICES}, log_dir=out / "logs",
+                    env={"REOI_RECORD_DIR": str(out / "decisions"), "REOI_STAGE_TIMEOUT_S": "60"}, ready_timeout_s=300)
+    try:
+        running.__enter__()   # starts the six processes and waits on every /readyz
+    except StackError as exc:
+        if "FileNotFoundError" in str(exc):  # a model checkpoint is not trained on this machine
+            pytest.skip(f"a backend has no checkpoint: {exc}")
+        raise
+    running.out_dir = out
+    try:
         yield running
+    finally:
+        running.stop()
