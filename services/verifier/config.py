@@ -25,7 +25,9 @@ COLLIDER_LABELS = ("object",)
 class DistractorConfig:
     """Region persistence between frame 0 and frame k of the safety-check rollout.
 
-    Three cues per candidate region R (the instance's mask on frame 0), each in 0..1:
+    Frame 0 is first blurred as much as the world model blurred the scene (the sigma of
+    reference_blur_sigmas that best matches frame k on pixels expected to persist), so softness alone
+    is no change. Three cues per candidate region R (the instance's mask on frame 0), each in 0..1:
       structure = 1 - mean SSIM over R (grey-level SSIM map of the full frames, Gaussian window)
       colour    = min(1, mean per-pixel CIE76 delta-E over R / colour_full_delta_e)
       tableness = fraction of R that looked unlike the table at frame 0 but looks like it at frame k
@@ -40,6 +42,7 @@ class DistractorConfig:
     ssim_sigma: float = 1.5  # Gaussian SSIM window (Wang et al. 2004), as skimage's gaussian_weights
     ring_px: int = 3  # width of the ring around R whose background pixels give the local table colour
     min_area_px: int = 4  # smaller regions are too small to judge: reported, never flagged
+    reference_blur_sigmas: tuple[float, ...] = (0.0, 0.5, 0.8, 1.1, 1.5, 2.0)  # px, Gaussian
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
@@ -49,6 +52,8 @@ class DistractorConfig:
         for name in ("colour_full_delta_e", "table_delta_e", "ssim_sigma"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if not self.reference_blur_sigmas or min(self.reference_blur_sigmas) < 0:
+            raise ValueError("reference_blur_sigmas must be a non-empty tuple of sigmas >= 0")
         if self.ring_px < 1 or self.min_area_px < 1:
             raise ValueError("ring_px and min_area_px must be >= 1")
 

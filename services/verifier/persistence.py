@@ -32,6 +32,32 @@ class RegionCues:
     delta_e: float
 
 
+def blur_matched_reference(
+    frame0: np.ndarray, frame_k: np.ndarray, reference: np.ndarray, cfg: DistractorConfig,
+) -> tuple[np.ndarray, float]:
+    """frame0 blurred as much as the world model blurred the scene, so softness alone is no change.
+
+    reference: H,W bool, pixels expected to persist (background, support, goal, target; not the robot
+    or candidates). -> (frame0 blurred by the sigma in cfg.reference_blur_sigmas with the smallest
+    mean squared difference to frame_k over `reference`, that sigma)."""
+    best, best_err, best_sigma = frame0, np.inf, 0.0
+    if not reference.any():
+        return frame0, 0.0
+    target = frame_k.astype(np.float32)[reference]
+    for sigma in cfg.reference_blur_sigmas:
+        soft = frame0 if sigma == 0 else cv2.GaussianBlur(frame0, (0, 0), sigma)
+        err = float(((soft.astype(np.float32)[reference] - target) ** 2).mean())
+        if err < best_err:
+            best, best_err, best_sigma = soft, err, sigma
+    return best, best_sigma
+
+
+def _reference_mask(id_map: np.ndarray, instances: list[Instance], cfg: DistractorConfig) -> np.ndarray:
+    moving_or_judged = np.isin(id_map, [i.id for i in instances if i.label == "robot" or i.label in CANDIDATE_LABELS])
+    kernel = np.ones((2 * cfg.ring_px + 1, 2 * cfg.ring_px + 1), np.uint8)
+    return ~(cv2.dilate(moving_or_judged.astype(np.uint8), kernel) > 0)
+
+
 def ssim_map(frame0: np.ndarray, frame_k: np.ndarray, cfg: DistractorConfig) -> np.ndarray:
     """H,W,3 uint8 x2 -> H,W float SSIM of the grey images (Gaussian window, data range 255)."""
     g0 = cv2.cvtColor(frame0, cv2.COLOR_RGB2GRAY).astype(np.float64)
@@ -85,8 +111,9 @@ def identify_distractors(
     cfg: DistractorConfig, k: int = 5,
 ) -> list[DistractorScore]:
     """One DistractorScore per candidate instance (label in CANDIDATE_LABELS), in instance order."""
-    lab0, labk = rgb2lab(frame0), rgb2lab(frame_k)
-    ssim = ssim_map(frame0, frame_k, cfg)
+    reference, sigma = blur_matched_reference(frame0, frame_k, _reference_mask(id_map, instances, cfg), cfg)
+    lab0, labk = rgb2lab(reference), rgb2lab(frame_k)
+    ssim = ssim_map(reference, frame_k, cfg)
     scores: list[DistractorScore] = []
     for inst in instances:
         if inst.label not in CANDIDATE_LABELS:
@@ -108,7 +135,7 @@ def identify_distractors(
             reason=(
                 f"#{inst.id} ({inst.name}) {verdict} by frame {k}: SSIM {cues.ssim:.2f}, "
                 f"colour change dE {cues.delta_e:.1f}, {cues.tableness:.0%} now looks like table "
-                f"(score {score:.2f}, threshold {cfg.threshold:.2f})"
+                f"(score {score:.2f}, threshold {cfg.threshold:.2f}; frame 0 blurred by sigma {sigma:g} px to match)"
             ),
         ))
     return scores

@@ -1,0 +1,162 @@
+"""Distractor identification on simulator scenes: recall of novel distractors, false positives.
+
+    python -m services.verifier.evaluate_distractors [--scenes 30] [--seed 5000] [--source auto]
+                                                    [--segmentation auto] [--dump out/verifier/cues.json]
+
+Per scene (1-3 novel distractors from sim/distractors/default.json, usually a spoon): frame 0 is
+the observation; frame k (settings.distractor_frame_k) comes from
+  world_model - the world-model checkpoint's rollout of the gateway's safety-check plan, or
+  standin     - the simulator's render of that plan in the same scene WITHOUT its distractors, blurred:
+                what a world model that drops every novel object would predict (an upper bound;
+                the real calibration needs `world_model`).
+(`auto` picks world_model when settings.world_model_checkpoint holds a checkpoint.) Frame 0 is
+segmented by the segmentation backend (or the simulator's ground-truth ids with `gt`); each
+candidate instance is matched to the ground-truth object covering most of its pixels.
+Evaluation only: the service never imports `sim`, torch, the world model or the gateway.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from services.verifier.backends.geometric import GeometricBackend
+from services.verifier.config import CANDIDATE_LABELS
+from shared.contracts import Instance
+from shared.settings import get_settings
+
+STANDIN_BLUR_SIGMA = 0.8  # px: softness of the stand-in's frames
+FIRST_DISTRACTOR_ID, SPOON_ID = 7, 6  # sim.scene's instance ids (kept here to import sim lazily)
+MIN_GT_PX = 4  # ground-truth distractors smaller than this on frame 0 are not counted
+
+app = typer.Typer(add_completion=False)
+
+
+def _gt_instances(instance_map: np.ndarray, table) -> list[Instance]:
+    """The simulator's instance map -> Instance list with its labels (the `gt` segmentation)."""
+    names = {i.id: i for i in table}
+    out = []
+    for iid in np.unique(instance_map[instance_map > 0]):
+        info = names[int(iid)]
+        ys, xs = np.nonzero(instance_map == iid)
+        out.append(Instance(id=int(iid), label=info.label, name=info.name, score=1.0, area=int(xs.size),
+                            bbox=[int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1]))
+    return out
+
+
+def _truth(region: np.ndarray, gt_map: np.ndarray) -> str:
+    """What the ground truth says a candidate region is: distractor | spoon | other."""
+    gid = Counter(gt_map[region].tolist()).most_common(1)[0][0]
+    return "distractor" if gid >= FIRST_DISTRACTOR_ID else "spoon" if gid == SPOON_ID else "other"
+
+
+def _frame_source(source: str, k: int):
+    """-> (name, f(sim, obs0) -> frame_k H,W,3 uint8)."""
+    from gateway.safety import default_safety_plan
+
+    checkpoint = get_settings().world_model_checkpoint
+    if source == "auto":
+        source = "world_model" if (Path(checkpoint) / "model.safetensors").exists() else "standin"
+    if source == "world_model":
+        from services.world_model.model.runtime import WorldModelRuntime
+
+        runtime = WorldModelRuntime.from_checkpoint(checkpoint, threads=1)
+
+        def predict(sim, obs0):
+            plan = default_safety_plan(obs0.proprio.tolist(), k)[None]
+            return runtime.rollout_numpy(obs0.rgb[None], plan, obs0.proprio)["frames"][0, k - 1]
+
+        return f"world_model ({checkpoint})", predict
+    if source == "standin":
+        import cv2
+
+        from sim.simulator import Simulator
+
+        def predict(sim, obs0):
+            clean = Simulator(dataclasses.replace(sim.scene, distractors=[]), sim.renderer)
+            frame = clean.rollout(default_safety_plan(obs0.proprio.tolist(), k)).rgb[k - 1]
+            return cv2.GaussianBlur(frame, (0, 0), STANDIN_BLUR_SIGMA)
+
+        return "standin (distractors removed + blur)", predict
+    raise typer.BadParameter(f"unknown source {source!r}; known: auto, world_model, standin")
+
+
+@app.command()
+def main(
+    scenes: int = typer.Option(30, min=1), seed: int = 5000, source: str = "auto",
+    segmentation: str = typer.Option("auto", help="auto | backend | gt"),
+    dump: Path | None = typer.Option(None, help="write every candidate's cues and truth here (JSON)"),
+) -> None:
+    from sim.distractor_spec import DEFAULT_FILE, load_distractors
+    from sim.simulator import Simulator
+
+    settings = get_settings()
+    k = settings.distractor_frame_k
+    name, predict = _frame_source(source, k)
+    segment = None
+    if segmentation in ("auto", "backend"):
+        try:
+            from services.segmentation.backends import load_backend as load_segmentation
+
+            segment = load_segmentation(settings)
+        except ImportError:
+            if segmentation == "backend":
+                raise
+    backend = GeometricBackend()
+    specs = load_distractors(DEFAULT_FILE)
+    rows, gt_found, gt_total = [], 0, 0
+    for i in range(scenes):
+        sim = Simulator.from_seed(seed + i, specs)
+        obs0 = sim.reset()
+        frame_k = predict(sim, obs0)
+        if segment is not None:
+            id_maps, instance_lists = segment.segment(obs0.rgb[None])
+            id_map, instances = id_maps[0], instance_lists[0]
+        else:
+            id_map, instances = obs0.instances, _gt_instances(obs0.instances, sim.instance_table)
+        scores = backend.identify_distractors(obs0.rgb, frame_k, id_map, instances, None, k)
+        flagged = np.isin(id_map, [s.id for s in scores if s.flagged])
+        for s in scores:
+            rows.append({"scene": seed + i, "id": s.id, "truth": _truth(id_map == s.id, obs0.instances),
+                         "score": s.score, "flagged": s.flagged, "reason": s.reason})
+        for gid in np.unique(obs0.instances[obs0.instances >= FIRST_DISTRACTOR_ID]):
+            gt = obs0.instances == gid
+            if gt.sum() >= MIN_GT_PX:
+                gt_total += 1
+                gt_found += int(flagged[gt].mean() >= 0.5)
+    _report(name, "gt ids" if segment is None else f"{segment.name} backend", rows, gt_found, gt_total, backend)
+    if dump is not None:
+        dump.parent.mkdir(parents=True, exist_ok=True)
+        dump.write_text(json.dumps(rows, indent=1) + "\n")
+
+
+def _report(source: str, seg: str, rows: list[dict], gt_found: int, gt_total: int, backend: GeometricBackend) -> None:
+    by = {t: [r for r in rows if r["truth"] == t] for t in ("distractor", "spoon", "other")}
+    cfg = backend.distractor_cfg
+    typer.echo(f"frame k source: {source}; segmentation: {seg}; candidates: labels {CANDIDATE_LABELS}")
+    typer.echo(f"threshold {cfg.threshold:.2f} (w_structure {cfg.w_structure}, colour_full_delta_e "
+               f"{cfg.colour_full_delta_e}, table_delta_e {cfg.table_delta_e})")
+    for truth, items in by.items():
+        if not items:
+            continue
+        s = np.array([r["score"] for r in items])
+        n_flag = sum(r["flagged"] for r in items)
+        typer.echo(f"  {truth:10s} candidates {len(items):3d}  flagged {n_flag:3d} ({n_flag / len(items):.0%})  "
+                   f"score min/median/max {s.min():.2f}/{np.median(s):.2f}/{s.max():.2f}")
+    if gt_total:
+        typer.echo(f"recall over ground-truth distractors (>= half of its pixels flagged): {gt_found}/{gt_total} "
+                   f"= {gt_found / gt_total:.0%}")
+    negatives = by["spoon"] + by["other"]
+    fp = sum(r["flagged"] for r in negatives)
+    if negatives:
+        typer.echo(f"false positives: {fp}/{len(negatives)} non-distractor candidates = {fp / len(negatives):.0%} "
+                   f"(spoon {sum(r['flagged'] for r in by['spoon'])}/{len(by['spoon'])})")
+
+
+if __name__ == "__main__":
+    app()
