@@ -152,3 +152,19 @@ def test_missing_checkpoint_is_reported_by_readyz(tmp_path):
         join_loader("world_model")
         ready = client.get("/readyz")
     assert ready.status_code == 503 and "no world-model checkpoint" in ready.json()["error"]
+
+
+@pytest.mark.e2e
+def test_world_model_process_serves_a_checkpoint(tiny_checkpoint, tmp_path):
+    import httpx
+
+    from reoi.stack import Stack, free_port
+
+    stack = Stack(["world_model"], ports={"world_model": free_port()}, log_dir=tmp_path, ready_timeout_s=120,
+                  env={"REOI_WORLD_MODEL_CHECKPOINT": str(tiny_checkpoint)})
+    with stack, httpx.Client(trust_env=False, timeout=60) as client:
+        response = client.post(stack.urls["world_model"] + "/v1/rollout", json=body(plan_batch=plans(4, 6)))
+        ready = client.get(stack.urls["world_model"] + "/readyz").json()
+    assert response.status_code == 200, response.text
+    assert RolloutResponse.model_validate(response.json()).frames.to_numpy().shape == (4, 6, IMAGE_SIZE, IMAGE_SIZE, 3)
+    assert ready["backend"] == "embedded" and ready["model"] == "tiny@0"
