@@ -40,6 +40,9 @@ ABSORB_MAX_AREA = 20      # px: a smaller known-colour patch mostly surrounded b
 ABSORB_RING_FRACTION = 0.5  # ... (this fraction of its 1-px ring) is part of that novel object
 SEED_FRACTION = 0.75      # pixels within this fraction of MAX_DISTANCE seed the watershed
 BLUR_DISTANCE = 50.0      # unknown blobs nearer than this to a known colour, touching it, are its blur
+SPLIT_CHROMA = 0.07       # two touching objects: their mean chromaticities differ by more than this
+SPLIT_CONNECTED = 0.8     # ... and each colour is one blob (this much of it in its largest component)
+SPLIT_CONTACT = 0.5       # ... and the smaller blob's outline touches the larger one for less than this
 MIN_OBJECT_AREA = 8       # px: smaller unknown-colour components are not objects
 TABLE_CLOSE_PX = 5        # closing kernel of the table mask before its hull
 OBJECT_NAME = "object"
@@ -157,8 +160,9 @@ class OpenCVSegmentation(SegmentationBackend):
                 label, name, known_mask, score = found[owner]
                 found[owner] = (label, name, known_mask | mask, score)
                 continue
-            excess = distance[mask].mean() / self.max_distance - 1.0         # how far beyond any known colour
-            found.append(("object", OBJECT_NAME, mask, 0.5 + 0.5 * float(np.clip(excess, 0.0, 1.0))))
+            for part in _split_by_colour(image, mask):
+                excess = distance[part].mean() / self.max_distance - 1.0     # how far beyond any known colour
+                found.append(("object", OBJECT_NAME, part, 0.5 + 0.5 * float(np.clip(excess, 0.0, 1.0))))
         found.sort(key=lambda f: (LABELS.index(f[0]), -int(f[2].sum())))
         id_map[:] = self._watershed(image, groups, distance, found)
         instances = []
@@ -207,3 +211,52 @@ def _absorb_fragments(groups: np.ndarray, distance: np.ndarray, unknown_group: i
     ring_unknown = np.bincount(ring_owner[ring], weights=novel, minlength=count)
     absorbed = small & (ring_size > 0) & (ring_unknown > ABSORB_RING_FRACTION * np.maximum(ring_size, 1))
     return np.where(absorbed[labels], np.uint8(unknown_group), groups)
+
+
+def _split_by_colour(image: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
+    """image: H,W,3 uint8, mask: H,W bool -> [mask], or two masks if the blob is two solid colours."""
+    if mask.sum() < 3 * MIN_OBJECT_AREA:
+        return [mask]
+    x, y, w, h = cv2.boundingRect(mask.astype(np.uint8))
+    window = (slice(max(y - 1, 0), y + h + 1), slice(max(x - 1, 0), x + w + 1))
+    parts = _split_window(image[window], mask[window])
+    if len(parts) == 1:
+        return [mask]
+    out = []
+    for part in parts:
+        full = np.zeros(mask.shape, bool)
+        full[window] = part
+        out.append(full)
+    return out
+
+
+def _split_window(image: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
+    """`_split_by_colour` on a window around the blob."""
+    rgb = image[mask].astype(np.float32)
+    chroma = rgb / np.maximum(rgb.sum(1, keepdims=True), 1.0)                   # M,3, shading-free
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 1e-3)
+    cv2.setRNGSeed(0)
+    _, assign, centres = cv2.kmeans(chroma, 2, None, criteria, 1, cv2.KMEANS_PP_CENTERS)
+    if np.linalg.norm(centres[0] - centres[1]) < SPLIT_CHROMA:
+        return [mask]
+    parts = []
+    for k in (0, 1):
+        part = np.zeros(mask.shape, np.uint8)
+        part[mask] = (assign[:, 0] == k)
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(part, connectivity=8)
+        areas = stats[1:, cv2.CC_STAT_AREA]
+        if count < 2 or areas.max() < max(MIN_OBJECT_AREA, SPLIT_CONNECTED * areas.sum()):
+            return [mask]
+        parts.append(labels == 1 + int(np.argmax(areas)))
+    smaller = min(parts, key=lambda m: m.sum())
+    larger = parts[1] if smaller is parts[0] else parts[0]
+    outline = smaller & ~cv2.erode(smaller.astype(np.uint8), _SQUARE3).astype(bool)
+    if _contact(larger, outline) > SPLIT_CONTACT * outline.sum():     # a core inside its blurred rim
+        return [mask]
+    stray = mask & ~(parts[0] | parts[1])                  # small pieces: to the nearer part's colour
+    if stray.any():
+        near_first = np.linalg.norm(chroma[stray[mask]] - centres[0], axis=1) <= np.linalg.norm(chroma[stray[mask]] - centres[1], axis=1)
+        ys, xs = np.nonzero(stray)
+        parts[0][ys[near_first], xs[near_first]] = True
+        parts[1][ys[~near_first], xs[~near_first]] = True
+    return parts
