@@ -120,6 +120,28 @@ def test_shaded_table_and_blur_rims_are_not_objects(opencv):
         assert [i.name for i in found] == ["pepper"]
 
 
+def _table(shade: float = 0.9) -> np.ndarray:
+    return np.full((IMAGE_SIZE, IMAGE_SIZE, 3), (np.array(TABLE) * shade).astype(np.uint8), np.uint8)
+
+
+def test_two_touching_novel_objects_get_two_ids_a_checkered_one_one(opencv):
+    import cv2
+
+    touching = _table()
+    touching[20:34, 10:22] = (124, 70, 178)                    # purple pot
+    touching[20:34, 22:34] = (24, 150, 152)                    # teal kettle against it
+    checker = _table()
+    for i in range(4):
+        for j in range(4):
+            checker[20 + 3 * i:23 + 3 * i, 10 + 3 * j:13 + 3 * j] = (40, 80, 212) if (i + j) % 2 else (246, 212, 40)
+    blurred = cv2.GaussianBlur(touching, (0, 0), 1.0)
+    _, instances = opencv.segment(np.stack([touching, checker, blurred]))
+    objects = [[i for i in found if i.name == "object"] for found in instances]
+    assert sorted(o.bbox for o in objects[0]) == [[10, 20, 22, 34], [22, 20, 34, 34]]
+    assert len(objects[1]) == 1 and objects[1][0].bbox == [10, 20, 22, 32]
+    assert len(objects[2]) == 2
+
+
 sim = pytest.importorskip("sim.simulator")
 
 
