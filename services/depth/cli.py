@@ -1,4 +1,7 @@
-"""`reoi train depth`: the depth service's training command (added to the train sub-app in reoi/cli.py)."""
+"""`reoi train depth`: the depth service's training command (added to the train sub-app in reoi/cli.py).
+
+Options left out keep `services.depth.train.TrainConfig`'s defaults (the shipped config).
+"""
 
 from __future__ import annotations
 
@@ -13,14 +16,14 @@ DEFAULT_OUT = REPO_ROOT / "checkpoints" / "depth"
 
 def train_depth_command(
     out: Path = typer.Option(DEFAULT_OUT, help="checkpoint folder to write"),
-    minutes: float = typer.Option(10.0, help="optimisation time budget (rendering not included)"),
+    minutes: float = typer.Option(None, help="optimisation time budget [default: TrainConfig.minutes = 10]"),
     steps: int = typer.Option(None, help="optional step cap"),
-    scenes: int = typer.Option(700, help="training scenes (random layouts and random novel objects)"),
-    poses: int = typer.Option(16, help="robot poses rendered per scene"),
-    batch_size: int = typer.Option(32),
-    lr: float = typer.Option(2e-3),
-    threads: int = typer.Option(2, help="torch threads (the cores are shared)"),
-    seed: int = typer.Option(0),
+    scenes: int = typer.Option(None, help="training scenes (random layouts and random novel objects)"),
+    poses: int = typer.Option(None, help="robot poses rendered per scene"),
+    batch_size: int = typer.Option(None),
+    lr: float = typer.Option(None),
+    threads: int = typer.Option(None, help="torch threads (the cores are shared)"),
+    seed: int = typer.Option(None),
     progress: bool = typer.Option(True, help="show progress bars"),
 ) -> None:
     """Train the embedded depth U-Net on simulator renders and write a safetensors checkpoint."""
@@ -29,8 +32,9 @@ def train_depth_command(
     from services.depth.train import TrainConfig, train_depth
 
     configure_logging("depth-train")
-    cfg = TrainConfig(n_scenes=scenes, poses_per_scene=poses, batch_size=batch_size, lr=lr, minutes=minutes,
-                      steps=steps, threads=threads, seed=seed)
+    given = {"minutes": minutes, "steps": steps, "n_scenes": scenes, "poses_per_scene": poses,
+             "batch_size": batch_size, "lr": lr, "threads": threads, "seed": seed}
+    cfg = TrainConfig(**{k: v for k, v in given.items() if v is not None})
     meta = train_depth(out, cfg, progress=progress)
-    typer.echo(f"wrote {out}: {meta['steps']} steps, val MAE {meta['val']['mae_m']:.4f} m, "
+    typer.echo(f"wrote {out}: {meta['steps']} steps in {meta['train_s']:.0f}s, val MAE {meta['val']['mae_m']:.4f} m, "
                f"AbsRel {meta['val']['absrel']:.4f}")

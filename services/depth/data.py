@@ -18,7 +18,7 @@ from shared.constants import ACTION_HIGH, ACTION_LOW
 from sim.distractor_spec import DistractorSpec
 from sim.sampling import sample_scene
 from sim.scene import Distractor
-from sim.simulator import Simulator
+from sim.simulator import Simulator, default_renderer
 
 SHAPES = ("box", "cylinder", "ellipsoid", "polygon")
 PATTERNS = ("solid", "solid", "stripes", "checker")
@@ -37,6 +37,12 @@ class Renders:
 
     def __len__(self) -> int:
         return len(self.rgb)
+
+
+def empty_scene_depth() -> np.ndarray:
+    """H,W float32: depth of the room and table with nothing on it (the network's prior)."""
+    renderer = default_renderer()
+    return renderer.render(renderer.static_layer([]), []).depth
 
 
 def _color(rng: np.random.Generator) -> list[int]:

@@ -27,15 +27,15 @@ VAL_SEED_OFFSET = 10_000   # validation scenes use seed + this (disjoint from th
 
 @dataclass
 class TrainConfig:
-    n_scenes: int = 700
+    n_scenes: int = 500
     poses_per_scene: int = 16
     val_scenes: int = 40
-    batch_size: int = 32
+    batch_size: int = 16
     lr: float = 2e-3
     weight_decay: float = 1e-4
     minutes: float = 10.0          # wall-clock budget for the optimisation (rendering not included)
     steps: int | None = None       # optional step cap
-    threads: int = 2
+    threads: int = 1
     seed: int = 0
     net: DepthNetConfig = field(default_factory=DepthNetConfig)
 
@@ -49,11 +49,11 @@ def depth_loss(pred_log, true_log, weight):
     return l1 + GRADIENT_WEIGHT * (gx + gy)
 
 
-def _tensors(renders, log_mean: float):
+def _tensors(renders, prior_log):
     import torch
 
     x = torch.from_numpy(renders.rgb).permute(0, 3, 1, 2).contiguous()              # N,3,H,W uint8
-    log_depth = torch.from_numpy(np.log(renders.depth)).float() - log_mean           # N,H,W
+    log_depth = torch.from_numpy(np.log(renders.depth)).float() - prior_log          # N,H,W offsets
     weight = torch.from_numpy(np.where(renders.instances > 0, OBJECT_WEIGHT, 1.0).astype(np.float32))
     return x, log_depth, weight
 
@@ -77,7 +77,7 @@ def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True
     from tqdm import tqdm
 
     from services.depth.augment import augment
-    from services.depth.data import render_dataset
+    from services.depth.data import empty_scene_depth, render_dataset
     from services.depth.model.checkpoint import save_checkpoint
     from services.depth.model.network import DepthUNet, count_parameters
 
@@ -94,10 +94,10 @@ def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True
     render_s = time.perf_counter() - start
     log.info("rendered %d train / %d val images in %.0fs", len(train), len(val), render_s)
 
-    net_cfg = DepthNetConfig(**{**asdict(cfg.net), "log_depth_mean": float(np.log(train.depth).mean())})
-    net = DepthUNet(net_cfg)
-    log.info("DepthUNet %s: %d parameters", net_cfg.widths, count_parameters(net))
-    x_all, logd_all, w_all = _tensors(train, net_cfg.log_depth_mean)
+    net = DepthUNet(cfg.net)
+    net.set_prior(torch.from_numpy(empty_scene_depth()))
+    log.info("DepthUNet %s: %d parameters", cfg.net.widths, count_parameters(net))
+    x_all, logd_all, w_all = _tensors(train, net.prior_log)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     budget = cfg.minutes * 60
     t0 = time.perf_counter()

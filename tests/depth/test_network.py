@@ -38,11 +38,13 @@ def test_checkpoint_round_trip(tmp_path):
     net = DepthUNet(SMALL)
     for p in net.parameters():
         torch.nn.init.normal_(p, std=0.1)
+    net.set_prior(torch.rand(64, 64) + 0.5)
     save_checkpoint(net, tmp_path, dtype=torch.float32, meta={"steps": 0})
     assert json.loads((tmp_path / CONFIG_FILE).read_text())["widths"] == [4, 8, 8]
     loaded = load_checkpoint(tmp_path)
     rgb = torch.randint(0, 256, (2, 64, 64, 3), dtype=torch.uint8)
     assert torch.allclose(net.eval().predict(rgb), loaded.predict(rgb))
+    assert torch.equal(loaded.prior_log, net.prior_log)
     with open(tmp_path / WEIGHTS_FILE, "rb") as f:
         assert f.read(1) != b"\x80"  # a safetensors header, never a pickle
 

@@ -15,15 +15,15 @@ class DepthNetConfig:
     """A U-Net from rgb: N,H,W,3 to depth: N,H,W (metres along the optical axis).
 
     `widths[i]` is the channel count at resolution image_size / 2**i; the last entry is the bottleneck.
-    The network predicts log-depth as an offset from `log_depth_mean`, clamped to
-    [depth_min, depth_max]. `coord_channels` appends the pixel's (x, y) in [-1, 1] to the input:
-    the camera is fixed, so position alone says much about depth (the table plane).
+    The camera is fixed, so the network predicts log-depth as an offset from a per-pixel prior, the
+    log-depth of the empty room and table (a weights buffer, `prior_log: H,W`, filled in by the
+    trainer from the simulator), clamped to [depth_min, depth_max]. `coord_channels` appends the
+    pixel's (x, y) in [-1, 1] and the centred prior to the input.
     """
 
     image_size: int = IMAGE_SIZE
-    widths: tuple[int, ...] = (16, 32, 64, 96)
+    widths: tuple[int, ...] = (8, 16, 32, 64, 96)
     coord_channels: bool = True
-    log_depth_mean: float = 0.25  # log(metres), about the table centre's depth
     depth_min: float = 0.05
     depth_max: float = 10.0
 
@@ -38,7 +38,7 @@ class DepthNetConfig:
 
     @property
     def in_channels(self) -> int:
-        return 3 + (2 if self.coord_channels else 0)
+        return 3 + (3 if self.coord_channels else 0)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -32,12 +32,19 @@ class DepthUNet(nn.Module):
         size = cfg.image_size
         ys, xs = torch.meshgrid(torch.linspace(-1, 1, size), torch.linspace(-1, 1, size), indexing="ij")
         self.register_buffer("coords", torch.stack([xs, ys])[None], persistent=False)  # 1,2,H,W
+        self.register_buffer("prior_log", torch.zeros(size, size))                      # H,W log metres
+
+    def set_prior(self, depth: torch.Tensor) -> None:
+        """depth: H,W metres of the empty scene (the offsets' reference)."""
+        self.prior_log.copy_(torch.log(depth.float()))
 
     def forward_log(self, x: torch.Tensor) -> torch.Tensor:
-        """x: N,3,H,W float in [0, 1] -> N,H,W log-depth offset from cfg.log_depth_mean."""
+        """x: N,3,H,W float in [0, 1] -> N,H,W log-depth offset from `prior_log`."""
         h = (x - 0.5) * 2
         if self.cfg.coord_channels:
-            h = torch.cat([h, self.coords.expand(len(h), -1, -1, -1)], dim=1)
+            prior = self.prior_log - self.prior_log.mean()
+            extra = torch.cat([self.coords, prior[None, None]], dim=1)
+            h = torch.cat([h, extra.expand(len(h), -1, -1, -1)], dim=1)
         skips = []
         for i, block in enumerate(self.down):
             h = block(h if i == 0 else F.max_pool2d(h, 2))
@@ -50,7 +57,7 @@ class DepthUNet(nn.Module):
     def to_depth(self, log_offset: torch.Tensor) -> torch.Tensor:
         """N,H,W log-depth offset -> N,H,W metres."""
         cfg = self.cfg
-        return torch.exp(log_offset + cfg.log_depth_mean).clamp(cfg.depth_min, cfg.depth_max)
+        return torch.exp(log_offset + self.prior_log).clamp(cfg.depth_min, cfg.depth_max)
 
     @torch.no_grad()
     def predict(self, rgb: torch.Tensor) -> torch.Tensor:
