@@ -29,7 +29,7 @@ class EmbeddedWorldModel(WorldModelBackend):
         self.max_history = self.runtime.cfg.num_hist
         meta_path = checkpoint / META_FILE
         meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
-        steps = meta.get("steps", meta.get("step"))
+        steps = meta.get("train", meta).get("step", meta.get("steps"))          # training steps, if recorded
         self._model = checkpoint.name + (f"@{steps}" if steps is not None else "")
 
     @property
