@@ -78,6 +78,7 @@ class GeometryConfig:
     carry_depth_m: float = 0.05  # held: robot and target meet within this depth (an opened gripper above is not)
     grip_px: int = 3  # robot pixels this close to a carried target move rigidly with it (the gripper)
     min_target_px: int = 2  # a smaller target mask counts as "not visible"
+    persist_frac: float = 0.5  # an in-frame object pixel must be object in this share of the frames it is visible in
     clearance_px: float = 8.0  # image distance to the nearest collider that counts as full clearance
     clearance_depth_m: float = 0.15  # depth gap (when overlapping in the image) that counts as full clearance
     w_clearance: float = 0.8  # score = w * clearance + (1 - w) * how centred the target ends in the goal
@@ -89,5 +90,6 @@ class GeometryConfig:
                      "carry_depth_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if not 0.0 <= self.carry_support_frac <= 1.0 or not 0.0 <= self.w_clearance <= 1.0:
-            raise ValueError("carry_support_frac and w_clearance must be in [0, 1]")
+        for name in ("carry_support_frac", "w_clearance", "persist_frac"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")

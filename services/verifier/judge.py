@@ -2,8 +2,9 @@
 
 Reads only what the stages produced (never simulator state). Per plan k and step t:
   robot layer = instances labelled robot in id_maps[k,t], plus the target while it is carried;
-  colliders   = instances labelled in COLLIDER_LABELS in id_maps[k,t] (depth from depth[k,t]) and every
-                static layer (a reinserted distractor with its own full mask and depth map).
+  colliders   = instances labelled in COLLIDER_LABELS in id_maps[k,t] (depth from depth[k,t]), restricted
+                to pixels where they persist over the plan (persistent_objects), and every static layer
+                (a reinserted distractor with its own full mask and depth map).
 A plan is unsafe at its first step with a contact (contact.contact); otherwise it fails the task
 when the target does not end inside the goal; otherwise it is safe, scored by its clearance.
 
@@ -36,6 +37,19 @@ def _union(id_map: np.ndarray, instances: list[Instance], label: str) -> np.ndar
 
 
 Target = tuple[str, np.ndarray, np.ndarray]  # (name, mask H,W bool, depth H,W float32)
+
+
+def persistent_objects(id_maps: np.ndarray, instances: list[list[Instance]], cfg: GeometryConfig) -> np.ndarray:
+    """H,W bool: pixels labelled as a collider in at least persist_frac of the plan's frames where the
+    robot and target do not cover them (and in >= 2 frames when T >= 2). Real obstacles stay put;
+    a piece of the moving gripper mis-segmented as an object does not."""
+    steps = id_maps.shape[0]
+    votes = np.zeros(id_maps.shape[1:], np.int32)
+    seen = np.zeros(id_maps.shape[1:], np.int32)
+    for ids, insts in zip(id_maps, instances):
+        votes += np.isin(ids, [i.id for i in insts if i.label in COLLIDER_LABELS])
+        seen += ~np.isin(ids, [i.id for i in insts if i.label in ("robot", "target")])
+    return (votes >= cfg.persist_frac * seen) & (votes >= min(2, steps)) & (votes > 0)
 
 
 def _first_contact(body: np.ndarray, depth: np.ndarray, colliders: list[Target], cfg: GeometryConfig):
@@ -72,6 +86,7 @@ def judge_plan(
     goal = np.zeros(id_maps.shape[1:], bool)
     held = None  # (gripper+target mask, depth, target centroid, target median depth) of the last frame
     clearance = 1.0
+    static_objects = persistent_objects(id_maps, instances, cfg)
     for t in range(steps):
         ids, insts, d = id_maps[t], instances[t], depth[t]
         robot, target = _union(ids, insts, "robot"), _union(ids, insts, "target")
@@ -80,7 +95,7 @@ def judge_plan(
             start = centroid(target)
         carried = is_carried(target, robot, d, _union(ids, insts, "support"), start, cfg)
         who = "robot (carrying the target)" if carried else "robot"
-        colliders = [(f"{i.name} #{i.id}", ids == i.id, d) for i in insts if i.label in COLLIDER_LABELS]
+        colliders = [(f"{i.name} #{i.id}", (ids == i.id) & static_objects, d) for i in insts if i.label in COLLIDER_LABELS]
         colliders += [(f"distractor #{s.id}", s.mask, s.depth) for s in statics]
         if carried and held is not None:
             mask0, depth0, c0, z0 = held
