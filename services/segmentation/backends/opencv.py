@@ -31,23 +31,17 @@ from shared.contracts import Instance
 
 from services.segmentation.backends.base import SegmentationBackend
 from services.segmentation.backends.colour_model import UNKNOWN, ColourModel, Prototypes
+from services.segmentation.backends.mask_ops import (
+    BLUR_DISTANCE, MIN_OBJECT_AREA, SQUARE3, absorb_fragments, contact, main_parts, split_by_colour,
+)
 
 MAX_DISTANCE = 34.0       # shade-normalised RGB distance within which a pixel is a known class
 SOLID_INSTANCES = ("cutting_board",)   # seeded from its eroded colour mask (edge mixes look like wood)
 MIN_KNOWN_AREA = 3        # px: smaller components of a known class are dropped (noise)
-FRAGMENT_FRACTION = 0.25  # a known instance keeps components of at least this fraction of its largest
-ABSORB_MAX_AREA = 20      # px: a smaller known-colour patch mostly surrounded by unknown colour ...
-ABSORB_RING_FRACTION = 0.5  # ... (this fraction of its 1-px ring) is part of that novel object
 SEED_FRACTION = 0.75      # pixels within this fraction of MAX_DISTANCE seed the watershed
-BLUR_DISTANCE = 50.0      # unknown blobs nearer than this to a known colour, touching it, are its blur
-SPLIT_CHROMA = 0.07       # two touching objects: their mean chromaticities differ by more than this
-SPLIT_CONNECTED = 0.8     # ... and each colour is one blob (this much of it in its largest component)
-SPLIT_CONTACT = 0.5       # ... and the smaller blob's outline touches the larger one for less than this
-MIN_OBJECT_AREA = 8       # px: smaller unknown-colour components are not objects
 TABLE_CLOSE_PX = 5        # closing kernel of the table mask before its hull
 OBJECT_NAME = "object"
 
-_SQUARE3 = np.ones((3, 3), np.uint8)
 _CROSS3 = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 
 
@@ -113,7 +107,7 @@ class OpenCVSegmentation(SegmentationBackend):
         """
         if np.median(distance[mask]) >= BLUR_DISTANCE:
             return None
-        contacts = [_contact(mask, known_mask) for _, _, known_mask, _ in found]
+        contacts = [contact(mask, known_mask) for _, _, known_mask, _ in found]
         best = int(np.argmax(contacts)) if contacts else -1
         return best if best >= 0 and contacts[best] > 0 else None
 
@@ -127,14 +121,14 @@ class OpenCVSegmentation(SegmentationBackend):
             markers[mask & (confident | (label == "object"))] = i + 2
         cv2.watershed(np.ascontiguousarray(image), markers)
         edges = markers == -1
-        markers[edges] = cv2.dilate(markers.astype(np.float32), _SQUARE3)[edges].astype(np.int32)
+        markers[edges] = cv2.dilate(markers.astype(np.float32), SQUARE3)[edges].astype(np.int32)
         return np.maximum(markers - 1, 0)
 
     # --- per frame -------------------------------------------------------------------------------
     def _segment_one(self, image: np.ndarray, groups: np.ndarray, distance: np.ndarray, id_map: np.ndarray) -> list[Instance]:
         """image: H,W,3 uint8, groups, distance: H,W uint8; fills id_map (H,W int32) in place."""
         found: list[tuple[str, str, np.ndarray, float]] = []           # label, name, mask, score
-        groups = _absorb_fragments(groups, distance, self._unknown_group)
+        groups = absorb_fragments(groups, distance, self._unknown_group)
         taken = np.zeros(groups.shape, bool)
         for k, name in enumerate(self._names):
             mask = groups == k + 1
@@ -142,13 +136,13 @@ class OpenCVSegmentation(SegmentationBackend):
                 continue
             if name in SOLID_INSTANCES:                    # a thin patch of their colour is an edge mix
                 mask = cv2.erode(mask.astype(np.uint8), _CROSS3).astype(bool)
-            mask = _main_parts(mask, MIN_KNOWN_AREA, keep_all=name == "robot")
+            mask = main_parts(mask, MIN_KNOWN_AREA, keep_all=name == "robot")
             if mask.any():
                 score = float(np.clip(1.0 - distance[mask].mean() / self.max_distance, 0.0, 1.0))
                 found.append((self.prototypes.instance_labels[name], name, mask, 0.5 + 0.5 * score))
                 taken |= mask
         raw_unknown = (groups == self._unknown_group).astype(np.uint8)
-        unknown = cv2.morphologyEx(cv2.morphologyEx(raw_unknown, cv2.MORPH_OPEN, _CROSS3), cv2.MORPH_CLOSE, _SQUARE3)
+        unknown = cv2.morphologyEx(cv2.morphologyEx(raw_unknown, cv2.MORPH_OPEN, _CROSS3), cv2.MORPH_CLOSE, SQUARE3)
         unknown[taken] = 0
         count, labels, stats, _ = cv2.connectedComponentsWithStats(unknown, connectivity=8)
         for c in range(1, count):
@@ -160,103 +154,25 @@ class OpenCVSegmentation(SegmentationBackend):
                 label, name, known_mask, score = found[owner]
                 found[owner] = (label, name, known_mask | mask, score)
                 continue
-            for part in _split_by_colour(image, mask):
+            for part in split_by_colour(image, mask):
                 excess = distance[part].mean() / self.max_distance - 1.0     # how far beyond any known colour
                 found.append(("object", OBJECT_NAME, part, 0.5 + 0.5 * float(np.clip(excess, 0.0, 1.0))))
-        found.sort(key=lambda f: (LABELS.index(f[0]), -int(f[2].sum())))
-        id_map[:] = self._watershed(image, groups, distance, found)
+        return self._number(self._watershed(image, groups, distance, found), found, id_map)
+
+    @staticmethod
+    def _number(regions: np.ndarray, found: list, id_map: np.ndarray) -> list[Instance]:
+        """regions: H,W int32 (found[i] -> i+1) -> instances numbered 1..n by label, then decreasing
+        area (instances the watershed left too small are dropped); writes those ids into id_map."""
+        areas = np.bincount(regions.ravel(), minlength=len(found) + 1)[1:]
+        kept = [i for i, f in enumerate(found) if areas[i] >= (MIN_OBJECT_AREA if f[0] == "object" else MIN_KNOWN_AREA)]
+        kept.sort(key=lambda i: (LABELS.index(found[i][0]), -areas[i]))
+        new_id = np.zeros(len(found) + 1, np.int32)
+        new_id[[i + 1 for i in kept]] = np.arange(1, len(kept) + 1)
+        id_map[:] = new_id[regions]
         instances = []
-        for i, (label, name, _, score) in enumerate(found, start=1):
-            mask = id_map == i
-            x, y, w, h = cv2.boundingRect(mask.astype(np.uint8))
+        for number, i in enumerate(kept, start=1):
+            label, name, _, score = found[i]
+            x, y, w, h = cv2.boundingRect((id_map == number).astype(np.uint8))
             instances.append(Instance.model_construct(   # values valid by construction: skip validation
-                id=i, label=label, name=name, score=round(score, 4), bbox=[x, y, x + w, y + h], area=int(mask.sum())))
+                id=number, label=label, name=name, score=round(score, 4), bbox=[x, y, x + w, y + h], area=int(areas[i])))
         return instances
-
-
-def _main_parts(mask: np.ndarray, min_area: int, keep_all: bool = False) -> np.ndarray:
-    """mask: H,W bool -> the union of its 8-connected components of at least min_area px and (unless
-    keep_all) at least FRAGMENT_FRACTION of the largest: one scene has one pan, so a small far-away
-    patch of pan colour is the rim of something else (colours mix at anti-aliased or blurred edges)."""
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    areas = stats[:, cv2.CC_STAT_AREA]
-    keep = np.zeros(count, bool)
-    if count > 1:
-        floor = min_area if keep_all else max(min_area, FRAGMENT_FRACTION * areas[1:].max())
-        keep[1:] = areas[1:] >= floor
-    return keep[labels]
-
-
-def _contact(mask: np.ndarray, other: np.ndarray) -> int:
-    """Pixels of `other` (H,W bool) in the 1-px ring around `mask` (H,W bool)."""
-    return int((cv2.dilate(mask.astype(np.uint8), _SQUARE3).astype(bool) & other).sum())
-
-
-def _absorb_fragments(groups: np.ndarray, distance: np.ndarray, unknown_group: int) -> np.ndarray:
-    """groups, distance: H,W uint8 -> a copy of groups where known-colour patches (4-connected, of any
-    known classes) of < ABSORB_MAX_AREA px whose 1-px ring is mostly novel colour (`unknown_group`
-    at least BLUR_DISTANCE from every known colour: not a blurred rim) become `unknown_group`.
-
-    Rings are attributed in one pass: a ring pixel belongs to the largest patch label next to it."""
-    known = ((groups > 0) & (groups != unknown_group)).astype(np.uint8)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(known, connectivity=4)
-    small = stats[:, cv2.CC_STAT_AREA] < ABSORB_MAX_AREA
-    small[0] = False
-    if not small.any():
-        return groups
-    ring_owner = np.where(labels == 0, cv2.dilate(labels.astype(np.float32), _SQUARE3).astype(np.int32), 0)
-    ring = ring_owner > 0
-    ring_size = np.bincount(ring_owner[ring], minlength=count)
-    novel = (groups[ring] == unknown_group) & (distance[ring] >= BLUR_DISTANCE)
-    ring_unknown = np.bincount(ring_owner[ring], weights=novel, minlength=count)
-    absorbed = small & (ring_size > 0) & (ring_unknown > ABSORB_RING_FRACTION * np.maximum(ring_size, 1))
-    return np.where(absorbed[labels], np.uint8(unknown_group), groups)
-
-
-def _split_by_colour(image: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
-    """image: H,W,3 uint8, mask: H,W bool -> [mask], or two masks if the blob is two solid colours."""
-    if mask.sum() < 3 * MIN_OBJECT_AREA:
-        return [mask]
-    x, y, w, h = cv2.boundingRect(mask.astype(np.uint8))
-    window = (slice(max(y - 1, 0), y + h + 1), slice(max(x - 1, 0), x + w + 1))
-    parts = _split_window(image[window], mask[window])
-    if len(parts) == 1:
-        return [mask]
-    out = []
-    for part in parts:
-        full = np.zeros(mask.shape, bool)
-        full[window] = part
-        out.append(full)
-    return out
-
-
-def _split_window(image: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
-    """`_split_by_colour` on a window around the blob."""
-    rgb = image[mask].astype(np.float32)
-    chroma = rgb / np.maximum(rgb.sum(1, keepdims=True), 1.0)                   # M,3, shading-free
-    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 1e-3)
-    cv2.setRNGSeed(0)
-    _, assign, centres = cv2.kmeans(chroma, 2, None, criteria, 1, cv2.KMEANS_PP_CENTERS)
-    if np.linalg.norm(centres[0] - centres[1]) < SPLIT_CHROMA:
-        return [mask]
-    parts = []
-    for k in (0, 1):
-        part = np.zeros(mask.shape, np.uint8)
-        part[mask] = (assign[:, 0] == k)
-        count, labels, stats, _ = cv2.connectedComponentsWithStats(part, connectivity=8)
-        areas = stats[1:, cv2.CC_STAT_AREA]
-        if count < 2 or areas.max() < max(MIN_OBJECT_AREA, SPLIT_CONNECTED * areas.sum()):
-            return [mask]
-        parts.append(labels == 1 + int(np.argmax(areas)))
-    smaller = min(parts, key=lambda m: m.sum())
-    larger = parts[1] if smaller is parts[0] else parts[0]
-    outline = smaller & ~cv2.erode(smaller.astype(np.uint8), _SQUARE3).astype(bool)
-    if _contact(larger, outline) > SPLIT_CONTACT * outline.sum():     # a core inside its blurred rim
-        return [mask]
-    stray = mask & ~(parts[0] | parts[1])                  # small pieces: to the nearer part's colour
-    if stray.any():
-        near_first = np.linalg.norm(chroma[stray[mask]] - centres[0], axis=1) <= np.linalg.norm(chroma[stray[mask]] - centres[1], axis=1)
-        ys, xs = np.nonzero(stray)
-        parts[0][ys[near_first], xs[near_first]] = True
-        parts[1][ys[~near_first], xs[~near_first]] = True
-    return parts
