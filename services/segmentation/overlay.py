@@ -1,6 +1,6 @@
 """The numbered mask overlay shown to a VLM (paper, appendix "Novel Distractor Identification").
 
-The frame is upscaled (nearest) to `OVERLAY_SIZE`, each instance is tinted with its own colour and
+The frame is upscaled (by pixel repetition) to `OVERLAY_SIZE`, each instance is tinted with its own colour and
 outlined, and its id is written at the point of the mask farthest from its outline (inside even for
 a ring-shaped mask, unlike the centroid).
 """
@@ -25,23 +25,27 @@ def tint_of(instance_id: int) -> tuple[int, int, int]:
 
 
 def render_overlay(image: np.ndarray, id_map: np.ndarray, instances: list[Instance]) -> np.ndarray:
-    """image: H,W,3 uint8, id_map: H,W int32 -> OVERLAY_SIZE,OVERLAY_SIZE,3 uint8 numbered overlay."""
-    size = (OVERLAY_SIZE, OVERLAY_SIZE)
-    big = cv2.resize(image, size, interpolation=cv2.INTER_NEAREST).astype(np.float32)
-    ids = cv2.resize(id_map.astype(np.int32), size, interpolation=cv2.INTER_NEAREST)
-    tints = np.zeros_like(big)
+    """image: H,W,3 uint8, id_map: H,W int32 -> OVERLAY_SIZE,OVERLAY_SIZE,3 uint8 numbered overlay.
+
+    Masks, outlines and label points are found at the frame's resolution and scaled up."""
+    scale = OVERLAY_SIZE // image.shape[0]
+    size = (image.shape[1] * scale, image.shape[0] * scale)
+    tints = np.zeros((int(id_map.max(initial=0)) + 1, 3), np.uint8)
     for inst in instances:
-        tints[ids == inst.id] = tint_of(inst.id)
-    covered = (ids > 0)[..., None]
-    out = np.where(covered, (1 - TINT_ALPHA) * big + TINT_ALPHA * tints, big).astype(np.uint8)
-    scale = OVERLAY_SIZE / image.shape[0]
+        if inst.id < len(tints):
+            tints[inst.id] = tint_of(inst.id)
+    small = cv2.addWeighted(image, 1 - TINT_ALPHA, tints[id_map], TINT_ALPHA, 0)        # H,W,3 tinted
+    small = np.where((id_map > 0)[..., None], small, image)
+    out = cv2.resize(small, size, interpolation=cv2.INTER_NEAREST)
     for inst in instances:
-        mask = (ids == inst.id).astype(np.uint8)
+        mask = (id_map == inst.id).astype(np.uint8)
         if not mask.any():
             continue
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        cv2.drawContours(out, contours, -1, tint_of(inst.id), 1)
-        _draw_number(out, str(inst.id), _label_point(mask), font_scale=0.35 * scale / 2)
+        scaled = [c * scale + scale // 2 for c in contours]
+        cv2.drawContours(out, scaled, -1, tint_of(inst.id), 1)
+        x, y = _label_point(mask)
+        _draw_number(out, str(inst.id), (x * scale + scale // 2, y * scale + scale // 2), font_scale=0.35 * scale / 2)
     return out
 
 
