@@ -19,4 +19,5 @@ class SegmentationBackend(abc.ABC):
     @abc.abstractmethod
     def segment(self, images: np.ndarray, prompts: list[str] | None = None) -> tuple[np.ndarray, list[list[Instance]]]:
         """images: N,H,W,3 uint8 -> id_maps: N,H,W int32 (0 = table/background, k = instances[n][k-1]),
-        instances: N lists, ids 1..n_i in order."""
+        instances: N lists, ids 1..n_i in order. `prompts` are text prompts for backends with text
+        grounding (e.g. Grounded-SAM); the colour-prototype backend ignores them."""
