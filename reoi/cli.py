@@ -11,6 +11,7 @@ import typer
 from sim.cli import app as sim_app
 from services.world_model.cli import train_app
 from services.depth.cli import train_depth_command
+from services.world_model.trust_cli import build_trust_region_command
 from reoi.serve_cli import serve, up
 from reoi.demo import demo
 
@@ -18,6 +19,7 @@ app = typer.Typer(help="ReOI: world-model plan verification robust to novel visu
 app.add_typer(sim_app, name="sim", help="Kitchen simulator: scenes, datasets, world-model evaluation.")
 app.add_typer(train_app, name="train", help="Train the embedded models.")
 train_app.command("depth")(train_depth_command)
+train_app.command("trust-region")(build_trust_region_command)
 app.command()(serve)
 app.command()(up)
 app.command()(demo)
