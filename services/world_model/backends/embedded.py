@@ -22,7 +22,7 @@ class EmbeddedWorldModel(WorldModelBackend):
         from services.world_model.model.checkpoint import CONFIG_FILE, META_FILE
         from services.world_model.model.runtime import WorldModelRuntime
 
-        checkpoint = Path(checkpoint)
+        self.checkpoint = checkpoint = Path(checkpoint)      # its folder also holds the trust region, if built
         if not (checkpoint / CONFIG_FILE).exists():
             raise FileNotFoundError(f"no world-model checkpoint in {checkpoint} (train one: `reoi train world-model`)")
         self.runtime = WorldModelRuntime.from_checkpoint(checkpoint, threads=torch_threads)
