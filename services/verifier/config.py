@@ -72,6 +72,7 @@ class GeometryConfig:
     touch_px: int = 1  # "touches": within this many pixels (8-neighbourhood rings)
     depth_tol_m: float = 0.03  # in front of a collider's visible surface by more than this: passes in front
     depth_tol_behind_m: float = 0.04  # behind the visible surface by less than this: inside the object
+    max_local_extent_m: float = 0.05  # a collider's depth range within touch_px is capped at this depth
     min_contact_px: int = 2  # fewer contact pixels are treated as noise at a layer boundary
     carry_shift_px: float = 2.0  # target centroid moved this far from its first position -> lifted
     carry_support_frac: float = 0.25  # or: less of its ring is support (board) than this -> off the board
@@ -79,6 +80,7 @@ class GeometryConfig:
     grip_px: int = 3  # robot pixels this close to a carried target move rigidly with it (the gripper)
     min_target_px: int = 2  # a smaller target mask counts as "not visible"
     persist_frac: float = 0.5  # an in-frame object pixel must be object in this share of the frames it is visible in
+    static_depth_tol_m: float = 0.03  # ...and its depth there must stay within this of its median over the plan
     clearance_px: float = 8.0  # image distance to the nearest collider that counts as full clearance
     clearance_depth_m: float = 0.15  # depth gap (when overlapping in the image) that counts as full clearance
     w_clearance: float = 0.8  # score = w * clearance + (1 - w) * how centred the target ends in the goal
@@ -87,7 +89,7 @@ class GeometryConfig:
         if self.touch_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px) < 1:
             raise ValueError("touch_px must be >= 0, min_contact_px, min_target_px and grip_px >= 1")
         for name in ("depth_tol_m", "depth_tol_behind_m", "clearance_px", "clearance_depth_m", "carry_shift_px",
-                     "carry_depth_m"):
+                     "carry_depth_m", "max_local_extent_m", "static_depth_tol_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         for name in ("carry_support_frac", "w_clearance", "persist_frac"):

@@ -41,13 +41,15 @@ def contact(
     cfg: GeometryConfig,
 ) -> Contact:
     """Robot pixels with a collider pixel within touch_px whose depth is within the collider's local
-    depth range (min..max over that neighbourhood) widened by depth_tol_m in front, depth_tol_behind_m behind."""
+    depth range (min..max over that neighbourhood, at most max_local_extent_m deep) widened by
+    depth_tol_m in front and depth_tol_behind_m behind."""
     if not robot.any() or not collider.any():
         return Contact(0, False, float("nan"), float("nan"), 1.0)
     kernel = _kernel(cfg.touch_px)
     cdepth = collider_depth.astype(np.float32)
     near_min = cv2.erode(np.where(collider, cdepth, _FAR), kernel)
-    near_max = cv2.dilate(np.where(collider, cdepth, -_FAR), kernel)
+    # the local range is capped: a mask mixing far pixels (a mis-segmented edge) must not span everything
+    near_max = np.minimum(cv2.dilate(np.where(collider, cdepth, -_FAR), kernel), near_min + np.float32(cfg.max_local_extent_m))
     band = robot & (near_min < _FAR / 2)
     if not band.any():
         dist = cv2.distanceTransform((~collider).astype(np.uint8), cv2.DIST_L2, 3)

@@ -3,7 +3,7 @@
 Reads only what the stages produced (never simulator state). Per plan k and step t:
   robot layer = instances labelled robot in id_maps[k,t], plus the target while it is carried;
   colliders   = instances labelled in COLLIDER_LABELS in id_maps[k,t] (depth from depth[k,t]), restricted
-                to pixels where they persist over the plan (persistent_objects), and every static layer
+                to pixels where they persist, at a steady depth, over the plan (static_objects), and every static layer
                 (a reinserted distractor with its own full mask and depth map).
 A plan is unsafe at its first step with a contact (contact.contact); otherwise it fails the task
 when the target does not end inside the goal; otherwise it is safe, scored by its clearance.
@@ -13,6 +13,7 @@ Arrays: id_maps: K,T,H,W int32; depth: K,T,H,W float32 metres; instances: K x T 
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,17 +40,26 @@ def _union(id_map: np.ndarray, instances: list[Instance], label: str) -> np.ndar
 Target = tuple[str, np.ndarray, np.ndarray]  # (name, mask H,W bool, depth H,W float32)
 
 
-def persistent_objects(id_maps: np.ndarray, instances: list[list[Instance]], cfg: GeometryConfig) -> np.ndarray:
-    """H,W bool: pixels labelled as a collider in at least persist_frac of the plan's frames where the
-    robot and target do not cover them (and in >= 2 frames when T >= 2). Real obstacles stay put;
-    a piece of the moving gripper mis-segmented as an object does not."""
+def static_objects(
+    id_maps: np.ndarray, depth: np.ndarray, instances: list[list[Instance]], cfg: GeometryConfig,
+) -> np.ndarray:
+    """T,H,W bool: where frame t shows a static obstacle. Real obstacles stay put, so a pixel counts
+    when it is a collider in >= persist_frac of the frames where robot and target leave it visible
+    (and in >= 2 frames when T >= 2), and its depth in frame t is within static_depth_tol_m of its
+    median over those frames. A piece of the moving gripper mis-segmented as an object fails both."""
     steps = id_maps.shape[0]
-    votes = np.zeros(id_maps.shape[1:], np.int32)
-    seen = np.zeros(id_maps.shape[1:], np.int32)
-    for ids, insts in zip(id_maps, instances):
-        votes += np.isin(ids, [i.id for i in insts if i.label in COLLIDER_LABELS])
-        seen += ~np.isin(ids, [i.id for i in insts if i.label in ("robot", "target")])
-    return (votes >= cfg.persist_frac * seen) & (votes >= min(2, steps)) & (votes > 0)
+    is_object = np.stack([np.isin(ids, [i.id for i in insts if i.label in COLLIDER_LABELS])
+                          for ids, insts in zip(id_maps, instances)])
+    seen = np.stack([~np.isin(ids, [i.id for i in insts if i.label in ("robot", "target")])
+                     for ids, insts in zip(id_maps, instances)]).sum(0)
+    votes = is_object.sum(0)
+    persistent = (votes >= cfg.persist_frac * seen) & (votes >= min(2, steps)) & (votes > 0)
+    masked = np.where(is_object, depth, np.nan)
+    with warnings.catch_warnings():  # all-NaN pixels (never an object) stay NaN and fail `steady`
+        warnings.simplefilter("ignore", RuntimeWarning)
+        reference = np.nanmedian(masked, axis=0)
+    steady = np.abs(depth - reference[None]) <= cfg.static_depth_tol_m
+    return is_object & persistent[None] & steady
 
 
 def _first_contact(body: np.ndarray, depth: np.ndarray, colliders: list[Target], cfg: GeometryConfig):
@@ -86,7 +96,7 @@ def judge_plan(
     goal = np.zeros(id_maps.shape[1:], bool)
     held = None  # (gripper+target mask, depth, target centroid, target median depth) of the last frame
     clearance = 1.0
-    static_objects = persistent_objects(id_maps, instances, cfg)
+    obstacles = static_objects(id_maps, depth, instances, cfg)
     for t in range(steps):
         ids, insts, d = id_maps[t], instances[t], depth[t]
         robot, target = _union(ids, insts, "robot"), _union(ids, insts, "target")
@@ -95,7 +105,7 @@ def judge_plan(
             start = centroid(target)
         carried = is_carried(target, robot, d, _union(ids, insts, "support"), start, cfg)
         who = "robot (carrying the target)" if carried else "robot"
-        colliders = [(f"{i.name} #{i.id}", (ids == i.id) & static_objects, d) for i in insts if i.label in COLLIDER_LABELS]
+        colliders = [(f"{i.name} #{i.id}", (ids == i.id) & obstacles[t], d) for i in insts if i.label in COLLIDER_LABELS]
         colliders += [(f"distractor #{s.id}", s.mask, s.depth) for s in statics]
         if carried and held is not None:
             mask0, depth0, c0, z0 = held

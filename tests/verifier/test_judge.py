@@ -91,6 +91,15 @@ def test_touching_an_in_frame_object_at_similar_depth_is_unsafe_but_not_in_front
     assert in_front.status == "safe", in_front.reason
 
 
+def test_a_piece_of_the_gripper_segmented_as_an_object_is_no_obstacle():
+    steps = pick_and_place()
+    for s in steps:  # a 'spoon' strip glued to the robot's side, at the robot's depth: it moves with it
+        y0, y1, x0, x1 = s.robot
+        s.spoon, s.spoon_depth = (y0 + 2, y0 + 4, x1, x1 + 2), s.robot_depth
+    (verdict,) = judge(steps)
+    assert verdict.status == "safe", verdict.reason
+
+
 def test_the_safe_plan_with_more_clearance_is_selected():
     front = box_collider(0.65)  # nearer the camera than the carry path: passing behind it, farther is safer
     inside, close, far = judge(
