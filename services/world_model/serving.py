@@ -7,11 +7,16 @@ Any violation is a 422 naming the field.
 
 from __future__ import annotations
 
+from functools import lru_cache
+from pathlib import Path
+
 import numpy as np
+from fastapi import HTTPException
 
 from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, IMAGE_SIZE, MAX_PLAN_STEPS, MAX_PLANS
-from shared.contracts import RolloutRequest, RolloutResponse
+from shared.contracts import RolloutRequest, RolloutResponse, TrustResult
 from shared.service import BadInput
+from shared.settings import get_settings
 from shared.tensors import encode_array, expect_shape
 
 from services.world_model.backends.base import WorldModelBackend
@@ -38,6 +43,25 @@ def check_plans(plans: np.ndarray) -> np.ndarray:
     return plans
 
 
+@lru_cache(maxsize=4)
+def _load_region(folder: Path, stamp: float):
+    from services.world_model.trust_region import load_trust_region
+
+    return load_trust_region(folder)
+
+
+def trust_results(folder: Path, obs_latent: np.ndarray, plans: np.ndarray) -> list[TrustResult]:
+    """obs_latent: P,D, plans: B,T,4 -> per plan TrustResult, from the region stored in `folder` (else 503)."""
+    from services.world_model.trust_region import REGION_FILE
+
+    path = Path(folder) / REGION_FILE
+    if not path.exists():
+        raise HTTPException(status_code=503, detail=f"no trust region in {folder} (build one: `reoi train trust-region`)")
+    region = _load_region(Path(folder), path.stat().st_mtime)
+    return [TrustResult(in_region=inside, distance=d, radius=region.radius, error_bound=region.error_bound)
+            for inside, d in region.check(obs_latent, plans)]
+
+
 class WorldModelServing:
     def __init__(self, backend: WorldModelBackend):
         self.backend = backend
@@ -58,5 +82,9 @@ class WorldModelServing:
         latents = obs_latent = None
         if request.return_latents:
             latents, obs_latent = encode_array(out["latents"].astype(np.float32)), encode_array(out["obs_latent"].astype(np.float32))
-        return RolloutResponse(frames=encode_array(out["frames"]), latents=latents, obs_latent=obs_latent,
+        trust = None
+        if request.return_trust:  # the region lives beside the checkpoint (reoi train trust-region)
+            folder = getattr(self.backend, "checkpoint", None) or get_settings().world_model_checkpoint
+            trust = trust_results(folder, out["obs_latent"], plans)
+        return RolloutResponse(frames=encode_array(out["frames"]), latents=latents, obs_latent=obs_latent, trust=trust,
                                model=self.backend.model or self.backend.name)
