@@ -1,8 +1,11 @@
 """`reoi sim eval-world-model`: world-model rollouts against the simulator on held-out scenes.
 
 For each held-out scene seed (drawn from EVAL_MASTER_SEED, disjoint from any training manifest's seeds), one
-scripted plan (sim.plans.sample_plans) is rolled out by the simulator and by the world model from the same first
-frame, once without and once with 1-3 novel distractors (the same scene: sim draws distractors last).
+scripted plan is rolled out by the simulator and by the world model from the same first frame, once without and
+once with 1-3 novel distractors (the same scene: sim draws distractors last). `plans="demo"` (default) uses the
+training data's scripted demonstrations (sim.plans.sample_demo, 24-step pacing, first `steps` actions: in
+distribution); `plans="sampler"` uses the gateway's candidate sampler (sim.plans.sample_plans with horizon=steps,
+whole pick-and-place in `steps` actions: faster moves than in training).
 Per rollout step: SSIM/PSNR (shared.metrics) and the mean absolute error inside the distractors' pixels.
 """
 
@@ -34,9 +37,9 @@ def _training_seeds(data: Path) -> set[int]:
     return seeds
 
 
-def simulate(seeds: list[int], steps: int, specs) -> dict[str, np.ndarray]:
+def simulate(seeds: list[int], steps: int, specs, plan_kind: str = "demo") -> dict[str, np.ndarray]:
     """-> obs0: N,2,H,W,3 (clean, distractors); proprio0: N,4; plans: N,T,4; truth: N,2,T,H,W,3; distractor_mask: N,T,H,W."""
-    from sim.plans import sample_plans
+    from sim.plans import sample_demo, sample_plans
     from sim.scene import FIRST_DISTRACTOR_ID
     from sim.simulator import Simulator
 
@@ -44,7 +47,13 @@ def simulate(seeds: list[int], steps: int, specs) -> dict[str, np.ndarray]:
     for seed in seeds:
         clean, dist = Simulator.from_seed(seed), Simulator.from_seed(seed, specs)
         rng = np.random.default_rng([seed, 7])
-        plan = sample_plans(clean.scene.layout, 1, rng, horizon=steps, start=np.asarray(clean.scene.gripper_start))[0][0]
+        start = np.asarray(clean.scene.gripper_start)
+        if plan_kind == "demo":
+            plan = sample_demo(clean.scene.layout, rng, start)[0][:steps]
+        elif plan_kind == "sampler":
+            plan = sample_plans(clean.scene.layout, 1, rng, horizon=steps, start=start)[0][0]
+        else:
+            raise ValueError(f"plans must be 'demo' or 'sampler', got {plan_kind!r}")
         first_c, first_d = clean.reset(), dist.reset()
         roll_c, roll_d = clean.rollout(plan), dist.rollout(plan)
         obs0.append(np.stack([first_c.rgb, first_d.rgb]))
@@ -63,20 +72,20 @@ def region_mae(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> list[fl
 
 
 def evaluate(checkpoint: Path, scenes: int, steps: int, distractor_file: Path, data: Optional[Path] = None,
-             threads: int = 2) -> tuple[dict, dict[str, np.ndarray]]:
+             threads: int = 2, plans: str = "demo") -> tuple[dict, dict[str, np.ndarray]]:
     from services.world_model.model.runtime import WorldModelRuntime
     from shared.metrics import by_step, psnr, ssim
     from sim.distractor_spec import load_distractors
 
     rt = WorldModelRuntime.from_checkpoint(checkpoint, threads=threads)
     seeds = held_out_seeds(scenes, _training_seeds(data) if data and Path(data).exists() else set())
-    sim = simulate(seeds, steps, load_distractors(distractor_file))
+    sim = simulate(seeds, steps, load_distractors(distractor_file), plans)
     preds = []
     for k in range(2):  # 0: in distribution, 1: with distractors
         out = rt.rollout_numpy(sim["obs0"][:, k : k + 1], sim["plans"], proprio=sim["proprio0"])
         preds.append(out["frames"])
     pred = np.stack(preds, 1)  # N,2,T,H,W,3
-    report: dict = {"scenes": len(seeds), "steps": steps, "checkpoint": str(checkpoint),
+    report: dict = {"scenes": len(seeds), "steps": steps, "plans": plans, "checkpoint": str(checkpoint),
                     "distractors": str(distractor_file), "seeds": seeds}
     for k, name in enumerate(("in_distribution", "with_distractors")):
         truth, p = sim["truth"][:, k], pred[:, k]
@@ -107,7 +116,7 @@ def print_table(report: dict) -> None:
 
     ind, wd = report["in_distribution"], report["with_distractors"]
     table = Table(title=f"world model vs simulator: {report['scenes']} held-out scenes")
-    for col in ("step", "SSIM", "SSIM +distr.", "PSNR", "PSNR +distr.", "distr. MAE (clean WM)", "distr. MAE"):
+    for col in ("step", "SSIM", "SSIM +distr.", "PSNR", "PSNR +distr.", "region MAE, no distr.", "distr. MAE"):
         table.add_column(col, justify="right")
     for t in range(report["steps"]):
         table.add_row(str(t + 1), f"{ind['ssim_by_step'][t]:.3f}", f"{wd['ssim_by_step'][t]:.3f}",
@@ -125,14 +134,15 @@ def eval_world_model(
     json_out: Optional[Path] = typer.Option(None, "--json", help="write the metrics here"),
     strip: Path = typer.Option(Path("out/wm_strip.png"), help="PNG strip: truth/prediction rows, without/with distractors"),
     threads: int = typer.Option(2, help="torch intra-op threads"),
+    plans: str = typer.Option("demo", help="demo: scripted demonstrations as in training; sampler: the gateway's plan sampler"),
 ) -> None:
     """Compare world-model rollouts with the simulator: SSIM/PSNR per step, without and with novel distractors."""
-    report, arrays = evaluate(checkpoint, scenes, steps, distractors, data, threads)
+    report, arrays = evaluate(checkpoint, scenes, steps, distractors, data, threads, plans)
     print_table(report)
     ind, wd = report["in_distribution"]["ssim_by_step"][-1], report["with_distractors"]["ssim_by_step"][-1]
     typer.echo(f"step {steps}: SSIM {ind:.3f} in distribution, {wd:.3f} with distractors ({wd - ind:+.3f})")
     if wd >= ind:
-        typer.echo("WARNING: predictions with novel distractors did NOT degrade", err=True)
+        typer.echo("WARNING: predictions with novel distractors did NOT degrade (SSIM)", err=True)
     typer.echo(f"wrote {save_strip(arrays, strip)}")
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)

@@ -166,13 +166,15 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
         record = {"epoch": progress["epoch"], "step": progress["step"], "elapsed_s": round(progress["elapsed_s"], 1),
                   "lr_factor": round(factor, 4), **{k: round(v / counts[k], 5) for k, v in sums.items()}}
         if val_eps is not None and t.val_episodes:
+            start = time.perf_counter()
             record["val_ssim_by_step"] = [round(v, 4) for v in val_ssim_by_step(model, val_eps, t.val_steps, t.val_episodes)]
+            progress["elapsed_s"] += time.perf_counter() - start  # the budget counts evaluation time too
         with open(out / LOG_FILE, "a") as f:
             f.write(json.dumps(record) + "\n")
         log(" ".join(f"{k}={v}" for k, v in record.items()))
         if progress["epoch"] % t.save_every_x_epoch == 0 or _finished(t, progress):
             save_state(out, model, opt, progress, rng)
-            save_checkpoint(model, out / CHECKPOINT_DIR, meta={"train": record, "data": str(data)})
+            save_checkpoint(model, out / CHECKPOINT_DIR, meta={"steps": progress["step"], "train": record, "data": str(data)})
     return record
 
 

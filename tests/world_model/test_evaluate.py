@@ -1,0 +1,41 @@
+import json
+
+import numpy as np
+import torch
+from typer.testing import CliRunner
+
+from services.world_model.evaluate import eval_world_model, held_out_seeds, region_mae
+from services.world_model.model.checkpoint import save_checkpoint
+from services.world_model.model.world_model import WorldModel
+
+
+def test_region_mae():
+    a = np.zeros((1, 2, 4, 4, 3), np.uint8)
+    b = np.full_like(a, 10)
+    mask = np.zeros((1, 2, 4, 4), bool)
+    mask[0, 0, :2] = True
+    out = region_mae(a, b, mask)
+    assert out[0] == 10.0 and np.isnan(out[1])
+
+
+def test_held_out_seeds_exclude_training():
+    seeds = held_out_seeds(4, set())
+    assert len(held_out_seeds(4, {seeds[0]})) == 4 and seeds[0] not in held_out_seeds(4, {seeds[0]})
+
+
+def test_eval_command_writes_json_and_strip(tiny_cfg, tmp_path):
+    import typer
+
+    torch.manual_seed(0)
+    ck = save_checkpoint(WorldModel(tiny_cfg), tmp_path / "ck")
+    app = typer.Typer()
+    app.command()(eval_world_model)
+    args = ["--checkpoint", str(ck), "--scenes", "2", "--steps", "3", "--data", str(tmp_path / "none"),
+            "--json", str(tmp_path / "wm.json"), "--strip", str(tmp_path / "strip.png"), "--threads", "1"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    report = json.loads((tmp_path / "wm.json").read_text())
+    assert report["scenes"] == 2
+    for key in ("in_distribution", "with_distractors"):
+        assert len(report[key]["ssim_by_step"]) == 3 and len(report[key]["psnr_by_step"]) == 3
+    assert (tmp_path / "strip.png").stat().st_size > 0
