@@ -9,7 +9,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field, field_validator
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from shared.constants import DEFAULT_PORTS
@@ -43,6 +43,12 @@ class Settings(BaseSettings):
     depth_backend: str = "embedded"
     depth_checkpoint: Path = REPO_ROOT / "checkpoints" / "depth"
     verifier_backend: str = "geometric"
+    vlm_base_url: str | None = Field(None, description="verifier openai backend: the server's /v1 root URL")
+    vlm_model: str | None = Field(None, description="verifier openai backend: model name sent in every request")
+    vlm_api_key: SecretStr | None = Field(None, description="verifier openai backend: bearer key (env only, never logged)")
+    vlm_timeout_s: float = Field(60.0, gt=0, description="verifier openai backend: per-attempt HTTP timeout")
+    vlm_max_retries: int = Field(2, ge=0, description="verifier openai backend: retries on 429/5xx/connection errors")
+    vlm_backoff_s: float = Field(0.5, ge=0, description="verifier openai backend: first retry wait, doubled each retry")
 
     torch_threads: int = Field(1, ge=1, description="intra-op threads per torch service process")
     stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage")
