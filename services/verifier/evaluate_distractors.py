@@ -37,7 +37,7 @@ MIN_GT_PX = 4  # ground-truth distractors smaller than this on frame 0 are not c
 app = typer.Typer(add_completion=False)
 
 
-def _gt_instances(instance_map: np.ndarray, table) -> list[Instance]:
+def gt_instances(instance_map: np.ndarray, table) -> list[Instance]:
     """The simulator's instance map -> Instance list with its labels (the `gt` segmentation)."""
     names = {i.id: i for i in table}
     out = []
@@ -118,7 +118,7 @@ def main(
             id_maps, instance_lists = segment.segment(obs0.rgb[None])
             id_map, instances = id_maps[0], instance_lists[0]
         else:
-            id_map, instances = obs0.instances, _gt_instances(obs0.instances, sim.instance_table)
+            id_map, instances = obs0.instances, gt_instances(obs0.instances, sim.instance_table)
         scores = backend.identify_distractors(obs0.rgb, frame_k, id_map, instances, None, k)
         flagged = np.isin(id_map, [s.id for s in scores if s.flagged])
         for s in scores:

@@ -25,7 +25,7 @@ import numpy as np
 import typer
 
 from services.verifier.backends.geometric import GeometricBackend
-from services.verifier.evaluate_distractors import FIRST_DISTRACTOR_ID, _gt_instances
+from services.verifier.evaluate_distractors import FIRST_DISTRACTOR_ID, gt_instances
 from services.verifier.judge import Collider
 from shared.settings import get_settings
 
@@ -39,7 +39,7 @@ def _layers(rolls, sim, segment, estimate):
         depth = estimate(np.concatenate([r.rgb for r in rolls])).reshape(depth.shape)
     if segment is None:
         ids = np.stack([r.instances for r in rolls]).astype(np.int32)
-        return ids, depth, [[_gt_instances(r.instances[t], sim.instance_table) for t in range(len(r.instances))] for r in rolls]
+        return ids, depth, [[gt_instances(r.instances[t], sim.instance_table) for t in range(len(r.instances))] for r in rolls]
     k, t = depth.shape[:2]
     maps, insts = segment.segment(np.concatenate([r.rgb for r in rolls]))
     return maps.reshape(k, t, *maps.shape[1:]).astype(np.int32), depth, [insts[i * t:(i + 1) * t] for i in range(k)]

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from services.verifier.backends.geometric import GeometricBackend
+from services.verifier.evaluate_distractors import gt_instances
 from services.verifier.serving import VerifierServing
-from shared.contracts import Instance, StaticLayer, VerifyRequest
+from shared.contracts import StaticLayer, VerifyRequest
 from shared.tensors import encode_array
 
 simulator = pytest.importorskip("sim.simulator")
@@ -20,16 +21,6 @@ from sim.plans import sample_plans  # noqa: E402
 from sim.scene import FIRST_DISTRACTOR_ID  # noqa: E402
 
 SEEDS = (1, 9)  # scenes with colliding, safe and failing plans among 8 sampled ones
-
-
-def _instances(id_map: np.ndarray, table) -> list[Instance]:
-    info = {i.id: i for i in table}
-    out = []
-    for iid in np.unique(id_map[id_map > 0]):
-        ys, xs = np.nonzero(id_map == iid)
-        out.append(Instance(id=int(iid), label=info[int(iid)].label, name=info[int(iid)].name, score=1.0,
-                            bbox=[int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1], area=int(xs.size)))
-    return out
 
 
 def reoi_request(seed: int):
@@ -49,7 +40,7 @@ def reoi_request(seed: int):
         frames=encode_array(np.stack([r.rgb for r in rolls])),
         id_maps=encode_array(np.stack([r.instances for r in rolls]).astype(np.int32)),
         depth=encode_array(np.stack([r.depth for r in rolls]).astype(np.float32)),
-        instances=[[_instances(r.instances[t], sim.instance_table) for t in range(len(r.instances))] for r in rolls],
+        instances=[[gt_instances(r.instances[t], sim.instance_table) for t in range(len(r.instances))] for r in rolls],
         static_layers=statics,
     )
     return request, truth, modes

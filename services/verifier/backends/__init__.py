@@ -5,7 +5,7 @@ from __future__ import annotations
 from services.verifier.backends.base import Judgement, VerifierBackend
 from shared.settings import Settings
 
-KNOWN_BACKENDS = ("geometric",)
+KNOWN_BACKENDS = ("geometric", "openai")
 
 
 def load_backend(settings: Settings) -> VerifierBackend:
@@ -14,6 +14,10 @@ def load_backend(settings: Settings) -> VerifierBackend:
         from services.verifier.backends.geometric import GeometricBackend
 
         return GeometricBackend()
+    if name == "openai":
+        from services.verifier.backends.openai_vlm import OpenAIVLMBackend
+
+        return OpenAIVLMBackend.from_settings(settings)
     raise ValueError(f"unknown verifier_backend {name!r}; known: {', '.join(KNOWN_BACKENDS)}")
 
 
