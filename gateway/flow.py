@@ -22,6 +22,7 @@ import numpy as np
 from gateway.imagine import Imagination, Imaginer, Run
 from gateway import checks
 from gateway.stages import Stages
+from gateway.trust_region import apply_trust_region
 from shared.client import StageError
 from shared.constants import IMAGE_SIZE
 from shared.contracts import (
@@ -74,6 +75,10 @@ class ReoiFlow:
             imagined = await self.imaginer.imagine(observation, plans, request.proprio, safety, request.mode, run)
             answer = await run.timed("verify", self.stages.verify(self._verify_request(request.instruction, imagined)))
             answer = checks.verdicts("verifier", answer, plans=plans.shape[0], steps=plans.shape[1])
+            if imagined.trust is not None:  # the TrustRegion baseline: untrusted plans are rejected
+                decision, selected, reason, verdicts = apply_trust_region(answer.verdicts, imagined.trust)
+                answer = answer.model_copy(update={"decision": decision, "selected": selected, "reason": reason,
+                                                   "verdicts": verdicts})
             frames = await asyncio.to_thread(_png_frames, imagined.frames) if request.return_frames else None
         except StageError as exc:
             log.warning("escalating: stage %s failed: %s", exc.stage, exc.message)

@@ -6,6 +6,8 @@ reoi:   roll out the safety-check plan | segment (with overlay) | depth of the o
            original observation, roll out all K plans from the inpainted observation (one batch),
            segment | depth all K*T frames (one batch each), composite the layers back in.
 direct: roll out all K plans from the observation, segment | depth the frames, nothing composited.
+trust_region: as direct, and the world model also checks each (observation, plan) against its
+        trust region (the gateway then rejects untrusted plans: gateway.trust_region).
 
 Shapes: observation H,W,3 uint8; plans K,T,4 float32; frames K,T,H,W,3 uint8; id_maps K,T,H,W int32;
 depth K,T,H,W float32. Every answer is checked against the request (`gateway.checks`).
@@ -28,6 +30,7 @@ from gateway.stages import Stages
 from shared.constants import IMAGE_SIZE
 from shared.contracts import (
     DepthRequest, DistractorOut, DistractorRequest, InpaintRequest, Instance, RolloutRequest, SegmentRequest,
+    TrustResult,
 )
 from shared.settings import Settings
 from shared.tensors import encode_array
@@ -58,6 +61,7 @@ class Imagination:
     depth: np.ndarray                    # K,T,H,W float32: depth of the predicted frames (pre-composite)
     layers: list[DistractorLayer]        # the reinserted distractors ([] in direct mode or without any)
     inpainted: np.ndarray | None = None  # H,W,3 uint8: the observation the plans were rolled out from, if changed
+    trust: list[TrustResult] | None = None  # per plan, mode trust_region only
 
 
 async def gather_or_cancel(*awaitables: Awaitable[Any]) -> list[Any]:
@@ -81,8 +85,10 @@ class Imaginer:
         self, observation: np.ndarray, plans: np.ndarray, proprio: list[float] | None,
         safety_plan: np.ndarray | None, mode: str, run: Run,
     ) -> Imagination:
-        if mode == "direct":
-            return await self.predict(observation, plans, proprio, run)
+        if mode in ("direct", "trust_region"):
+            return await self.predict(observation, plans, proprio, run, trust=mode == "trust_region")
+        if mode != "reoi":
+            raise ValueError(f"unknown mode {mode!r}")
         if safety_plan is None:
             safety_plan = default_safety_plan(proprio, self.settings.distractor_frame_k)
         obs = encode_array(observation[None])
@@ -124,12 +130,16 @@ class Imaginer:
         predicted.layers, predicted.inpainted = layers, inpainted
         return predicted
 
-    async def predict(self, start: np.ndarray, plans: np.ndarray, proprio: list[float] | None, run: Run) -> Imagination:
+    async def predict(
+        self, start: np.ndarray, plans: np.ndarray, proprio: list[float] | None, run: Run, trust: bool = False,
+    ) -> Imagination:
         """Roll all K plans out from `start` (one batch), then segment | depth the K*T frames."""
         k, t = plans.shape[:2]
-        rollout = await run.timed("rollout_plans", self.stages.rollout(
-            RolloutRequest(observations=encode_array(start[None]), proprio=proprio, plans=encode_array(plans))))
+        rollout = await run.timed("rollout_plans", self.stages.rollout(RolloutRequest(
+            observations=encode_array(start[None]), proprio=proprio, plans=encode_array(plans), return_trust=trust)))
         frames = checks.decode("world_model", rollout.frames, "frames", (k, t, S, S, 3), "uint8")
+        if trust and (rollout.trust is None or len(rollout.trust) != k):
+            raise checks.inconsistent("world_model", f"trust has {len(rollout.trust or [])} results for {k} plans")
         flat = encode_array(frames.reshape(k * t, S, S, 3))
         segmented, depth = await gather_or_cancel(
             run.timed("segment_frames", self.stages.segment(SegmentRequest(images=flat))),
@@ -141,5 +151,5 @@ class Imaginer:
         instances = [segmented.instances[i * t:(i + 1) * t] for i in range(k)]
         return Imagination(
             frames=frames, id_maps=id_maps.reshape(k, t, S, S), instances=instances,
-            depth=depths.reshape(k, t, S, S), layers=[],
+            depth=depths.reshape(k, t, S, S), layers=[], trust=rollout.trust if trust else None,
         )

@@ -13,7 +13,7 @@ from shared.client import StageError
 from shared.constants import IMAGE_SIZE
 from shared.contracts import (
     DepthResponse, DistractorResponse, DistractorScore, InpaintResponse, Instance, PlanVerdict, Readiness,
-    RolloutResponse, SegmentResponse, VerifyResponse,
+    RolloutResponse, SegmentResponse, TrustResult, VerifyResponse,
 )
 from shared.tensors import encode_array, encode_png
 
@@ -66,7 +66,11 @@ class FakeStages:
             for j in range(t):
                 col = 4 + 6 * j
                 frames[i, j, 22:28, col:col + 6] = GRIPPER
-        return RolloutResponse(frames=encode_array(frames), model="fake")
+        trust = None
+        if request.return_trust:  # plan 0 is outside the trust region
+            trust = [TrustResult(in_region=i > 0, distance=0.2 if i == 0 else 0.05, radius=0.1, error_bound=1.0)
+                     for i in range(b)]
+        return RolloutResponse(frames=encode_array(frames), trust=trust, model="fake")
 
     async def segment(self, request):
         self._enter("segmentation", request)

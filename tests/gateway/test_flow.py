@@ -68,6 +68,15 @@ def test_direct_mode_skips_the_intervention():
         "rollout_plans", "segment_frames", "depth_frames", "verify", "total"}
 
 
+def test_trust_region_mode_rejects_untrusted_plans():
+    stages = FakeStages()
+    request = SelectRequest(observation=observation_png(), plans=PLANS).model_copy(update={"mode": "trust_region"})
+    answer = asyncio.run(ReoiFlow(stages, Settings()).select(request))
+    assert stages.requests("world_model")[0].return_trust and answer.distractors == []
+    assert answer.plans[0].status == "unsafe" and answer.plans[0].reason.startswith("outside trust region")
+    assert answer.decision == "execute" and answer.selected == 1
+
+
 @pytest.mark.parametrize("stage", ["world_model", "segmentation", "inpainting", "depth", "verifier"])
 def test_any_failed_stage_escalates(stage):
     answer = _select(FakeStages(fail=stage))
