@@ -43,6 +43,36 @@ class Settings(BaseSettings):
     depth_backend: str = "embedded"
     depth_checkpoint: Path = REPO_ROOT / "checkpoints" / "depth"
     verifier_backend: str = "geometric"
+    # learned backends (docs/BACKENDS.md): model files come from local paths only, never a hub
+    torch_device: str = Field("cpu", description="torch device of the learned backends: cpu, cuda, cuda:1, ...")
+    world_model_trust_pickle: Path | None = Field(
+        None, description="dino_wm: the checkpoint folder whose pickled modules may be unpickled (must equal it)")
+    world_model_dino_wm_src: Path | None = Field(None, description="dino_wm: local dino_wm checkout put on sys.path")
+    world_model_dino_wm_epoch: int | None = Field(None, description="dino_wm: checkpoints/model_<epoch>.pth; default latest")
+    world_model_dino_wm_stats: Path | None = Field(
+        None, description="dino_wm: action/proprio stats JSON; default <checkpoint>/norm_stats.json")
+    world_model_dinov2_path: Path | None = Field(
+        None, description="dino_wm: local dinov2 checkout (hubconf.py) or torch-hub cache dir for the frozen encoder")
+    world_model_dinov2_weights: Path | None = Field(
+        None, description="dino_wm: DINOv2 state dict; default <hub>/checkpoints/<name>_pretrain.pth")
+    segmentation_sam2_checkpoint: Path | None = Field(None, description="sam2: the .pt checkpoint")
+    segmentation_sam2_config: str = Field(
+        "configs/sam2.1/sam2.1_hiera_t.yaml", description="sam2: config name in the sam2 package, or a .yaml path")
+    segmentation_detector_path: Path | None = Field(
+        None, description="sam2: local transformers Grounding DINO folder; with it, text prompts give boxes (Grounded-SAM2)")
+    segmentation_prompts: str = Field(
+        "robot arm. gripper. green pepper. pan. cutting board. stove. object.",
+        description="sam2 with a detector: prompts used when a request has none ('. '-separated)")
+    segmentation_box_threshold: float = Field(0.3, ge=0, le=1, description="sam2: detector box score threshold")
+    segmentation_text_threshold: float = Field(0.25, ge=0, le=1, description="sam2: detector phrase threshold")
+    inpainting_model_path: Path | None = Field(
+        None, description="learned: a LaMa TorchScript file (.pt) or a local diffusers inpainting pipeline folder")
+    inpainting_prompt: str = Field("", description="learned (diffusers): the text prompt of every fill")
+    inpainting_work_size: int | None = Field(None, ge=8, description="learned: side images are filled at (LaMa 256, diffusers 512)")
+    depth_anything_path: Path | None = Field(None, description="depth_anything: local transformers model folder")
+    depth_anything_metric: bool = Field(False, description="depth_anything: the model outputs metres (metric fine-tune)")
+    depth_near_m: float = Field(0.8, gt=0, description="depth_anything relative: depth of the nearest scene point")
+    depth_far_m: float = Field(1.6, gt=0, description="depth_anything relative: depth of the farthest scene point")
     vlm_base_url: str | None = Field(None, description="verifier openai backend: the server's /v1 root URL")
     vlm_model: str | None = Field(None, description="verifier openai backend: model name sent in every request")
     vlm_api_key: SecretStr | None = Field(None, description="verifier openai backend: bearer key (env only, never logged)")
