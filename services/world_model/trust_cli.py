@@ -90,6 +90,8 @@ def build_trust_region_command(
     percentile: float = typer.Option(THRESHOLD_PERCENTILE, help="error threshold = this percentile of training errors"),
     seed: int = 0,
     threads: int = typer.Option(2, help="torch intra-op threads"),
+    check_scenes: int = typer.Option(20, help="then check in-region rates on this many scenes with/without distractors"),
+    distractors: Path = typer.Option(REPO_ROOT / "sim" / "distractors" / "default.json", help="for the check"),
     progress: bool = True,
 ) -> None:
     """Build the world model's trust region (Knuth et al. 2021) and store it beside the checkpoint."""
@@ -111,3 +113,13 @@ def build_trust_region_command(
     console.print(f"threshold {region.threshold:.2f} (p{percentile:g} of training errors), r = {region.radius:.3f}, "
                   f"L = {region.lipschitz:.3f}, e_T = {region.max_error:.2f}, bound eps = L*b_T + e_T = "
                   f"{region.error_bound:.2f}  ->  {paths[0]}, {paths[1]}")
+    if check_scenes > 0:
+        from services.world_model.model.runtime import WorldModelRuntime
+        from sim.bench.trust_check import in_region_rates
+
+        rates = in_region_rates(WorldModelRuntime.from_checkpoint(checkpoint, threads=threads), region, distractors,
+                                scenes=check_scenes, horizon=horizon)
+        for name, r in rates.items():
+            console.print(f"{name:>16}: in region {r['in_region_rate']:.3f} of {r['pairs']} (observation, plan) pairs, "
+                          f"mean distance {r['mean_distance']:.3f} (r = {region.radius:.3f}), "
+                          f"observation-block distance {r['mean_obs_distance']:.3f} (within r: {r['obs_in_region_rate']:.2f})")

@@ -1,0 +1,94 @@
+"""`reoi bench`: N random trials with novel distractors, four methods, the paper's tables.
+
+By default the whole stack runs as local processes (reoi.stack.Stack, free loopback ports) and the
+benchmark talks to the gateway over HTTP; `--gateway URL` uses a running gateway (rollout / verify
+calls go to REOI_WORLD_MODEL_URL / REOI_VERIFIER_URL); `--in-process` runs ReoiFlow on LocalStages.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import typer
+
+from shared.settings import REPO_ROOT, Settings
+from sim.distractor_spec import DEFAULT_FILE
+
+REPORT_TRIALS = 3          # trials whose frames go into the HTML report
+DEFAULT_REPORT = REPO_ROOT / "out" / "bench"
+
+
+@contextmanager
+def open_system(gateway: str | None, in_process: bool, log_dir: Path):
+    """-> a sim.bench.client System; starts (and stops) the process stack when neither option is given."""
+    from sim.bench.client import HttpSystem, LocalSystem
+
+    settings = Settings()
+    if in_process:
+        yield LocalSystem(settings)
+    elif gateway:
+        yield HttpSystem(gateway, settings.world_model_url, settings.verifier_url)
+    else:
+        from reoi.registry import SERVICES
+        from reoi.stack import Stack, free_port
+
+        env = {"REOI_RECORD_DIR": str(log_dir / "decisions"), "REOI_STAGE_TIMEOUT_S": "300"}
+        with Stack(SERVICES, ports={n: free_port() for n in SERVICES}, log_dir=log_dir / "logs", env=env,
+                   ready_timeout_s=300) as stack:
+            yield HttpSystem(stack.urls["gateway"], stack.urls["world_model"], stack.urls["verifier"])
+
+
+async def run_benchmark(system, trials: int, seed: int, distractors: Path, plans: int, horizon: int,
+                        progress: bool = True) -> tuple[dict, list]:
+    """-> (summary dict, TrialOutputs); the first REPORT_TRIALS keep their frames for the report."""
+    from tqdm import tqdm
+
+    from sim.bench.methods import Methods
+    from sim.bench.runner import run_trial, summarize
+    from sim.bench.trials import trial_seeds
+    from sim.distractor_spec import load_distractors
+
+    specs, methods, outputs = load_distractors(distractors), Methods(system), []
+    start = time.perf_counter()
+    try:
+        for i, s in enumerate(tqdm(trial_seeds(seed, trials), desc="trials", disable=not progress)):
+            outputs.append(await run_trial(i, s, specs, plans, horizon, methods, keep=i < REPORT_TRIALS))
+    finally:
+        await system.aclose()
+    summary = summarize([o.row for o in outputs], seed, str(distractors), plans, horizon)
+    summary["wall_s"] = round(time.perf_counter() - start, 1)
+    summary["system"] = system.name
+    summary["trust_region_mode"] = (f"left out: {methods.trust_missing}" if methods.trust_missing else "gateway"
+                                    if methods.trust_mode_supported else "bench fallback (direct + gateway.trust_region)")
+    summary["rows"] = [o.row for o in outputs]
+    return summary, outputs
+
+
+def bench(
+    trials: int = typer.Option(50, help="random task configurations"),
+    seed: int = 0,
+    distractors: Path = typer.Option(DEFAULT_FILE, help="distractor file (sim/distractors/*.json)"),
+    plans: int = typer.Option(8, help="K candidate plans per trial"),
+    horizon: int = typer.Option(8, help="T steps per plan"),
+    json_out: Path = typer.Option(None, "--json", help="write the summary JSON here"),
+    report: Path = typer.Option(DEFAULT_REPORT, help="folder for report.html"),
+    gateway: str = typer.Option(None, help="URL of a running gateway (default: start the stack)"),
+    in_process: bool = typer.Option(False, "--in-process", help="ReoiFlow on LocalStages, no HTTP"),
+    progress: bool = True,
+) -> None:
+    """Reproduce the paper's Table 1 (prediction quality) and Table 2 (planning) in simulation."""
+    from sim.bench.report import print_tables, write_html
+
+    report.mkdir(parents=True, exist_ok=True)
+    with open_system(gateway, in_process, report) as system:
+        summary, outputs = asyncio.run(run_benchmark(system, trials, seed, distractors, plans, horizon, progress))
+    print_tables(summary)
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(summary, indent=1) + "\n")
+    path = write_html(report, summary, outputs)
+    typer.echo(f"{trials} trials in {summary['wall_s']} s; report: {path}" + (f", json: {json_out}" if json_out else ""))

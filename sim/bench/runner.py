@@ -1,0 +1,135 @@
+"""One trial -> a JSON-able dict of everything measured; N trials -> the summary (`reoi bench --json`).
+
+Per trial: the four methods' choices (sim.bench.methods) executed in the simulator, the predicted frames
+of /v1/reimagine (mode direct and reoi) against the true frames, and the per-stage diagnostics:
+distractor detection (flagged boxes vs true distractor boxes), inpainting error on the true distractor
+pixels (inpainted observation vs the same scene rendered without distractors), compositing occlusion
+correctness (sim.bench.metrics.occlusion_correctness), and each method's verdicts vs the simulator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shared.tensors import decode_image
+from sim.bench import metrics as M
+from sim.bench.methods import METHODS, Choice, Methods, select_body
+from sim.bench.trials import Trial, make_trial
+from sim.scene import FIRST_DISTRACTOR_ID
+
+PREDICTORS = ("direct", "reoi")  # the modes whose predicted frames are scored (Table 1)
+
+
+@dataclass
+class TrialOutput:
+    row: dict                         # JSON-able measurements
+    trial: Trial | None = None        # kept for the report's frame strips (first few trials only)
+    frames: dict[str, np.ndarray] = field(default_factory=dict)   # mode -> K,T,H,W,3 predicted
+    inpainted: np.ndarray | None = None
+
+
+def _quality(pred: np.ndarray, trial: Trial) -> dict:
+    """pred: K,T,H,W,3 -> full / in-distribution SSIM and PSNR (means, and SSIM per step)."""
+    truth, k, t = trial.true_rgb, *trial.true_rgb.shape[:2]
+    flat_p, flat_t = pred.reshape(-1, *pred.shape[2:]), truth.reshape(-1, *truth.shape[2:])
+    masks = (trial.true_instances >= FIRST_DISTRACTOR_ID).reshape(-1, *truth.shape[2:4])
+    id_p, id_t = M.inpaint_out(flat_p, M.dilate_masks(masks)), M.inpaint_out(flat_t, M.dilate_masks(masks))
+    s_full = M.ssim(flat_p, flat_t).reshape(k, t)
+    return {"ssim_full": float(s_full.mean()), "ssim_id": float(M.ssim(id_p, id_t).mean()),
+            "psnr_full": float(M.psnr(flat_p, flat_t).mean()), "psnr_id": float(M.psnr(id_p, id_t).mean()),
+            "ssim_full_by_step": [float(v) for v in s_full.mean(0)]}
+
+
+def _method_row(choice: Choice, trial: Trial) -> dict:
+    good = trial.good
+    return {
+        **trial.execute(choice.selected), "decision": choice.decision, "selected": choice.selected,
+        "statuses": choice.statuses, "reasons": choice.reasons,
+        "verification_correct": M.verification_correct(choice.statuses, good).tolist(),
+        "selection_correct": M.selection_correct(choice.selected, good),
+        **({"trust": choice.trust} if choice.trust is not None else {}),
+    }
+
+
+def _diagnostics(trial: Trial, reoi: Choice, composited: np.ndarray, inpainted: np.ndarray | None) -> dict:
+    ids = trial.distractor_ids()
+    det = M.detection_counts([d["bbox"] for d in reoi.distractors], [M.mask_bbox(trial.obs_instances == i) for i in ids])
+    mask = trial.distractor_mask
+    after = trial.observation if inpainted is None else inpainted
+    out = {"detection": det, "inpainted": inpainted is not None,
+           "inpaint_mae_distractor": M.masked_abs_error(after, trial.clean_observation, mask),
+           "raw_mae_distractor": M.masked_abs_error(trial.observation, trial.clean_observation, mask),
+           "timings_ms": reoi.timings_ms}
+    if inpainted is not None and det["matched"]:  # layers composited back: who is in front, pixel by pixel,
+        found = np.isin(trial.obs_instances, [ids[j] for j in det["matched"]])  # on the detected distractors
+        out["occlusion"] = M.occlusion_correctness(
+            composited.reshape(-1, *composited.shape[2:]), trial.observation, found,
+            (trial.true_instances >= FIRST_DISTRACTOR_ID).reshape(-1, *mask.shape))
+    return out
+
+
+async def run_trial(index: int, seed: int, specs, plans: int, horizon: int, methods: Methods, keep: bool) -> TrialOutput:
+    trial = make_trial(index, seed, specs, plans, horizon)
+    choices = await methods.run(trial)
+    frames, inpainted = {}, None
+    for mode in PREDICTORS:
+        body = {k: v for k, v in select_body(trial, mode).items()}
+        answer = await methods.system.reimagine(body)
+        frames[mode] = answer.frames.to_numpy("frames")
+        if mode == "reoi" and answer.inpainted_observation:
+            inpainted = decode_image(answer.inpainted_observation, field="inpainted_observation")
+    row = {
+        "index": index, "seed": seed, "distractors": len(trial.distractor_ids()), "modes": trial.modes,
+        "labels": [trial.label(k) for k in range(len(trial.plans))], "any_good": bool(trial.good.any()),
+        "methods": {m: _method_row(choices[m], trial) for m in METHODS if m in choices},
+        "quality": {mode: _quality(frames[mode], trial) for mode in PREDICTORS},
+        "diagnostics": _diagnostics(trial, choices["reoi"], frames["reoi"], inpainted),
+    }
+    return TrialOutput(row, trial if keep else None, frames if keep else {}, inpainted if keep else None)
+
+
+def _mean(values) -> float:
+    values = [v for v in values if v is not None and not (isinstance(v, float) and np.isnan(v))]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, horizon: int) -> dict:
+    """The `--json` document (the issue's keys, plus per-method verifier figures and diagnostics)."""
+    n = len(rows)
+    planning, verifier_by = {}, {}
+    for m in [m for m in METHODS if all(m in r["methods"] for r in rows)]:
+        mr = [r["methods"][m] for r in rows]
+        planning[m] = {"success_rate": _mean([x["success"] for x in mr]), "collision_rate": _mean([x["collision"] for x in mr]),
+                       "escalation_rate": _mean([x["escalated"] for x in mr])}
+        labels = [lab for r in rows for lab in r["labels"]]
+        statuses = [s for x in mr for s in x["statuses"]]
+        verifier_by[m] = {"verification_accuracy": _mean([c for x in mr for c in x["verification_correct"]]),
+                          "selection_accuracy": _mean([x["selection_correct"] for x in mr]),
+                          "confusion": M.confusion(labels, statuses)}
+    quality = {mode: {key: _mean([r["quality"][mode][key] for r in rows])
+                      for key in ("ssim_full", "ssim_id", "psnr_full", "psnr_id")} for mode in PREDICTORS}
+    for mode in PREDICTORS:
+        quality[mode]["ssim_full_by_step"] = [float(v) for v in np.mean([r["quality"][mode]["ssim_full_by_step"] for r in rows], 0)]
+    diag = [r["diagnostics"] for r in rows]
+    det = {k: sum(d["detection"][k] for d in diag) for k in ("tp", "detected", "truth")}
+    occl = {k: sum(d.get("occlusion", {}).get(k, 0) for d in diag) for k in ("correct", "pixels", "occluded_correct", "occluded")}
+    diagnostics = {
+        "detection": {**det, "recall": det["tp"] / det["truth"] if det["truth"] else float("nan"),
+                      "precision": det["tp"] / det["detected"] if det["detected"] else float("nan"),
+                      "trials_with_any_detection": _mean([d["detection"]["detected"] > 0 for d in diag])},
+        "inpainting": {"mae_distractor_region": _mean([d["inpaint_mae_distractor"] for d in diag if d["inpainted"]]),
+                       "raw_mae_distractor_region": _mean([d["raw_mae_distractor"] for d in diag])},
+        "compositing": {**occl, "accuracy": occl["correct"] / occl["pixels"] if occl["pixels"] else float("nan"),
+                        "occluded_accuracy": occl["occluded_correct"] / occl["occluded"] if occl["occluded"] else float("nan")},
+        "trials_with_a_good_plan": _mean([r["any_good"] for r in rows]),
+        "mean_timings_ms": {k: _mean([d["timings_ms"].get(k) for d in diag]) for k in sorted({k for d in diag for k in d["timings_ms"]})},
+    }
+    return {
+        "trials": n, "seed": seed, "distractors_file": distractors_file, "plans": plans, "horizon": horizon,
+        "prediction_quality": quality, "planning": planning,
+        "verifier": {k: verifier_by["reoi"][k] for k in ("verification_accuracy", "selection_accuracy")},
+        "verifier_by_method": verifier_by, "diagnostics": diagnostics,
+    }
