@@ -102,6 +102,9 @@ class Methods:
             try:
                 choice = _from_select(await self.system.select(select_body(trial, "trust_region")))
                 self.trust_mode_supported = True
+                missing = [r for r in choice.reasons if "no trust region" in r]
+                if missing:  # the gateway failed closed because the world model has no region
+                    raise RuntimeError(missing[0])
                 return choice
             except ModeUnsupported:
                 if not self.TRUST_FALLBACK:
