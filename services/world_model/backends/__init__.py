@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from shared.settings import Settings
 
-KNOWN_BACKENDS = ("embedded",)
+KNOWN_BACKENDS = ("embedded", "dino_wm")
 
 
 def load_backend(settings: Settings):
@@ -12,4 +12,12 @@ def load_backend(settings: Settings):
         from services.world_model.backends.embedded import EmbeddedWorldModel
 
         return EmbeddedWorldModel(settings.world_model_checkpoint, torch_threads=settings.torch_threads)
+    if settings.world_model_backend == "dino_wm":
+        from services.world_model.backends.dino_wm import DinoWMWorldModel
+
+        return DinoWMWorldModel.from_folder(
+            settings.world_model_checkpoint, settings.world_model_trust_pickle, settings.world_model_dino_wm_src,
+            epoch=settings.world_model_dino_wm_epoch, dinov2_path=settings.world_model_dinov2_path,
+            dinov2_weights=settings.world_model_dinov2_weights, stats_file=settings.world_model_dino_wm_stats,
+            device=settings.torch_device, threads=settings.torch_threads)
     raise ValueError(f"unknown world_model backend {settings.world_model_backend!r}; known: {', '.join(KNOWN_BACKENDS)}")
