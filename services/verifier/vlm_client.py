@@ -4,8 +4,9 @@ Retries are bounded: a 429, a 5xx or a failed connection is tried again up to `m
 waiting `backoff_s * 2**retry` seconds, or the server's `Retry-After` when it sends one (both capped
 at MAX_WAIT_S). A read timeout is not retried: the server holds the request and is still generating,
 and a second attempt would only double the caller's wait. Any other 4xx raises `VLMRejected` at once
-(the caller may adapt the request, e.g. drop `response_format`); every final failure raises `VLMError`,
-so the verifier answers 5xx and the gateway escalates -- a failed call never becomes a verdict.
+(the caller may adapt the request, e.g. drop `response_format`); every final failure raises `VLMError`.
+VLMError is an HTTPException, so the verifier's routes answer 502 (504 for a timeout) with the reason
+as `detail` (as shared.service's 503 does) and the gateway escalates -- a failed call is never a verdict.
 
 The current request id travels as `X-Request-ID`. The API key is only ever the `Authorization: Bearer`
 header of a request: it is not stored as plain text, logged, or put into an error message.
@@ -20,6 +21,7 @@ from typing import Any, Callable
 
 import httpx
 from pydantic import SecretStr
+from starlette.exceptions import HTTPException
 
 from shared.logs import REQUEST_ID_HEADER, current_request_id
 
@@ -30,8 +32,11 @@ _BODY_CHARS = 300  # how much of an error body an exception message quotes
 log = logging.getLogger("reoi.verifier.vlm")
 
 
-class VLMError(RuntimeError):
-    """The VLM could not be asked, or its reply is not a chat completion."""
+class VLMError(HTTPException):
+    """The VLM could not be asked, or its reply is unusable: the service answers `status_code` (502, 504)."""
+
+    def __init__(self, message: str, status_code: int = 502):
+        super().__init__(status_code=status_code, detail=message)
 
 
 class VLMRejected(VLMError):
@@ -112,7 +117,7 @@ class ChatClient:
                 response = self._http.post(self.url, json=payload, headers=self._headers())
             except httpx.TimeoutException as exc:
                 if not isinstance(exc, httpx.ConnectTimeout):
-                    raise VLMError(f"the VLM at {self.url} timed out ({type(exc).__name__})") from None
+                    raise VLMError(f"the VLM at {self.url} timed out ({type(exc).__name__})", 504) from None
                 problem = type(exc).__name__
             except httpx.TransportError as exc:
                 problem = f"{type(exc).__name__}: {exc}"

@@ -119,7 +119,7 @@ def test_readyz_names_the_missing_env_var(replay):
 
 
 def test_a_failed_vlm_call_is_a_stage_error_for_the_gateway(replay):
-    """The verifier answers 5xx (never a verdict), which the gateway's client raises as StageError."""
+    """The verifier answers 504 (never a verdict), which the gateway's client raises as StageError."""
     app = create_app(vlm_settings(replay))
     app.state.backend = OpenAIVLMBackend.from_settings(vlm_settings(replay, vlm_timeout_s=0.3))
     replay.queue("slow_answer")
@@ -131,4 +131,13 @@ def test_a_failed_vlm_call_is_a_stage_error_for_the_gateway(replay):
 
     with pytest.raises(StageError) as failed:
         asyncio.run(call())
-    assert failed.value.status == 500 and failed.value.stage == "verifier"
+    assert (failed.value.status, failed.value.stage) == (504, "verifier")
+    assert "timed out" in failed.value.message and KEY_TAIL not in failed.value.message
+
+
+def test_an_exhausted_retry_budget_answers_502_naming_the_vlm(replay):
+    with TestClient(create_app(vlm_settings(replay, vlm_max_retries=1))) as client:
+        _loaded(client)
+        replay.queue("server_unavailable", "server_unavailable")
+        r = client.post("/v1/distractors", json=distractor_request().model_dump())
+    assert r.status_code == 502 and "failed after 2 attempts: status 503" in r.json()["detail"]

@@ -128,15 +128,19 @@ class OpenAIVLMBackend(VerifierBackend):
 
     def _ask(self, messages: list[dict], max_tokens: int, structured: bool = False) -> str:
         payload = {"model": self._model, "messages": messages, "temperature": 0.0, "max_tokens": max_tokens}
+        answer = None
         if structured and self.use_response_format:
             try:
-                return self.client.complete({**payload, "response_format": RESPONSE_FORMAT})
+                answer = self.client.complete({**payload, "response_format": RESPONSE_FORMAT})
             except VLMRejected as exc:
                 if not _mentions_response_format(exc):
                     raise
                 log.warning("the VLM server rejects response_format (%d); asking without it from now on", exc.status)
                 self.use_response_format = False
-        return self.client.complete(payload)
+        if answer is None:
+            answer = self.client.complete(payload)
+        log.debug("VLM answer: %.500s", answer)
+        return answer
 
     def identify_distractors(
         self, frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
