@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from shared.settings import Settings
 
-KNOWN_BACKENDS = ("opencv",)
+KNOWN_BACKENDS = ("opencv", "sam2")
 
 
 def load_backend(settings: Settings):
@@ -12,4 +12,8 @@ def load_backend(settings: Settings):
         from services.segmentation.backends.opencv import OpenCVSegmentation
 
         return OpenCVSegmentation()
+    if settings.segmentation_backend == "sam2":
+        from services.segmentation.backends.sam2 import Sam2Segmentation
+
+        return Sam2Segmentation.from_settings(settings)
     raise ValueError(f"unknown segmentation backend {settings.segmentation_backend!r}; known: {', '.join(KNOWN_BACKENDS)}")
