@@ -3,9 +3,6 @@ paper's prompt gets, and the request it sends (prompt text, three decodable PNG 
 
 from __future__ import annotations
 
-import base64
-
-import cv2
 import numpy as np
 import pytest
 
@@ -13,15 +10,8 @@ from services.verifier.prompts import DISTRACTOR_IMAGES, DISTRACTOR_PROMPT
 from services.verifier.serving import VerifierServing
 from services.verifier.vlm_client import VLMError
 from shared.service import BadInput
-from tests.vlm.conftest import MODEL, distractor_request
-
-
-def decode_data_url(url: str) -> np.ndarray:
-    prefix = "data:image/png;base64,"
-    assert url.startswith(prefix), url[:40]
-    raw = base64.b64decode(url[len(prefix):], validate=True)
-    assert raw[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG"
-    return cv2.cvtColor(cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+from tests.vlm.conftest import MODEL
+from tests.vlm.scene import decode_data_url, distractor_request
 
 
 def identify(backend, replay, recording: str):

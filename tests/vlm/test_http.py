@@ -20,7 +20,8 @@ from shared.client import ServiceClient, StageError
 from shared.contracts import DistractorResponse
 from shared.logs import set_request_id
 from shared.settings import Settings
-from tests.vlm.conftest import API_KEY, MODEL, distractor_request, vlm_settings
+from tests.vlm.conftest import API_KEY, MODEL, vlm_settings
+from tests.vlm.scene import distractor_request
 
 KEY_TAIL = API_KEY[-12:]  # a piece of the key: not even part of it may show
 

@@ -9,8 +9,8 @@ import pytest
 from services.verifier.prompts import VERIFY_SYSTEM_PROMPT, VerifierAnswer, sample_frame_indices, verify_user_prompt
 from services.verifier.serving import VerifierServing
 from services.verifier.vlm_client import VLMRejected
-from tests.vlm.conftest import MODEL, verify_request
-from tests.vlm.test_distractors import decode_data_url
+from tests.vlm.conftest import MODEL
+from tests.vlm.scene import decode_data_url, verify_request
 
 PLANS, STEPS = 3, 6
 

@@ -6,7 +6,7 @@ each a PNG data URL, the 64 px frames upscaled by pixel repetition to FRAME_PX. 
 "Missing patches: [2, 8, 9]", prose around a list) names the flagged masks; numbers that are not ids of
 the request's instances are dropped (logged), and only CANDIDATE_LABELS instances can be flagged (the
 prompt's "objects on the white table": the robot, target, goal and supports never are). An answer with
-no list at all raises (5xx -> the gateway escalates) rather than guessing "no distractors".
+no list at all raises (502 -> the gateway escalates) rather than guessing "no distractors".
 
 Verification (paper, Method and appendix "Action Plan Verification and Selection"): ALL K plans go in
 ONE request -- the system prompt, the instruction, then per plan a "Plan i:" label and one image of its
