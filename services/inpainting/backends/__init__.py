@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from shared.settings import Settings
 
-KNOWN_BACKENDS = ("opencv",)
+KNOWN_BACKENDS = ("opencv", "learned")
 
 
 def load_backend(settings: Settings):
@@ -12,4 +12,8 @@ def load_backend(settings: Settings):
         from services.inpainting.backends.opencv import OpenCVInpainting
 
         return OpenCVInpainting()
+    if settings.inpainting_backend == "learned":
+        from services.inpainting.backends.learned import load_learned
+
+        return load_learned(settings)
     raise ValueError(f"unknown inpainting backend {settings.inpainting_backend!r}; known: {', '.join(KNOWN_BACKENDS)}")
