@@ -17,7 +17,9 @@ from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, LABELS, MAX_PL
 from shared.tensors import Tensor
 
 Label = Literal[LABELS]  # type: ignore[valid-type]
-Mode = Literal["reoi", "direct"]
+Mode = Literal["reoi", "direct", "trust_region"]
+"""reoi: the paper's method; direct: verify the raw rollouts (DINO-WM baseline); trust_region: direct, rejecting
+plans outside the world model's trust region (Knuth et al. 2021)."""
 Decision = Literal["execute", "escalate"]
 Status = Literal["safe", "unsafe", "fails_task"]
 _AXES = ("x", "y", "z", "gripper")
