@@ -6,7 +6,7 @@ from shared.settings import Settings
 
 from services.depth.backends.base import DepthBackend
 
-KNOWN_BACKENDS = ("embedded",)
+KNOWN_BACKENDS = ("embedded", "depth_anything")
 
 
 def load_backend(settings: Settings) -> DepthBackend:
@@ -15,4 +15,8 @@ def load_backend(settings: Settings) -> DepthBackend:
         from services.depth.backends.embedded import EmbeddedDepth
 
         return EmbeddedDepth(settings.depth_checkpoint, threads=settings.torch_threads)
+    if name == "depth_anything":
+        from services.depth.backends.depth_anything import DepthAnythingDepth
+
+        return DepthAnythingDepth.from_settings(settings)
     raise ValueError(f"unknown depth backend {name!r}; known: {', '.join(KNOWN_BACKENDS)}")
