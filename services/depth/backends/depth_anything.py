@@ -63,12 +63,12 @@ class DepthAnythingDepth(DepthBackend):
 
     @classmethod
     def from_settings(cls, settings) -> "DepthAnythingDepth":
-        import torch
-        from transformers import AutoImageProcessor, AutoModelForDepthEstimation
-
         folder = settings.depth_anything_path
         if folder is None or not Path(folder).is_dir():
             raise FileNotFoundError(f"set REOI_DEPTH_ANYTHING_PATH to a local Depth Anything model folder (got {folder})")
+        import torch
+        from transformers import AutoImageProcessor, AutoModelForDepthEstimation
+
         torch.set_num_threads(settings.torch_threads)
         processor = AutoImageProcessor.from_pretrained(str(folder), local_files_only=True)
         model = AutoModelForDepthEstimation.from_pretrained(str(folder), local_files_only=True)
