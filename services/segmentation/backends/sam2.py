@@ -46,15 +46,14 @@ class Sam2Segmentation(SegmentationBackend):
 
     @classmethod
     def from_settings(cls, settings) -> "Sam2Segmentation":
+        ckpt = settings.segmentation_sam2_checkpoint
+        if ckpt is None or not Path(ckpt).exists():
+            raise FileNotFoundError(f"set REOI_SEGMENTATION_SAM2_CHECKPOINT to a local SAM 2 .pt file (got {ckpt})")
         import torch
-
         from sam2.automatic_mask_generator import SAM2AutomaticMaskGenerator
         from sam2.build_sam import build_sam2
         from sam2.sam2_image_predictor import SAM2ImagePredictor
 
-        ckpt = settings.segmentation_sam2_checkpoint
-        if ckpt is None or not Path(ckpt).exists():
-            raise FileNotFoundError(f"set REOI_SEGMENTATION_SAM2_CHECKPOINT to a local SAM 2 .pt file (got {ckpt})")
         torch.set_num_threads(settings.torch_threads)
         sam = build_sam2(_config_name(settings.segmentation_sam2_config), str(ckpt), device=settings.torch_device)
         detector, predictor, generator = None, None, None
