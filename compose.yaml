@@ -51,10 +51,16 @@ services:
       REOI_PORT: "8001"
       REOI_WORLD_MODEL_BACKEND: embedded
       REOI_TORCH_THREADS: "2"
-      # DINO-WM checkpoint instead (mount the training output folder):
+      # DINO-WM checkpoint instead (mount the training output folder; image with '.[dino_wm]',
+      # docs/BACKENDS.md). Its pickles load only when the trust setting names that very folder:
       # REOI_WORLD_MODEL_BACKEND: dino_wm
       # REOI_WORLD_MODEL_CHECKPOINT: /models/dino_wm
-    # volumes: ["/srv/models/dino_wm:/models/dino_wm:ro"]
+      # REOI_WORLD_MODEL_TRUST_PICKLE: /models/dino_wm
+      # REOI_WORLD_MODEL_DINO_WM_SRC: /models/dino_wm_src
+      # REOI_WORLD_MODEL_DINOV2_PATH: /models/torch_hub
+      # REOI_TORCH_DEVICE: cuda
+    # volumes: ["/srv/models/dino_wm:/models/dino_wm:ro", "/srv/src/dino_wm:/models/dino_wm_src:ro",
+    #           "/srv/models/torch_hub:/models/torch_hub:ro"]
     deploy:
       replicas: 2
       # resources:
@@ -71,6 +77,14 @@ services:
     environment:
       REOI_PORT: "8002"
       REOI_SEGMENTATION_BACKEND: opencv
+      # Grounded-SAM2 instead (image: reoi:torch with '.[sam2]', docs/BACKENDS.md):
+      # REOI_SEGMENTATION_BACKEND: sam2
+      # REOI_SEGMENTATION_SAM2_CHECKPOINT: /models/sam2/sam2.1_hiera_large.pt
+      # REOI_SEGMENTATION_SAM2_CONFIG: configs/sam2.1/sam2.1_hiera_l.yaml
+      # REOI_SEGMENTATION_DETECTOR_PATH: /models/grounding-dino-base
+      # REOI_TORCH_DEVICE: cuda
+    # volumes: ["/srv/models/sam2:/models/sam2:ro", "/srv/models/grounding-dino-base:/models/grounding-dino-base:ro"]
+    # deploy: {resources: {reservations: {devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]}}}
     healthcheck:
       <<: *readyz
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8002/readyz')"]
@@ -82,6 +96,12 @@ services:
     environment:
       REOI_PORT: "8003"
       REOI_INPAINTING_BACKEND: opencv
+      # LaMa (a TorchScript file) or a diffusers pipeline folder instead (image: reoi:torch with '.[inpaint]'):
+      # REOI_INPAINTING_BACKEND: learned
+      # REOI_INPAINTING_MODEL_PATH: /models/lama/big-lama.pt
+      # REOI_TORCH_DEVICE: cuda
+    # volumes: ["/srv/models/lama:/models/lama:ro"]
+    # deploy: {resources: {reservations: {devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]}}}
     healthcheck:
       <<: *readyz
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8003/readyz')"]
@@ -93,6 +113,12 @@ services:
     environment:
       REOI_PORT: "8004"
       REOI_DEPTH_BACKEND: embedded
+      # Depth Anything V2 instead (image with '.[depth_anything]'):
+      # REOI_DEPTH_BACKEND: depth_anything
+      # REOI_DEPTH_ANYTHING_PATH: /models/depth-anything-v2-small
+      # REOI_TORCH_DEVICE: cuda
+    # volumes: ["/srv/models/depth-anything-v2-small:/models/depth-anything-v2-small:ro"]
+    # deploy: {resources: {reservations: {devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]}}}
     healthcheck:
       <<: *readyz
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8004/readyz')"]
