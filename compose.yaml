@@ -3,7 +3,7 @@
 # one name (Docker's DNS spreads connections); any stage can be scaled the same way:
 #   docker compose up --scale segmentation=2
 # GPU backends: uncomment a `deploy.resources.reservations.devices` block and select the backend
-# and model folder through REOI_* settings (see README, "Backends").
+# and model folder through REOI_* settings (see docs/BACKENDS.md).
 x-healthcheck: &readyz
   interval: 5s
   timeout: 3s
