@@ -44,7 +44,7 @@ def dino_src(tmp_path):
         del sys.modules[name]
 
 
-def save_checkpoint(folder: Path, epoch: int, with_encoder: bool = True) -> Path:
+def save_checkpoint(folder: Path, epoch: int, with_encoder: bool = True, with_decoder: bool = True) -> Path:
     import torch
 
     from models.standin import Decoder, Embedding, Encoder, Predictor  # the stand-in checkout's
@@ -55,6 +55,8 @@ def save_checkpoint(folder: Path, epoch: int, with_encoder: bool = True) -> Path
                "action_encoder": Embedding(4 * FRAMESKIP, 5), "proprio_encoder": Embedding(4, 3)}
     if with_encoder:
         payload["encoder"] = encoder
+    if not with_decoder:
+        del payload["decoder"]
     (folder / "checkpoints").mkdir(parents=True, exist_ok=True)
     path = folder / "checkpoints" / f"model_{epoch}.pth"
     torch.save(payload, path)

@@ -15,7 +15,7 @@ from shared.settings import Settings
 from services.world_model.backends import load_backend
 from services.world_model.backends.dino_wm import DinoWMWorldModel, dino_actions, history_actions
 from services.world_model.backends.dino_wm_folder import (
-    TRUST_SETTING, DinoWMConfig, UntrustedCheckpoint, find_checkpoint, load_norm_stats, load_pickled_checkpoint,
+    TRUST_SETTING, DinoWMConfig, UntrustedCheckpoint, find_checkpoint, load_norm_stats, load_pickled,
 )
 from services.world_model.model.config import NormStats
 from tests.backends.conftest import FRAMESKIP, IMG, NUM_HIST, STATS, hydra_config
@@ -58,7 +58,7 @@ def test_refuses_a_pickle_outside_the_trusted_folder(dino_folder, tmp_path, monk
     outside = tmp_path / "decoder.pth"
     outside.write_bytes(b"")
     with pytest.raises(UntrustedCheckpoint, match="outside"):
-        load_pickled_checkpoint(outside, dino_folder, dino_folder)
+        load_pickled(outside, dino_folder, dino_folder)
 
 
 def test_trusted_folder_loads_through_a_symlink(dino_folder, dino_src, tmp_path):
@@ -85,7 +85,7 @@ def test_readyz_reports_the_refusal(dino_folder, dino_src):
 
 
 def test_the_only_unsafe_torch_load_is_the_guarded_one():
-    """Every `torch.load(` in the code without weights_only=True is load_pickled_checkpoint's."""
+    """Every `torch.load(` in the code without weights_only=True is load_pickled's (trust-checked)."""
     root = Path(__file__).resolve().parents[2]
     unsafe = []
     for folder in ("shared", "services", "gateway", "reoi", "sim"):
@@ -96,7 +96,7 @@ def test_the_only_unsafe_torch_load_is_the_guarded_one():
                     function = line.split("def ", 1)[1].split("(")[0]
                 if "torch.load(" in line and "weights_only=True" not in line:
                     unsafe.append((path.relative_to(root).as_posix(), function))
-    assert unsafe == [("services/world_model/backends/dino_wm_folder.py", "load_pickled_checkpoint")]
+    assert unsafe == [("services/world_model/backends/dino_wm_folder.py", "load_pickled")]
 
 
 # ---- folder, config, stats ---------------------------------------------------------------------
@@ -186,6 +186,23 @@ def test_serving_returns_a_rollout_response(dino_folder, dino_src):
     response = WorldModelServing(backend).rollout(request)
     assert response.frames.shape == [3, 5, IMAGE_SIZE, IMAGE_SIZE, 3] and response.model == "dino_wm:run@2"
     assert response.latents.shape == [3, 5, 4, 8]
+
+
+def test_decoder_trained_apart_loads_from_inside_the_folder(dino_folder, dino_src):
+    import models.standin as standin
+
+    from tests.backends.conftest import save_checkpoint
+
+    for p in (dino_folder / "checkpoints").glob("*.pth"):
+        p.unlink()
+    save_checkpoint(dino_folder, 4, with_decoder=False)
+    torch.save({"decoder": standin.Decoder(IMG)}, dino_folder / "decoder.pth")
+    (dino_folder / "hydra.yaml").write_text(yaml.safe_dump(hydra_config(env={"name": "kitchen", "decoder_path": "decoder.pth"})))
+    backend = load_backend(settings_for(dino_folder, dino_src, dino_folder))
+    assert isinstance(backend.wm.decoder, standin.Decoder)
+    (dino_folder / "hydra.yaml").write_text(yaml.safe_dump(hydra_config(env={"name": "kitchen", "decoder_path": "../decoder.pth"})))
+    with pytest.raises(UntrustedCheckpoint, match="outside"):
+        load_backend(settings_for(dino_folder, dino_src, dino_folder))
 
 
 def test_refuses_encoders_of_other_action_sizes(dino_folder, dino_src):

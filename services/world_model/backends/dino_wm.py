@@ -28,7 +28,7 @@ from shared.constants import ACTION_DIM, IMAGE_SIZE, PROPRIO_DIM
 
 from services.world_model.backends.base import WorldModelBackend
 from services.world_model.backends.dino_wm_folder import (
-    CONFIG_FILE, DinoWMConfig, find_checkpoint, load_norm_stats, load_pickled_checkpoint,
+    CONFIG_FILE, DinoWMConfig, find_checkpoint, load_norm_stats, load_pickled, load_pickled_checkpoint,
 )
 from services.world_model.model.config import NormStats
 
@@ -109,7 +109,7 @@ class DinoWMWorldModel(WorldModelBackend):
         if "decoder" not in parts:
             if not cfg.decoder_path:
                 raise ValueError(f"{path} has no decoder and hydra.yaml names no env.decoder_path")
-            decoder = load_pickled_checkpoint(folder / cfg.decoder_path, folder, trusted, device)
+            decoder = load_pickled(folder / cfg.decoder_path, folder, trusted, device)
             parts["decoder"] = decoder["decoder"] if isinstance(decoder, dict) and "decoder" in decoder else decoder
         encoder = parts.get("encoder") or build_dinov2_encoder(cfg.encoder, dinov2_path, dinov2_weights)
         target, kwargs = cfg.model_kwargs()

@@ -9,8 +9,10 @@ Layout (what dino_wm's train.py writes into its hydra run dir):
     <folder>/checkpoints/model_latest.pth   the same as the last epoch's
     <folder>/norm_stats.json                ours, optional: the dataset's action/proprio mean and std
 
-Whole-module pickles run code when loaded, so `load_pickled_checkpoint` - the only unsafe
-`torch.load` of this project - refuses unless the setting TRUST_SETTING names this very folder.
+Whole-module pickles run code when loaded, so `load_pickled` - the only unsafe unpickling of
+this project - refuses unless the setting TRUST_SETTING names this very folder. A decoder trained
+apart (hydra.yaml env.decoder_path) is resolved against this folder, not dino_wm's source root as
+dino_wm does: copy it into the folder, where the trust covers it.
 DINO-WM computes the normalisation stats from its dataset at load time and does not store them;
 `load_norm_stats` takes them from the settings' file, `<folder>/norm_stats.json` or hydra.yaml's
 `norm_stats:` mapping (keys as in NormStats), or identity when the run had `normalize_action: false`
@@ -60,7 +62,7 @@ class DinoWMConfig:
     encoder: dict[str, Any] = field(default_factory=lambda: {"name": "dinov2_vits14", "feature_key": "x_norm_patchtokens"})
     model: dict[str, Any] = field(default_factory=dict)
     env_name: str = "unknown"
-    decoder_path: str | None = None  # env.decoder_path: a decoder trained apart (must lie in the folder)
+    decoder_path: str | None = None  # env.decoder_path: a decoder trained apart, relative to the folder
     norm_stats: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
@@ -132,7 +134,7 @@ def check_trust(folder: Path, trusted: Path | str | None) -> Path:
     return root
 
 
-def load_pickled_checkpoint(path: Path, folder: Path, trusted: Path | str | None, device: str = "cpu") -> dict:
+def load_pickled(path: Path, folder: Path, trusted: Path | str | None, device: str = "cpu") -> Any:
     """The one unsafe unpickling: `path` (inside `folder`) unpickled by torch (weights_only=False), only
     after check_trust(folder, trusted). map_location=device also moves DINO-WM's plain tensor
     attributes (its attention masks) that a later .to(device) would miss."""
@@ -142,7 +144,12 @@ def load_pickled_checkpoint(path: Path, folder: Path, trusted: Path | str | None
         raise UntrustedCheckpoint(f"{path} is outside the trusted folder {root}")
     import torch
 
-    payload = torch.load(path, map_location=device, weights_only=False)
+    return torch.load(path, map_location=device, weights_only=False)
+
+
+def load_pickled_checkpoint(path: Path, folder: Path, trusted: Path | str | None, device: str = "cpu") -> dict:
+    """A model_<epoch>.pth through load_pickled -> its dict of modules (REQUIRED_MODULES checked)."""
+    payload = load_pickled(path, folder, trusted, device)
     if not isinstance(payload, dict):
         raise ValueError(f"{path}: expected a dict of modules, got {type(payload).__name__}")
     missing = [k for k in REQUIRED_MODULES if k not in payload]
