@@ -86,6 +86,9 @@ class VWorldModel(nn.Module):
         self.proprio_dim, self.action_dim = proprio_dim * num_proprio_repeat, action_dim * num_action_repeat
         self.calls = []
 
+    def eval(self):
+        super().eval()  # like dino_wm's: returns None, not the module
+
     def encode(self, obs, act):
         """obs: visual b,t,3,S,S, proprio b,t,Dp; act: b,t,Da -> z: b,t,P,D+Ep+Ea."""
         b, t = obs["visual"].shape[:2]

@@ -74,7 +74,8 @@ class DinoWMWorldModel(WorldModelBackend):
         import torch
 
         self._torch = torch
-        self.wm = wm.eval()
+        self.wm = wm
+        wm.eval()                         # dino_wm's VWorldModel.eval() returns None, not the module
         self.cfg = cfg
         self.stats = stats
         self.device = torch.device(device)
