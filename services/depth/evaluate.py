@@ -95,6 +95,10 @@ def errors(pred: np.ndarray, true: np.ndarray, mask: np.ndarray) -> tuple[float,
     return float(err.mean()), float((err / true[mask]).mean()), int(mask.sum())
 
 
+def _mean(values: np.ndarray) -> float:
+    return float(values.mean()) if values.size else float("nan")
+
+
 def order_accuracy(est_a, est_c, true_a, true_c, inst_a, inst_c) -> dict:
     """Share of distractor-of-A pixels where est and true agree on `depth_A < depth_C`, by what C shows."""
     under = inst_a >= FIRST_DISTRACTOR_ID
@@ -107,6 +111,8 @@ def order_accuracy(est_a, est_c, true_a, true_c, inst_a, inst_c) -> dict:
             "pixels": n, "accuracy": float(agree[sel].mean()) if n else float("nan"),
             "clear_accuracy": float(agree[sel & clear].mean()) if (sel & clear).any() else float("nan"),
             "robot_in_front": float((true_c[sel] < true_a[sel]).mean()) if n else float("nan"),
+            "in_front_accuracy": _mean(agree[sel & (true_c < true_a)]),   # C's content truly nearer
+            "behind_accuracy": _mean(agree[sel & (true_c >= true_a)]),    # the distractor truly nearer
         }
     return out
 
@@ -141,12 +147,13 @@ def format_report(results: dict) -> str:
         for name, (mae, rel, n) in sharp.items():
             bm, br, _ = blurred[name]
             lines.append(f"| {tag} | {name} | {mae:.4f} | {rel:.4f} | {bm:.4f} | {br:.4f} | {n} |")
-    lines += ["", "| distractors | C shows | input | order accuracy | clear (> 2 cm) | robot truly in front | pixels |",
-              "|---|---|---|---|---|---|---|"]
+    lines += ["", "| distractors | C shows | input | order accuracy | clear (> 2 cm) | when C is in front "
+              "| when C is behind | C truly in front | pixels |", "|---|---|---|---|---|---|---|---|---|"]
     for tag, res in results.items():
         for variant, by in res["order"].items():
             for what, o in by.items():
                 lines.append(f"| {tag} | {what} | {variant} | {o['accuracy']:.4f} | {o['clear_accuracy']:.4f} | "
+                             f"{o['in_front_accuracy']:.4f} | {o['behind_accuracy']:.4f} | "
                              f"{o['robot_in_front']:.3f} | {o['pixels']} |")
     return "\n".join(lines)
 
