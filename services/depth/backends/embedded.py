@@ -32,5 +32,5 @@ class EmbeddedDepth(DepthBackend):
         if images.shape[1:3] != (self.image_size, self.image_size):
             raise ValueError(f"the embedded depth net takes {self.image_size}x{self.image_size} images")
         with self._torch.inference_mode():
-            depth = self.net.predict(self._torch.from_numpy(np.ascontiguousarray(images)))
+            depth = self.net.predict(self._torch.from_numpy(np.require(images, requirements=["C", "W"])))
         return depth.numpy().astype(np.float32, copy=False)
