@@ -25,11 +25,14 @@ from shared.metrics import psnr, ssim
 ID_MASK_DILATION_PX = 2
 DETECTION_IOU = 0.3
 SAME_PIXEL_TOL = 12        # max |RGB difference| for a composited pixel to count as the distractor layer's
+TARGET_CHROMA = 0.5        # green share g/(r+g+b) above which a pixel is the pepper (no palette/distractor colour has it)
+TARGET_MIN_GREEN = 60
+TARGET_MIN_PX = 3
 VERDICT_STATUSES = ("safe", "unsafe", "fails_task")
 TRUE_LABELS = ("good", "collision", "fails")
 
 __all__ = ["psnr", "ssim", "inpaint_out", "id_component_ssim", "bbox_iou", "detection_counts", "masked_abs_error",
-           "occlusion_correctness", "verification_correct", "selection_correct", "confusion"]
+           "occlusion_correctness", "target_centroid", "target_end_errors", "verification_correct", "selection_correct", "confusion"]
 
 
 def inpaint_out(frames: np.ndarray, masks: np.ndarray) -> np.ndarray:
@@ -100,6 +103,34 @@ def occlusion_correctness(composited: np.ndarray, observation: np.ndarray, layer
     occl = m & ~true_shows_layer
     return {"correct": int(right.sum()), "pixels": int(m.sum()),
             "occluded_correct": int((right & occl).sum()), "occluded": int(occl.sum())}
+
+
+def target_centroid(frame: np.ndarray) -> tuple[float, float] | None:
+    """frame: H,W,3 uint8 -> (x, y) centroid of the green-pepper pixels, or None if fewer than TARGET_MIN_PX."""
+    rgb = frame.astype(np.float64)
+    mask = (rgb[..., 1] / (rgb.sum(-1) + 1e-6) > TARGET_CHROMA) & (rgb[..., 1] > TARGET_MIN_GREEN)
+    if mask.sum() < TARGET_MIN_PX:
+        return None
+    ys, xs = np.nonzero(mask)
+    return float(xs.mean()), float(ys.mean())
+
+
+def target_end_errors(pred: np.ndarray, truth: np.ndarray) -> tuple[list[float], int, int]:
+    """pred, truth: K,T,H,W,3 -> (per plan whose true last frame shows the target: pixel distance between the
+    predicted and true target centroids in the last frame, lost = how many of those predictions show no target,
+    visible = how many plans counted). Says whether the world model moved the target where it really goes."""
+    errors, lost, visible = [], 0, 0
+    for p, t in zip(pred, truth):
+        ct = target_centroid(t[-1])
+        if ct is None:
+            continue
+        visible += 1
+        cp = target_centroid(p[-1])
+        if cp is None:
+            lost += 1
+        else:
+            errors.append(float(np.hypot(cp[0] - ct[0], cp[1] - ct[1])))
+    return errors, lost, visible
 
 
 def verification_correct(statuses: list[str], good: np.ndarray) -> np.ndarray:

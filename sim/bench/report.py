@@ -20,9 +20,10 @@ def markdown_tables(s: dict) -> str:
     q, p, v, d = s["prediction_quality"], s["planning"], s["verifier_by_method"], s["diagnostics"]
     head = f"{s['trials']} trials, seed {s['seed']}, distractors {Path(s['distractors_file']).name}, K={s['plans']}, T={s['horizon']}"
     lines = [f"**{head}**", "", "Table 1: predicted frames vs the simulator's true frames", "",
-             "| | SSIM full | PSNR full | SSIM in-dist. | PSNR in-dist. |", "|---|---|---|---|---|"]
-    lines += [f"| {m} | {q[m]['ssim_full']:.3f} | {q[m]['psnr_full']:.2f} | {q[m]['ssim_id']:.3f} | {q[m]['psnr_id']:.2f} |"
-              for m in PREDICTORS]
+             "| | SSIM full | PSNR full | SSIM in-dist. | PSNR in-dist. | target end error px | target lost |",
+             "|---|---|---|---|---|---|---|"]
+    lines += [f"| {m} | {q[m]['ssim_full']:.3f} | {q[m]['psnr_full']:.2f} | {q[m]['ssim_id']:.3f} | {q[m]['psnr_id']:.2f} | "
+              f"{q[m]['target_end_error_px']:.1f} | {q[m]['target_lost_rate']:.2f} |" for m in PREDICTORS]
     lines += ["", "Table 2: planning (the selected plan executed in the simulator)", "",
               "| | success | collision | escalation | verification acc. | selection acc. |", "|---|---|---|---|---|---|"]
     lines += [f"| {m} | {p[m]['success_rate']:.2f} | {p[m]['collision_rate']:.2f} | {p[m]['escalation_rate']:.2f} | "
@@ -39,6 +40,9 @@ def markdown_tables(s: dict) -> str:
                   "| | " + " | ".join(VERDICT_STATUSES) + " |", "|---|" + "---|" * len(VERDICT_STATUSES)]
         lines += [f"| {t} | " + " | ".join(str(v[m]["confusion"][t][st]) for st in VERDICT_STATUSES) + " |" for t in TRUE_LABELS]
         lines.append("")
+    for m in ("direct", "reoi"):
+        lines += [f"Most common wrong verdicts ({m}; [simulator label])", "", "| count | reason |", "|---|---|"]
+        lines += [f"| {n} | {reason} |" for reason, n in v[m]["wrong_verdict_reasons"].items()] + [""]
     return "\n".join(lines)
 
 

@@ -9,7 +9,8 @@ correctness (sim.bench.metrics.occlusion_correctness), and each method's verdict
 
 from __future__ import annotations
 
-import dataclasses
+import re
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,7 +39,9 @@ def _quality(pred: np.ndarray, trial: Trial) -> dict:
     masks = (trial.true_instances >= FIRST_DISTRACTOR_ID).reshape(-1, *truth.shape[2:4])
     id_p, id_t = M.inpaint_out(flat_p, M.dilate_masks(masks)), M.inpaint_out(flat_t, M.dilate_masks(masks))
     s_full = M.ssim(flat_p, flat_t).reshape(k, t)
-    return {"ssim_full": float(s_full.mean()), "ssim_id": float(M.ssim(id_p, id_t).mean()),
+    ends, lost, visible = M.target_end_errors(pred, truth)
+    return {"target_end_error_px": float(np.mean(ends)) if ends else float("nan"),
+            "target_lost_rate": lost / visible if visible else float("nan"),"ssim_full": float(s_full.mean()), "ssim_id": float(M.ssim(id_p, id_t).mean()),
             "psnr_full": float(M.psnr(flat_p, flat_t).mean()), "psnr_id": float(M.psnr(id_p, id_t).mean()),
             "ssim_full_by_step": [float(v) for v in s_full.mean(0)]}
 
@@ -106,11 +109,14 @@ def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, ho
                        "escalation_rate": _mean([x["escalated"] for x in mr])}
         labels = [lab for r in rows for lab in r["labels"]]
         statuses = [s for x in mr for s in x["statuses"]]
-        verifier_by[m] = {"verification_accuracy": _mean([c for x in mr for c in x["verification_correct"]]),
+        wrong = Counter(re.sub(r"\d+(\.\d+)?", "#", x["reasons"][k]) + f" [{r['labels'][k]}]" for r, x in zip(rows, mr)
+                        for k, ok in enumerate(x["verification_correct"]) if not ok)
+        verifier_by[m] = {"wrong_verdict_reasons": dict(wrong.most_common(6)), "verification_accuracy": _mean([c for x in mr for c in x["verification_correct"]]),
                           "selection_accuracy": _mean([x["selection_correct"] for x in mr]),
                           "confusion": M.confusion(labels, statuses)}
     quality = {mode: {key: _mean([r["quality"][mode][key] for r in rows])
-                      for key in ("ssim_full", "ssim_id", "psnr_full", "psnr_id")} for mode in PREDICTORS}
+                      for key in ("ssim_full", "ssim_id", "psnr_full", "psnr_id", "target_end_error_px", "target_lost_rate")}
+               for mode in PREDICTORS}
     for mode in PREDICTORS:
         quality[mode]["ssim_full_by_step"] = [float(v) for v in np.mean([r["quality"][mode]["ssim_full_by_step"] for r in rows], 0)]
     diag = [r["diagnostics"] for r in rows]

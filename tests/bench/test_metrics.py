@@ -57,3 +57,16 @@ def test_verification_selection_and_confusion():
     assert M.selection_correct(None, np.zeros(3, bool)) and not M.selection_correct(2, np.zeros(3, bool))
     c = M.confusion(["good", "collision", "fails"], ["safe", "safe", "fails_task"])
     assert c["good"]["safe"] == 1 and c["collision"]["safe"] == 1 and c["fails"]["fails_task"] == 1
+
+
+def test_target_centroid_and_end_error():
+    frame = _img(200)
+    frame[10:14, 20:24] = (40, 168, 52)          # the pepper's palette colour
+    assert M.target_centroid(frame) == pytest.approx((21.5, 11.5))
+    assert M.target_centroid(_img(200)) is None
+    moved = _img(200)
+    moved[10:14, 30:34] = (40, 168, 52)
+    truth = np.stack([frame, frame])[None].repeat(2, 0)           # 2 plans, 2 steps
+    pred = np.stack([np.stack([frame, moved]), np.stack([frame, _img(200)])])
+    errors, lost, visible = M.target_end_errors(pred, truth)
+    assert errors == [pytest.approx(10.0)] and lost == 1 and visible == 2
