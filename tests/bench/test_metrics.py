@@ -65,8 +65,8 @@ def test_target_centroid_and_end_error():
     assert M.target_centroid(frame) == pytest.approx((21.5, 11.5))
     assert M.target_centroid(_img(200)) is None
     moved = _img(200)
-    moved[10:14, 30:34] = (40, 168, 52)
+    moved[10:14, 26:30] = (40, 168, 52)
     truth = np.stack([frame, frame])[None].repeat(2, 0)           # 2 plans, 2 steps
     pred = np.stack([np.stack([frame, moved]), np.stack([frame, _img(200)])])
     errors, lost, visible = M.target_end_errors(pred, truth)
-    assert errors == [pytest.approx(10.0)] and lost == 1 and visible == 2
+    assert errors == [pytest.approx(6.0)] and lost == 1 and visible == 2
