@@ -70,10 +70,10 @@ class GeometryConfig:
     """
 
     touch_px: int = 1  # "touches": within this many pixels (8-neighbourhood rings)
-    depth_tol_m: float = 0.03  # in front of a collider's visible surface by more than this: passes in front
-    depth_tol_behind_m: float = 0.04  # behind the visible surface by less than this: inside the object
+    depth_tol_m: float = 0.05  # in front of a collider's visible surface by more than this: passes in front
+    depth_tol_behind_m: float = 0.06  # behind the visible surface by less than this: inside the object
     max_local_extent_m: float = 0.05  # a collider's depth range within touch_px is capped at this depth
-    min_contact_px: int = 2  # fewer contact pixels are treated as noise at a layer boundary
+    min_contact_px: int = 3  # fewer contact pixels are treated as noise at a layer boundary
     carry_shift_px: float = 2.0  # target centroid moved this far from its first position -> lifted
     carry_support_frac: float = 0.25  # or: less of its ring is support (board) than this -> off the board
     carry_depth_m: float = 0.05  # held: robot and target meet within this depth (an opened gripper above is not)
