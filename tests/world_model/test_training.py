@@ -50,3 +50,18 @@ def test_resume_matches_uninterrupted(tiny_data, tmp_path):
     for k in a:
         assert np.array_equal(a[k], b[k]), k
     assert json.loads((tmp_path / "b" / "state" / "state.json").read_text())["progress"]["step"] == 8
+
+
+def test_cli_trains_and_exports(tiny_data, tmp_path):
+    from typer.testing import CliRunner
+
+    from reoi.cli import app
+
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps(_rc(1, ae_fraction=0.5, reconstruct_every_x_batch=0).to_dict()))
+    args = ["train", "world-model", "--data", str(tiny_data[0]), "--out", str(tmp_path / "run"), "--config", str(cfg),
+            "--val", str(tmp_path / "absent"), "--epochs", "1", "--threads", "1", "--export", str(tmp_path / "export")]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "export" / "model.safetensors").exists() and (tmp_path / "run" / "log.jsonl").exists()
+    load_checkpoint(tmp_path / "export")
