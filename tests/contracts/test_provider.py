@@ -1,8 +1,8 @@
 """Provider side: each real service (its ASGI app, embedded backend) answers the recorded requests
 with a response the contract accepts and the recording's structure: same keys, tensor shapes and
-dtypes, and the same instance ids/labels, distractor ids and verdicts where the backend is
-deterministic (segmentation, inpainting, verifier). Models (world model, depth) may be retrained,
-so their pixel values are not compared. A service whose checkpoint is missing is skipped."""
+dtypes, list lengths, and the same instance ids/labels and verdict indices. Values that tuning or
+retraining may change (pixels, depths, scores, flags, reasons) are not compared. A service whose
+checkpoint is missing is skipped."""
 
 from __future__ import annotations
 
@@ -18,21 +18,22 @@ RESPONSES = {"/v1/rollout": RolloutResponse, "/v1/segment": SegmentResponse, "/v
              "/v1/depth": DepthResponse, "/v1/distractors": DistractorResponse, "/v1/verify": VerifyResponse}
 
 
-def structure(value):
-    """A body with tensors reduced to (dtype, shape) and free text dropped."""
+KEPT = ("id", "index", "label")   # deterministic identities: instance ids/labels, verdict and score indices
+OPTIONAL = ("selected", "unsafe_step")  # null or a number, depending on the verdict
+
+
+def structure(value, key: str | None = None):
+    """A body reduced to its skeleton: keys, list lengths, tensors as (dtype, shape), the KEPT values;
+    every other value (scores, reasons, flags, pixels) as its type name."""
     if isinstance(value, dict):
         if {"dtype", "shape", "data"} <= value.keys():
             return ("tensor", value["dtype"], tuple(value["shape"]))
-        return {k: structure(v) for k, v in value.items() if k not in ("reason", "model", "overlays")}
+        return {k: structure(v, k) for k, v in value.items()}
     if isinstance(value, list):
-        return [structure(v) for v in value]
-    return type(value).__name__ if isinstance(value, float) else value
-
-
-def _shape_only(value):
-    """Tensors and the value-dependent parts only (for model outputs)."""
-    s = structure(value)
-    return {k: v for k, v in s.items() if isinstance(v, tuple)} if isinstance(s, dict) else s
+        return [structure(v, key) for v in value]
+    if key in OPTIONAL:
+        return "int | None"
+    return value if key in KEPT else type(value).__name__
 
 
 _apps: dict = {}
@@ -64,9 +65,4 @@ def test_service_answers_the_recorded_request(mode, index):
     RESPONSES[hop.path].model_validate_json(response.content)
     got, recorded = response.json(), hop.response
     assert set(got) == set(recorded)
-    if hop.service in ("world_model", "depth"):
-        assert _shape_only(got) == _shape_only(recorded)
-    else:
-        assert structure(got) == structure(recorded)
-    if hop.path == "/v1/segment" and recorded.get("overlays") is not None:
-        assert len(got["overlays"]) == len(recorded["overlays"])
+    assert structure(got) == structure(recorded)
