@@ -65,3 +65,9 @@ def check_distractors(path: Path = typer.Argument(..., help="distractor JSON fil
         typer.echo(str(err), err=True)
         raise typer.Exit(1)
     typer.echo(f"{path}: {len(specs)} distractors: {', '.join(s.name for s in specs)}")
+
+
+# The evaluation lives with the world model (it needs torch); its module imports torch lazily.
+from services.world_model.evaluate import eval_world_model  # noqa: E402
+
+app.command("eval-world-model")(eval_world_model)

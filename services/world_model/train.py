@@ -23,7 +23,7 @@ from torch.nn import functional as F
 from tqdm import tqdm
 
 from services.world_model.model.checkpoint import save_checkpoint
-from services.world_model.model.losses import pixel_loss
+from services.world_model.model.losses import motion_loss, pixel_loss
 from services.world_model.model.world_model import WorldModel, count_parameters
 from services.world_model.train_config import RunConfig, TrainConfig
 from services.world_model.train_data import Episodes, WindowSampler, compute_norm_stats, load_episodes
@@ -68,10 +68,12 @@ def compute_losses(model: WorldModel, batch: dict[str, np.ndarray], rc: RunConfi
         "proprio": F.mse_loss(pred_p, pe[:, 1:].detach()) + F.mse_loss(model.proprio_decoder(pred_p), proprio[:, 1:])
         + F.mse_loss(model.proprio_head(z.detach()), proprio),
         "recon": pixel_loss(model.decode(z[:, pick]), frames[:, pick], t.ssim_weight),
-        "pred_pixel": pixel_loss(model.decode(pred_v), frames[:, 1:], t.ssim_weight),
+        "pred_pixel": pixel_loss(decoded := model.decode(pred_v), frames[:, 1:], t.ssim_weight),
     }
+    if t.w_motion > 0:  # where the arm moved: the few pixels a plain pixel loss underweights
+        parts["motion"] = motion_loss(decoded.flatten(0, 1), frames[:, 1:].flatten(0, 1), frames[:, :-1].flatten(0, 1))
     loss = (t.w_latent * parts["latent"] + t.w_proprio * parts["proprio"] + t.w_recon * parts["recon"]
-            + t.w_pred_pixel * parts["pred_pixel"])
+            + t.w_pred_pixel * parts["pred_pixel"] + t.w_motion * parts.get("motion", 0.0))
     return loss, {k: float(v.detach()) for k, v in parts.items()}
 
 
