@@ -32,11 +32,17 @@ class DistractorConfig:
       colour    = min(1, mean per-pixel CIE76 delta-E over R / colour_full_delta_e)
       tableness = fraction of R that looked unlike the table at frame 0 but looks like it at frame k
                   ("looks like table": delta-E to the local table colour < table_delta_e)
-    score = max(tableness, w_structure * structure + (1 - w_structure) * colour), flagged if >= threshold.
+    score = max(w_table * tableness, w_structure * structure + (1 - w_structure) * colour), flagged if
+    >= threshold. Calibrated on the world-model checkpoint's safety-check rollouts (30 sim scenes,
+    evaluate_distractors): only the colour cue separates the spoon (thin, near-table colour, blurred by
+    the world model: SSIM and tableness drop for it too) from novel distractors, so the weights of
+    the other two are 0 and the threshold 0.40 means a mean dE of 16 (spoons <= 12.4, distractors
+    mostly >= 14). SSIM and tableness stay in every reason.
     """
 
     threshold: float = 0.40
-    w_structure: float = 0.5
+    w_structure: float = 0.0
+    w_table: float = 0.0
     colour_full_delta_e: float = 40.0  # mean delta-E that counts as "colour completely lost"
     table_delta_e: float = 12.0  # a pixel within this delta-E of the local table colour looks like table
     ssim_sigma: float = 1.5  # Gaussian SSIM window (Wang et al. 2004), as skimage's gaussian_weights
@@ -47,8 +53,9 @@ class DistractorConfig:
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
             raise ValueError(f"threshold must be in (0, 1), got {self.threshold}")
-        if not 0.0 <= self.w_structure <= 1.0:
-            raise ValueError(f"w_structure must be in [0, 1], got {self.w_structure}")
+        for name in ("w_structure", "w_table"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         for name in ("colour_full_delta_e", "table_delta_e", "ssim_sigma"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")

@@ -139,8 +139,8 @@ def _report(source: str, seg: str, rows: list[dict], gt_found: int, gt_total: in
     by = {t: [r for r in rows if r["truth"] == t] for t in ("distractor", "spoon", "other")}
     cfg = backend.distractor_cfg
     typer.echo(f"frame k source: {source}; segmentation: {seg}; candidates: labels {CANDIDATE_LABELS}")
-    typer.echo(f"threshold {cfg.threshold:.2f} (w_structure {cfg.w_structure}, colour_full_delta_e "
-               f"{cfg.colour_full_delta_e}, table_delta_e {cfg.table_delta_e})")
+    typer.echo(f"threshold {cfg.threshold:.2f} (w_structure {cfg.w_structure}, w_table {cfg.w_table}, "
+               f"colour_full_delta_e {cfg.colour_full_delta_e}, table_delta_e {cfg.table_delta_e})")
     for truth, items in by.items():
         if not items:
             continue

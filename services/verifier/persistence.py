@@ -103,7 +103,7 @@ def region_cues(
 def combine(cues: RegionCues, cfg: DistractorConfig) -> float:
     """The region's 0..1 degradation score (DistractorConfig's formula)."""
     blend = cfg.w_structure * cues.structure + (1.0 - cfg.w_structure) * cues.colour
-    return float(np.clip(max(cues.tableness, blend), 0.0, 1.0))
+    return float(np.clip(max(cfg.w_table * cues.tableness, blend), 0.0, 1.0))
 
 
 def identify_distractors(
