@@ -143,7 +143,8 @@ class InstanceDepth(BaseModel):
 
 
 class DepthResponse(BaseModel):
-    depth: Tensor = Field(description="N,H,W float32 relative depth, larger is farther")
+    depth: Tensor = Field(description="N,H,W float32 depth along the optical axis, larger is farther; in metres "
+                          "(relative backends map onto the camera's metric range: the verifier's tolerances are metres)")
     instance_depth: list[list[InstanceDepth]] | None = None
     backend: str
 

@@ -139,8 +139,10 @@ def create_service_app(
         if app.state.backend is None:
             threading.Thread(target=_load, args=(app,), name=f"{name}-load", daemon=True).start()
         yield
-        close = getattr(app.state.backend, "close", None)
-        if callable(close):
+        backend = app.state.backend
+        if callable(aclose := getattr(backend, "aclose", None)):
+            await aclose()
+        elif callable(close := getattr(backend, "close", None)):
             close()
 
     app = FastAPI(title=f"reoi {name}", description=description, lifespan=lifespan, version="0.1.0")
