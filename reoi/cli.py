@@ -14,6 +14,7 @@ from services.depth.cli import train_depth_command
 from services.world_model.trust_cli import build_trust_region_command
 from reoi.serve_cli import serve, up
 from reoi.demo import demo
+from reoi.latency import bench_latency
 from sim.bench.cli import bench
 
 app = typer.Typer(help="ReOI: world-model plan verification robust to novel visual distractors.", no_args_is_help=True)
@@ -24,6 +25,7 @@ train_app.command("trust-region")(build_trust_region_command)
 app.command()(serve)
 app.command()(up)
 app.command()(demo)
+app.command("bench-latency")(bench_latency)
 app.command()(bench)
 
 if __name__ == "__main__":  # pragma: no cover
