@@ -63,15 +63,18 @@ def compute_losses(model: WorldModel, batch: dict[str, np.ndarray], rc: RunConfi
     pred_v = torch.cat([first_v[:, :-1], vis], 1)  # B,L-1,P,D: predictions of frames 1..L-1
     pred_p = torch.cat([first_p[:, :-1], prop], 1)
     pick = torch.randperm(z.shape[1])[: t.recon_frames]
+    # decoding is most of a step's cost: the pixel losses see `pred_pixel_frames` of the L-1 predictions
+    sel = torch.randperm(pred_v.shape[1])[: t.pred_pixel_frames] if t.pred_pixel_frames else torch.arange(pred_v.shape[1])
+    target, previous = frames[:, 1:][:, sel], frames[:, :-1][:, sel]
     parts = {
         "latent": F.mse_loss(pred_v, z[:, 1:].detach()),
         "proprio": F.mse_loss(pred_p, pe[:, 1:].detach()) + F.mse_loss(model.proprio_decoder(pred_p), proprio[:, 1:])
         + F.mse_loss(model.proprio_head(z.detach()), proprio),
         "recon": pixel_loss(model.decode(z[:, pick]), frames[:, pick], t.ssim_weight),
-        "pred_pixel": pixel_loss(decoded := model.decode(pred_v), frames[:, 1:], t.ssim_weight),
+        "pred_pixel": pixel_loss(decoded := model.decode(pred_v[:, sel]), target, t.ssim_weight),
     }
     if t.w_motion > 0:  # where the arm moved: the few pixels a plain pixel loss underweights
-        parts["motion"] = motion_loss(decoded.flatten(0, 1), frames[:, 1:].flatten(0, 1), frames[:, :-1].flatten(0, 1))
+        parts["motion"] = motion_loss(decoded.flatten(0, 1), target.flatten(0, 1), previous.flatten(0, 1))
     loss = (t.w_latent * parts["latent"] + t.w_proprio * parts["proprio"] + t.w_recon * parts["recon"]
             + t.w_pred_pixel * parts["pred_pixel"] + t.w_motion * parts.get("motion", 0.0))
     return loss, {k: float(v.detach()) for k, v in parts.items()}

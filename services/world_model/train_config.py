@@ -42,6 +42,7 @@ class TrainConfig:
     w_recon: float = 1.0
     recon_frames: int = 2  # frames per window (random, shared by the batch) in the reconstruction loss
     w_pred_pixel: float = 1.0
+    pred_pixel_frames: int | None = None  # predicted frames per window decoded for the pixel losses (None: all)
     w_motion: float = 0.0  # MSE on the pixels that change between frames (the moving arm), see losses.motion_loss
     ssim_weight: float = 0.2
     save_every_x_epoch: int = 1
