@@ -73,14 +73,13 @@ def test_readyz_reports_the_refusal(dino_folder, dino_src):
 
     from services.world_model.app import create_app
 
-    with TestClient(create_app(settings_for(dino_folder, dino_src, None))) as client:
-        for _ in range(200):
-            body = client.get("/readyz").json()
-            if body["error"]:
-                break
-            import time
+    import threading
 
-            time.sleep(0.02)
+    with TestClient(create_app(settings_for(dino_folder, dino_src, None))) as client:
+        for thread in threading.enumerate():  # the backend loads in the lifespan's background thread
+            if thread.name == "world_model-load":
+                thread.join(timeout=60)
+        body = client.get("/readyz").json()
     assert not body["ready"] and TRUST_SETTING in body["error"]
 
 
