@@ -58,7 +58,7 @@ def compute_losses(model: WorldModel, batch: dict[str, np.ndarray], rc: RunConfi
     with torch.set_grad_enabled(torch.is_grad_enabled() and not frozen):
         z = model.encode(frames)  # B,L,P,D
     pe = model.proprio_encoder(proprio)  # B,L,Dp
-    ae = model.action_encoder(model.norm_action(torch.from_numpy(batch["actions"])))  # B,L-1,Da
+    ae = model.embed_actions(torch.from_numpy(batch["actions"]))  # B,L-1,Da
     first_v, first_p, vis, prop = model.unroll(z[:, :n], pe[:, :n], ae)
     pred_v = torch.cat([first_v[:, :-1], vis], 1)  # B,L-1,P,D: predictions of frames 1..L-1
     pred_p = torch.cat([first_p[:, :-1], prop], 1)
@@ -126,6 +126,10 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
     val_eps: Episodes | None = load_episodes(val) if val is not None and Path(val).exists() else None
     if not resuming:
         rc.model.norm = compute_norm_stats(eps)
+        if rc.model.camera_projection == "sim" or rc.model.robot_base == "sim":  # the data's calibrated camera
+            from services.world_model.model.spatial import sim_camera_projection
+
+            rc.model.camera_projection, rc.model.robot_base = sim_camera_projection(rc.model.image_size)
     (out / RUN_CONFIG_FILE).write_text(json.dumps(rc.to_dict(), indent=2) + "\n")
     model = WorldModel(rc.model)
     opt = build_optimizer(model, rc)

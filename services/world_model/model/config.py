@@ -58,6 +58,13 @@ class WorldModelConfig:
     pred_mlp_ratio: float = 2.0
     residual_pred: bool = True  # predictor outputs a delta added to the current frame's tokens
     norm: NormStats = field(default_factory=NormStats)
+    # Spatial action features (off when None): the camera's 3x4 projection matrix (world metres -> homogeneous
+    # pixel coordinates of an image_size frame) and the arm's mount point. Each patch token then also gets
+    # where the action's waypoint lands in the image (see model.spatial). "sim" resolves, at training time,
+    # to the simulator's calibrated camera and the robot's shoulder (services.world_model.train).
+    camera_projection: list[list[float]] | str | None = None
+    robot_base: list[float] | str | None = None
+    spatial_sigma_px: float = 4.0
 
     def __post_init__(self) -> None:
         if isinstance(self.norm, dict):
@@ -82,6 +89,22 @@ class WorldModelConfig:
             raise ValueError("pred_width must be divisible by pred_heads")
         if min(self.latent_dim, self.action_emb_dim, self.proprio_emb_dim, self.pred_depth) < 1:
             raise ValueError("dimensions must be positive")
+        if isinstance(self.camera_projection, list):
+            if len(self.camera_projection) != 3 or any(len(row) != 4 for row in self.camera_projection):
+                raise ValueError("camera_projection must be a 3x4 matrix")
+            if not isinstance(self.robot_base, list) or len(self.robot_base) != 3:
+                raise ValueError("robot_base must be [x, y, z] when camera_projection is set")
+        if self.spatial_sigma_px <= 0:
+            raise ValueError("spatial_sigma_px must be > 0")
+
+    @property
+    def spatial_actions(self) -> bool:
+        return self.camera_projection is not None
+
+    @property
+    def spatial_dim(self) -> int:
+        """Per-patch spatial action features (waypoint heat, arm-segment heat) when enabled."""
+        return 2 if self.spatial_actions else 0
 
     @property
     def num_patches(self) -> int:
@@ -90,7 +113,7 @@ class WorldModelConfig:
     @property
     def token_dim(self) -> int:
         """Visual + proprio + action features of one patch token (concat_dim=1)."""
-        return self.latent_dim + self.proprio_emb_dim + self.action_emb_dim
+        return self.latent_dim + self.proprio_emb_dim + self.action_emb_dim + self.spatial_dim
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

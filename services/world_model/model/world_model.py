@@ -17,6 +17,7 @@ from services.world_model.model.config import WorldModelConfig
 from services.world_model.model.decoder import ConvDecoder
 from services.world_model.model.encoders import ConvPatchEncoder, ObservationEncoder, VectorEncoder
 from services.world_model.model.predictor import ViTPredictor
+from services.world_model.model.spatial import SpatialActionFeatures
 
 
 class ProprioHead(nn.Module):
@@ -38,6 +39,7 @@ class WorldModel(nn.Module):
         self.encoder = encoder if encoder is not None else ConvPatchEncoder(cfg)
         self.decoder = ConvDecoder(cfg)
         self.action_encoder = VectorEncoder(cfg.action_dim, cfg.action_emb_dim)
+        self.spatial = SpatialActionFeatures(cfg) if cfg.spatial_actions else None
         self.proprio_encoder = VectorEncoder(cfg.proprio_dim, cfg.proprio_emb_dim)
         self.proprio_decoder = nn.Linear(cfg.proprio_emb_dim, cfg.proprio_dim)
         self.proprio_head = ProprioHead(cfg)
@@ -56,6 +58,14 @@ class WorldModel(nn.Module):
     def denorm_proprio(self, p: torch.Tensor) -> torch.Tensor:
         return p * self.proprio_std + self.proprio_mean
 
+    def embed_actions(self, actions: torch.Tensor) -> torch.Tensor:
+        """actions: B,T,4 raw -> B,T,Da (DINO-WM's embedding), or B,T,P,Da+2 with spatial action features."""
+        emb = self.action_encoder(self.norm_action(actions))
+        if self.spatial is None:
+            return emb
+        p = self.cfg.num_patches
+        return torch.cat([emb[:, :, None].expand(-1, -1, p, -1), self.spatial(actions)], -1)
+
     # ---- pieces --------------------------------------------------------------------------------
     def encode(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: B,T,3,H,W float in [-1,1] -> visual latents B,T,P,D."""
@@ -68,13 +78,13 @@ class WorldModel(nn.Module):
     def predict(self, visual: torch.Tensor, proprio_emb: torch.Tensor, action_emb: torch.Tensor):
         """One predictor pass over a window of T <= num_hist frames.
 
-        visual: B,T,P,D; proprio_emb: B,T,Dp; action_emb: B,T,Da (a_t leads frame t -> t+1)
-        -> (visual_next: B,T,P,D, proprio_emb_next: B,T,Dp): row t is the prediction of frame t+1.
+        visual: B,T,P,D; proprio_emb: B,T,Dp; action_emb: B,T,Da or B,T,P,Da' (from embed_actions;
+        a_t leads frame t -> t+1) -> (visual_next: B,T,P,D, proprio_emb_next: B,T,Dp): row t predicts frame t+1.
         """
         p = visual.shape[2]
-        tokens = torch.cat(
-            [visual, proprio_emb[:, :, None].expand(-1, -1, p, -1), action_emb[:, :, None].expand(-1, -1, p, -1)], -1
-        )
+        if action_emb.ndim == 3:
+            action_emb = action_emb[:, :, None].expand(-1, -1, p, -1)
+        tokens = torch.cat([visual, proprio_emb[:, :, None].expand(-1, -1, p, -1), action_emb], -1)
         out = self.predictor(tokens)
         d = self.cfg.latent_dim
         vis = F.layer_norm(out[..., :d], (d,))  # back onto the encoder's normalised latent sphere
@@ -131,7 +141,7 @@ class WorldModel(nn.Module):
         vis, prop = vis[:, idx], prop[:, idx]
         hold = prop[:, :1].expand(-1, n - ht, -1)  # padded frames: stay where frame 0 is
         acts = torch.cat([hold, acts], 1)
-        return vis, self.proprio_encoder(self.norm_proprio(prop)), self.action_encoder(self.norm_action(acts))
+        return vis, self.proprio_encoder(self.norm_proprio(prop)), self.embed_actions(acts)
 
     @torch.inference_mode()
     def rollout(self, obs_history: torch.Tensor, proprio0: torch.Tensor | None, actions: torch.Tensor,
@@ -143,7 +153,7 @@ class WorldModel(nn.Module):
         latents: B,T,P,D float, proprio: B,T,4 raw predicted proprio, obs_latent: B,P,D of the latest frame).
         """
         vis, prop_emb, hist_act = self.history_inputs(obs_history, proprio0, history_actions)
-        act_emb = torch.cat([hist_act, self.action_encoder(self.norm_action(actions))], 1)
+        act_emb = torch.cat([hist_act, self.embed_actions(actions)], 1)
         _, _, lat, prop = self.unroll(vis, prop_emb, act_emb)
         frames = self.decode(lat)  # B,T,3,H,W
         frames = ((frames.clamp(-1, 1) + 1) * 127.5).round().to(torch.uint8).permute(0, 1, 3, 4, 2)
