@@ -58,7 +58,7 @@ def compute_losses(model: WorldModel, batch: dict[str, np.ndarray], rc: RunConfi
     with torch.set_grad_enabled(torch.is_grad_enabled() and not frozen):
         z = model.encode(frames)  # B,L,P,D
     pe = model.proprio_encoder(proprio)  # B,L,Dp
-    ae = model.embed_actions(torch.from_numpy(batch["actions"]))  # B,L-1,Da
+    ae = model.embed_actions(torch.from_numpy(batch["actions"]), torch.from_numpy(batch["proprio"][:, :1, :3]))
     first_v, first_p, vis, prop = model.unroll(z[:, :n], pe[:, :n], ae)
     pred_v = torch.cat([first_v[:, :-1], vis], 1)  # B,L-1,P,D: predictions of frames 1..L-1
     pred_p = torch.cat([first_p[:, :-1], prop], 1)

@@ -44,7 +44,7 @@ def save_samples(model: WorldModel, sampler: WindowSampler, n: int, path: Path) 
     frames = torch.from_numpy(batch["obs"]).movedim(-1, -3).float() / 127.5 - 1
     z = model.encode(frames)
     pe = model.proprio_encoder(model.norm_proprio(torch.from_numpy(batch["proprio"])))
-    ae = model.embed_actions(torch.from_numpy(batch["actions"]))
+    ae = model.embed_actions(torch.from_numpy(batch["actions"]), torch.from_numpy(batch["proprio"][:, :1, :3]))
     h = model.cfg.num_hist
     first_v, _, vis, _ = model.unroll(z[:, :h], pe[:, :h], ae)
     pred = to_uint8(model.decode(torch.cat([first_v[:, :-1], vis], 1)))

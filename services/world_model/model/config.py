@@ -65,6 +65,7 @@ class WorldModelConfig:
     camera_projection: list[list[float]] | str | None = None
     robot_base: list[float] | str | None = None
     spatial_sigma_px: float = 4.0
+    spatial_features: int = 2  # 2: waypoint + arm segment; 3: + where the gripper is when the action starts
 
     def __post_init__(self) -> None:
         if isinstance(self.norm, dict):
@@ -94,6 +95,8 @@ class WorldModelConfig:
                 raise ValueError("camera_projection must be a 3x4 matrix")
             if not isinstance(self.robot_base, list) or len(self.robot_base) != 3:
                 raise ValueError("robot_base must be [x, y, z] when camera_projection is set")
+        if self.spatial_features not in (2, 3):
+            raise ValueError("spatial_features must be 2 or 3")
         if self.spatial_sigma_px <= 0:
             raise ValueError("spatial_sigma_px must be > 0")
 
@@ -104,7 +107,7 @@ class WorldModelConfig:
     @property
     def spatial_dim(self) -> int:
         """Per-patch spatial action features (waypoint heat, arm-segment heat) when enabled."""
-        return 2 if self.spatial_actions else 0
+        return self.spatial_features if self.spatial_actions else 0
 
     @property
     def num_patches(self) -> int:

@@ -5,8 +5,9 @@ to learn the camera's projection before it can move the arm, which our CPU budge
 the camera's calibration in the config, each patch token also gets
   point: exp(-|c - uv|^2 / 2 sigma^2), uv the waypoint projected into the image, c the patch centre;
   arm:   the same of the distance from c to the image segment from the arm's mount to uv,
-so "draw the gripper here, the arm along there" is a local decision. Shapes: actions B,T,4 raw
-(x, y, z, g) -> features B,T,P,2.
+  start: (spatial_features=3) the point heat of where the gripper is when the action starts,
+so "draw the gripper here, the arm along there, bring what the gripper holds from there" is local or one
+attention hop. Shapes: actions B,T,4 raw (x, y, z, g), starts B,T,3 -> features B,T,P,spatial_features.
 """
 
 from __future__ import annotations
@@ -29,22 +30,32 @@ class SpatialActionFeatures(nn.Module):
         self.register_buffer("centres", torch.stack([cols.flatten(), rows.flatten()], -1))  # P,2 (u, v)
         self.register_buffer("base_uv", self.project(torch.tensor(cfg.robot_base, dtype=torch.float32)))  # 2
         self.inv_two_sigma2 = 1.0 / (2 * cfg.spatial_sigma_px**2)
+        self.with_start = cfg.spatial_features == 3
 
     def project(self, xyz: torch.Tensor) -> torch.Tensor:
         """xyz: ...,3 world metres -> ...,2 pixel (u right, v down)."""
         h = torch.cat([xyz, torch.ones_like(xyz[..., :1])], -1) @ self.projection.T
         return h[..., :2] / h[..., 2:].clamp_min(1e-3)
 
-    def forward(self, actions: torch.Tensor) -> torch.Tensor:
-        """actions: B,T,4 raw -> B,T,P,2."""
+    def heat(self, xyz: torch.Tensor) -> torch.Tensor:
+        """xyz: B,T,3 -> B,T,P: a Gaussian around where the point lands in the image."""
+        uv = self.project(xyz)[..., None, :]
+        return torch.exp(-((self.centres - uv) ** 2).sum(-1) * self.inv_two_sigma2)
+
+    def forward(self, actions: torch.Tensor, starts: torch.Tensor | None = None) -> torch.Tensor:
+        """actions: B,T,4 raw; starts: B,T,3 gripper positions when each action starts -> B,T,P,S."""
         uv = self.project(actions[..., :3])[..., None, :]  # B,T,1,2
-        point = ((self.centres - uv) ** 2).sum(-1)
         seg = uv - self.base_uv  # B,T,1,2
         rel = self.centres - self.base_uv  # P,2
         t = ((rel * seg).sum(-1) / (seg * seg).sum(-1).clamp_min(1e-6)).clamp(0, 1)  # B,T,P
         closest = self.base_uv + t[..., None] * seg
         arm = ((self.centres - closest) ** 2).sum(-1)
-        return torch.stack([torch.exp(-point * self.inv_two_sigma2), torch.exp(-arm * self.inv_two_sigma2)], -1)
+        feats = [self.heat(actions[..., :3]), torch.exp(-arm * self.inv_two_sigma2)]
+        if self.with_start:
+            if starts is None:
+                raise ValueError("spatial_features=3 needs the gripper's start positions")
+            feats.append(self.heat(starts))
+        return torch.stack(feats, -1)
 
 
 def sim_camera_projection(image_size: int) -> tuple[list[list[float]], list[float]]:

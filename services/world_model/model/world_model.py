@@ -58,13 +58,17 @@ class WorldModel(nn.Module):
     def denorm_proprio(self, p: torch.Tensor) -> torch.Tensor:
         return p * self.proprio_std + self.proprio_mean
 
-    def embed_actions(self, actions: torch.Tensor) -> torch.Tensor:
-        """actions: B,T,4 raw -> B,T,Da (DINO-WM's embedding), or B,T,P,Da+2 with spatial action features."""
+    def embed_actions(self, actions: torch.Tensor, start: torch.Tensor | None = None) -> torch.Tensor:
+        """actions: B,T,4 raw; start: B,1,3 gripper position when the first action starts (None: at its waypoint)
+        -> B,T,Da (DINO-WM's embedding), or B,T,P,Da+S with spatial action features. Each later action starts
+        where the previous one's waypoint is."""
         emb = self.action_encoder(self.norm_action(actions))
         if self.spatial is None:
             return emb
+        first = actions[:, :1, :3] if start is None else start
+        starts = torch.cat([first, actions[:, :-1, :3]], 1)
         p = self.cfg.num_patches
-        return torch.cat([emb[:, :, None].expand(-1, -1, p, -1), self.spatial(actions)], -1)
+        return torch.cat([emb[:, :, None].expand(-1, -1, p, -1), self.spatial(actions, starts)], -1)
 
     # ---- pieces --------------------------------------------------------------------------------
     def encode(self, obs: torch.Tensor) -> torch.Tensor:
@@ -121,7 +125,8 @@ class WorldModel(nn.Module):
         proprio0: B,4 raw proprio of the latest frame, or None (estimated from its latents);
         history_actions: B,Ht-1,4 raw actions between the history frames, or None: the action of a
         history frame is then taken as the next frame's proprio (the waypoint it reached).
-        -> (visual: B,n,P,D, proprio_emb: B,n,Dp, history_action_emb: B,n-1,Da) with n = num_hist.
+        -> (visual: B,n,P,D, proprio_emb: B,n,Dp, history_action_emb: B,n-1,Da, last_position: B,1,3)
+        with n = num_hist; last_position is the gripper's x,y,z at the latest frame (where the plan starts).
         """
         b, ht = obs_history.shape[:2]
         n = self.cfg.num_hist
@@ -141,7 +146,8 @@ class WorldModel(nn.Module):
         vis, prop = vis[:, idx], prop[:, idx]
         hold = prop[:, :1].expand(-1, n - ht, -1)  # padded frames: stay where frame 0 is
         acts = torch.cat([hold, acts], 1)
-        return vis, self.proprio_encoder(self.norm_proprio(prop)), self.embed_actions(acts)
+        hist_emb = self.embed_actions(acts, prop[:, :1, :3])
+        return vis, self.proprio_encoder(self.norm_proprio(prop)), hist_emb, prop[:, -1:, :3]
 
     @torch.inference_mode()
     def rollout(self, obs_history: torch.Tensor, proprio0: torch.Tensor | None, actions: torch.Tensor,
@@ -152,8 +158,8 @@ class WorldModel(nn.Module):
         actions: B,T,4 raw (x, y, z, g) -> dict(frames: B,T,H,W,3 uint8 (frames 1..T after each action),
         latents: B,T,P,D float, proprio: B,T,4 raw predicted proprio, obs_latent: B,P,D of the latest frame).
         """
-        vis, prop_emb, hist_act = self.history_inputs(obs_history, proprio0, history_actions)
-        act_emb = torch.cat([hist_act, self.embed_actions(actions)], 1)
+        vis, prop_emb, hist_act, start = self.history_inputs(obs_history, proprio0, history_actions)
+        act_emb = torch.cat([hist_act, self.embed_actions(actions, start)], 1)
         _, _, lat, prop = self.unroll(vis, prop_emb, act_emb)
         frames = self.decode(lat)  # B,T,3,H,W
         frames = ((frames.clamp(-1, 1) + 1) * 127.5).round().to(torch.uint8).permute(0, 1, 3, 4, 2)
