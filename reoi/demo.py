@@ -28,7 +28,9 @@ from shared.settings import REPO_ROOT
 
 OUT_DIR = REPO_ROOT / "out" / "demo"
 DISTRACTOR_FILE = REPO_ROOT / "sim" / "distractors" / "default.json"
-DEMO_SEED, DEMO_PLANS, DEMO_STEPS = 3, 8, 8
+# seed 2: one of the scenes whose novel distractor the shipped stages detect (benchmark recall 0.87; seed 3's
+# box goes undetected with the retrained world model), so the demo exercises every ReOI stage.
+DEMO_SEED, DEMO_PLANS, DEMO_STEPS = 2, 8, 8
 
 
 @dataclass
