@@ -25,6 +25,12 @@ from shared.settings import Settings
 from shared.tensors import TensorDecodeError
 
 
+# The error answers every stage route documents in its OpenAPI (`responses=` of its route).
+ERROR_RESPONSES: dict[int | str, dict] = {
+    413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend not loaded yet"},
+}
+
+
 class Backend(Protocol):
     name: str  # backend kind, e.g. "opencv"
 

@@ -6,8 +6,8 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, FastAPI
 
-from shared.contracts import DepthRequest, DepthResponse, ErrorResponse
-from shared.service import create_service_app, get_backend
+from shared.contracts import DepthRequest, DepthResponse
+from shared.service import ERROR_RESPONSES, create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.depth.backends import load_backend
@@ -20,7 +20,7 @@ router = APIRouter(prefix="/v1", tags=["depth"])
 
 @router.post(
     "/depth", response_model=DepthResponse,
-    responses={422: {"model": ErrorResponse}, 503: {"description": "backend not loaded yet"}},
+    responses=ERROR_RESPONSES,
 )
 def estimate_depth(request: DepthRequest, backend: BackendDep) -> DepthResponse:
     """Depth of N frames in one forward pass; with `id_maps`, each instance's median depth too."""

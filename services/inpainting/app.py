@@ -6,8 +6,8 @@ from typing import Annotated, Callable
 
 from fastapi import APIRouter, Depends, FastAPI
 
-from shared.contracts import ErrorResponse, InpaintRequest, InpaintResponse
-from shared.service import create_service_app, get_backend
+from shared.contracts import InpaintRequest, InpaintResponse
+from shared.service import ERROR_RESPONSES, create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.inpainting.backends import load_backend
@@ -25,7 +25,7 @@ router = APIRouter(prefix="/v1", tags=["inpainting"])
 
 @router.post(
     "/inpaint", response_model=InpaintResponse,
-    responses={413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend loading"}},
+    responses=ERROR_RESPONSES,
 )
 def inpaint_images(request: InpaintRequest, serving: ServingDep) -> InpaintResponse:
     """Fill the masked pixels of N frames."""

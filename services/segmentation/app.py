@@ -6,8 +6,8 @@ from typing import Annotated, Callable
 
 from fastapi import APIRouter, Depends, FastAPI
 
-from shared.contracts import ErrorResponse, SegmentRequest, SegmentResponse
-from shared.service import create_service_app, get_backend
+from shared.contracts import SegmentRequest, SegmentResponse
+from shared.service import ERROR_RESPONSES, create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.segmentation.backends import load_backend
@@ -25,7 +25,7 @@ router = APIRouter(prefix="/v1", tags=["segmentation"])
 
 @router.post(
     "/segment", response_model=SegmentResponse,
-    responses={413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend loading"}},
+    responses=ERROR_RESPONSES,
 )
 def segment_images(request: SegmentRequest, serving: ServingDep) -> SegmentResponse:
     """Instance id maps of N frames (and, if asked, the numbered overlay per frame)."""

@@ -9,22 +9,20 @@ from fastapi import APIRouter, Depends, FastAPI
 
 from services.verifier.backends import VerifierBackend, load_backend
 from services.verifier.serving import VerifierServing
-from shared.contracts import DistractorRequest, DistractorResponse, ErrorResponse, VerifyRequest, VerifyResponse
-from shared.service import create_service_app, get_backend
+from shared.contracts import DistractorRequest, DistractorResponse, VerifyRequest, VerifyResponse
+from shared.service import ERROR_RESPONSES, create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 BackendDep = Annotated[VerifierBackend, Depends(get_backend)]
-_ERRORS = {422: {"model": ErrorResponse}, 503: {"description": "backend not loaded yet"}}
-
 router = APIRouter(prefix="/v1", tags=["verifier"])
 
 
-@router.post("/distractors", response_model=DistractorResponse, responses=_ERRORS)
+@router.post("/distractors", response_model=DistractorResponse, responses=ERROR_RESPONSES)
 def identify_distractors(request: DistractorRequest, backend: BackendDep) -> DistractorResponse:
     return VerifierServing(backend).identify_distractors(request)
 
 
-@router.post("/verify", response_model=VerifyResponse, responses=_ERRORS)
+@router.post("/verify", response_model=VerifyResponse, responses=ERROR_RESPONSES)
 def verify_plans(request: VerifyRequest, backend: BackendDep) -> VerifyResponse:
     return VerifierServing(backend).verify(request)
 

@@ -6,8 +6,8 @@ from typing import Annotated, Callable
 
 from fastapi import APIRouter, Depends, FastAPI
 
-from shared.contracts import ErrorResponse, RolloutRequest, RolloutResponse
-from shared.service import create_service_app, get_backend
+from shared.contracts import RolloutRequest, RolloutResponse
+from shared.service import ERROR_RESPONSES, create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.world_model.backends import load_backend
@@ -25,7 +25,7 @@ router = APIRouter(prefix="/v1", tags=["world-model"])
 
 @router.post(
     "/rollout", response_model=RolloutResponse,
-    responses={413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend loading"}},
+    responses=ERROR_RESPONSES,
 )
 def roll_out_plans(request: RolloutRequest, serving: ServingDep) -> RolloutResponse:
     """Predicted frames of B plans from one observation history, in one batched rollout."""

@@ -63,5 +63,7 @@ def test_backend_env_names_are_settings():
 def test_dockerfile_has_both_targets_and_pins_torch():
     text = (ROOT / "docker" / "Dockerfile").read_text()
     assert re.search(r"^FROM .* AS light$", text, re.M) and re.search(r"^FROM .* AS torch$", text, re.M)
-    for line in re.findall(r"pip install[^\n]*torch[^\n]*", text):
+    installs = [line for line in text.splitlines() if "pip install" in line and "torch" in line.split("pip install")[1]]
+    assert installs, "the torch target installs torch"
+    for line in installs:
         assert "torch==2.13.0" in line
