@@ -20,6 +20,8 @@ def generate(
     shard_size: int = typer.Option(100, help="episodes per shard"),
     with_gt: bool = typer.Option(False, "--with-gt", help="also store depth and instance maps"),
     distractors: Optional[Path] = typer.Option(None, help="distractor JSON file (evaluation sets only)"),
+    plan_paced: float = typer.Option(0.5, min=0.0, max=1.0, help="share of demos that move at the candidate plans' "
+                                     "pace (one keypoint per step), then explore"),
 ) -> None:
     """Generate a trajectory dataset (the world-model training format, see sim/README.md)."""
     import time
@@ -34,7 +36,7 @@ def generate(
     with tqdm(total=demos + explore, unit="ep", desc=f"generate {out}") as bar:
         manifest = write_dataset(out, demos, explore, steps=steps, seed=seed, shard_size=shard_size, with_gt=with_gt,
                                  distractors=specs, distractor_file=str(distractors) if distractors else None,
-                                 on_episode=bar.update)
+                                 on_episode=bar.update, plan_paced_fraction=plan_paced)
     typer.echo(f"wrote {manifest.episodes} episodes x {steps} steps in {len(manifest.shards)} shards to {out} "
                f"({time.perf_counter() - started:.1f} s)")
 

@@ -45,6 +45,7 @@ class Manifest(BaseModel):
     action_high: list[float] = Field(default_factory=lambda: list(ACTION_HIGH))
     with_gt: bool = False
     distractors: str | None = None     # the distractor file used, None for training data
+    plan_paced_fraction: float = 0.0   # share of demos at the candidate plans' pace (sim.plans.sample_demo)
 
 
 def episode_seeds(seed: int, count: int) -> np.ndarray:
@@ -53,13 +54,15 @@ def episode_seeds(seed: int, count: int) -> np.ndarray:
 
 
 def generate_episode(kind: int, scene_seed: int, steps: int, distractors: list[DistractorSpec] | None,
-                     with_gt: bool) -> dict[str, np.ndarray]:
-    """One trajectory in scene `scene_seed` (Simulator.from_seed reproduces the scene)."""
+                     with_gt: bool, plan_paced_fraction: float = 0.0) -> dict[str, np.ndarray]:
+    """One trajectory in scene `scene_seed` (Simulator.from_seed reproduces the scene). A demo is
+    plan-paced (sim.plans.sample_demo) with probability `plan_paced_fraction`."""
     sim = Simulator.from_seed(int(scene_seed), distractors)
     rng = np.random.default_rng([int(scene_seed), kind])
     start = np.asarray(sim.scene.gripper_start)
     if kind == KIND_DEMO:
-        actions, _ = sample_demo(sim.scene.layout, rng, start, horizon=steps)
+        plan_paced = plan_paced_fraction > 0 and rng.random() < plan_paced_fraction
+        actions, _ = sample_demo(sim.scene.layout, rng, start, horizon=steps, plan_paced=plan_paced)
     else:
         actions = explore_trajectory(sim.scene.layout, rng, start, steps=steps)
     first = sim.reset()
@@ -77,8 +80,10 @@ def generate_episode(kind: int, scene_seed: int, steps: int, distractors: list[D
 
 def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 24, seed: int = 0, shard_size: int = 100,
                   with_gt: bool = False, distractors: list[DistractorSpec] | None = None,
-                  distractor_file: str | None = None, on_episode: Callable[[], None] | None = None) -> Manifest:
-    """Generate demos (kind 0) then explorations (kind 1) and write them in shards."""
+                  distractor_file: str | None = None, on_episode: Callable[[], None] | None = None,
+                  plan_paced_fraction: float = 0.0) -> Manifest:
+    """Generate demos (kind 0) then explorations (kind 1) and write them in shards; `plan_paced_fraction`
+    of the demos move at the candidate plans' pace (see generate_episode)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     total = demos + explore
@@ -89,7 +94,8 @@ def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 24, se
         end = min(begin + shard_size, total)
         episodes = []
         for i in range(begin, end):
-            episodes.append(generate_episode(int(kinds[i]), int(seeds[i]), steps, distractors, with_gt))
+            episodes.append(generate_episode(int(kinds[i]), int(seeds[i]), steps, distractors, with_gt,
+                                             plan_paced_fraction))
             if on_episode:
                 on_episode()
         arrays = {key: np.stack([e[key] for e in episodes]) for key in episodes[0]}
@@ -98,7 +104,8 @@ def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 24, se
         np.savez_compressed(out / name, **arrays)
         shards.append(ShardEntry(file=name, episodes=end - begin))
     manifest = Manifest(steps=steps, episodes=total, seed=seed, kinds={"demo": demos, "explore": explore},
-                        shards=shards, with_gt=with_gt, distractors=distractor_file)
+                        shards=shards, with_gt=with_gt, distractors=distractor_file,
+                        plan_paced_fraction=plan_paced_fraction)
     (out / "manifest.json").write_text(manifest.model_dump_json(indent=2) + "\n")
     return manifest
 

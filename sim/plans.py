@@ -133,12 +133,27 @@ def sample_plans(layout: TaskLayout, k: int, rng: np.random.Generator, horizon: 
     return _clip(np.stack(plans)), [m.name for m in order]
 
 
+PLAN_PACED_EXTRA_STEPS = (0, 4)   # a plan-paced demo takes its keypoint count plus this many sub-steps
+
+
 def sample_demo(layout: TaskLayout, rng: np.random.Generator, start: np.ndarray, horizon: int = 24,
-                noise: float = 0.02) -> tuple[np.ndarray, str]:
-    """A scripted demonstration: actions: horizon,4 float32 of a random demo mode, and its name."""
+                noise: float = 0.02, plan_paced: bool = False) -> tuple[np.ndarray, str]:
+    """A scripted demonstration: actions: horizon,4 float32 of a random demo mode, and its name.
+
+    By default the pick-and-place is spread over all `horizon` steps (slow, interpolated moves). A
+    `plan_paced` demo moves at the pace of the gateway's candidate plans (sample_plans(horizon=8): about
+    one keypoint per step, plus 0-4 sub-steps) and spends the rest of the episode exploring from where it
+    ended (sim.exploration): the world model has to see carries at the pace it is asked to predict."""
+    from sim.exploration import explore_trajectory
+
     mode = DEMO_MODES[int(rng.integers(len(DEMO_MODES)))]
     kps = mode_keypoints(layout, mode, rng, noise)
-    lead = int(rng.integers(0, 2))                          # sometimes hover once first
+    if plan_paced:
+        lead, task_steps = 0, min(horizon, len(kps) + int(rng.integers(PLAN_PACED_EXTRA_STEPS[0], PLAN_PACED_EXTRA_STEPS[1] + 1)))
+    else:
+        lead, task_steps = int(rng.integers(0, 2)), horizon     # sometimes hover once first
     hover = np.repeat(np.r_[start[:3], OPEN][None], lead, axis=0)
-    actions = np.vstack([hover, expand_keypoints(kps, horizon - lead, rng, start)])
-    return _clip(actions), mode.name
+    task = expand_keypoints(kps, task_steps - lead, rng, start)
+    rest = horizon - task_steps
+    tail = explore_trajectory(layout, rng, task[-1], steps=rest) if rest else np.zeros((0, 4))
+    return _clip(np.vstack([hover, task, tail])), mode.name

@@ -17,7 +17,8 @@ STEPS = 5
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     out = tmp_path_factory.mktemp("tiny")
-    manifest = write_dataset(out, demos=2, explore=2, steps=STEPS, seed=3, shard_size=3, with_gt=True)
+    manifest = write_dataset(out, demos=2, explore=2, steps=STEPS, seed=3, shard_size=3, with_gt=True,
+                             plan_paced_fraction=0.5)
     return out, manifest
 
 
@@ -26,6 +27,7 @@ def test_manifest_and_arrays(tiny):
     raw = json.loads((out / "manifest.json").read_text())
     assert raw["format"] == FORMAT and raw["image_size"] == 64 and raw["steps"] == STEPS
     assert raw["episodes"] == 4 and raw["kinds"] == {"demo": 2, "explore": 2}
+    assert raw["plan_paced_fraction"] == 0.5
     assert [s["episodes"] for s in raw["shards"]] == [3, 1]
     assert raw["action_low"] == list(ACTION_LOW) and raw["action_high"] == list(ACTION_HIGH)
     data = load_dataset(out)

@@ -41,3 +41,31 @@ def test_demos_and_explorations_are_valid_and_mostly_useful():
         assert actions.shape == (24, 4) and actions.dtype == np.float32
     assert sum(sim.rollout(a).record.grasped for a in demos) >= 3
     assert sum(sim.rollout(a).record.grasped for a in explores) >= 1
+
+
+
+HIGH_MODES = ("direct_high", "front_high", "back_high", "arc_high")
+
+
+def test_plan_paced_demo_carries_at_the_candidate_plans_pace_then_explores():
+    """A plan-paced demo of a high-transit mode completes the task within keypoints + 4 steps (the pace of
+    sample_plans(horizon=8)); the rest of its 24 steps is exploration, not hovering."""
+    sim = Simulator(make_scene())
+    start = np.asarray(sim.scene.gripper_start)
+    rng = np.random.default_rng(4)
+    high = []
+    for _ in range(60):
+        actions, mode = sample_demo(sim.scene.layout, rng, start, plan_paced=True)
+        assert actions.shape == (24, 4) and actions.dtype == np.float32
+        if mode in HIGH_MODES:
+            high.append(actions)
+        if len(high) == 3:
+            break
+    assert len(high) == 3
+    for actions in high:
+        assert any(sim.rollout(actions[:n]).record.success for n in range(8, 14))   # done within 13 steps
+        assert np.linalg.norm(np.diff(actions[13:, :3], axis=0), axis=1).max() > 0.02
+    slow = sample_demo(sim.scene.layout, np.random.default_rng(5), start)[0]
+    fast = sample_demo(sim.scene.layout, np.random.default_rng(5), start, plan_paced=True)[0]
+    mean_step = lambda a: np.linalg.norm(np.diff(a[:8, :3], axis=0), axis=1).mean()  # noqa: E731
+    assert mean_step(fast) > 1.5 * mean_step(slow)
