@@ -137,7 +137,7 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
     if resuming:
         progress = load_state(out, model, opt, rng)
         log(f"resumed from {out} at epoch {progress['epoch']} step {progress['step']}")
-    sampler = WindowSampler(eps, rc.model.num_hist, t.rollout_steps, t.p_pad, t.p_infer)
+    sampler = WindowSampler(eps, rc.model.num_hist, t.rollout_steps, t.p_pad, t.p_infer, t.p_motion)
     spe = t.steps_per_epoch or max(1, sampler.windows_per_epoch // t.batch_size)
     log(f"world model: {count_parameters(model):,} parameters; {len(eps)} episodes; {spe} steps/epoch")
     record: dict = {}

@@ -37,6 +37,7 @@ class TrainConfig:
     rollout_steps: int = 3  # K: autoregressive steps per window (1 = DINO-WM's teacher-forced step only)
     p_pad: float = 0.35
     p_infer: float = 0.5
+    p_motion: float = 0.0  # share of unpadded windows drawn in proportion to how much their frames change
     w_latent: float = 1.0
     w_proprio: float = 0.1
     w_recon: float = 1.0
@@ -61,8 +62,8 @@ class TrainConfig:
             raise ValueError("minutes must be > 0")
         if self.batch_size < 1 or self.rollout_steps < 1 or self.threads < 1:
             raise ValueError("batch_size, rollout_steps and threads must be >= 1")
-        if not (0 <= self.p_pad <= 1 and 0 <= self.p_infer <= 1 and 0 <= self.ae_fraction < 1):
-            raise ValueError("p_pad, p_infer and ae_fraction must be in [0, 1]")
+        if not (0 <= self.p_pad <= 1 and 0 <= self.p_infer <= 1 and 0 <= self.p_motion <= 1 and 0 <= self.ae_fraction < 1):
+            raise ValueError("p_pad, p_infer, p_motion and ae_fraction must be in [0, 1]")
         if min(self.encoder_lr, self.decoder_lr, self.predictor_lr, self.action_encoder_lr) < 0:
             raise ValueError("learning rates must be >= 0")
 

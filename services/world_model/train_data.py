@@ -65,33 +65,50 @@ class WindowSampler:
     (what a rollout from a single observation sees); a repeated frame's action is "hold" = its own proprio.
     With probability `p_infer` the history frames' actions are replaced by the next frame's proprio, the
     stand-in a rollout uses when the caller gives no history actions.
+    With probability `p_motion` an unpadded window is drawn in proportion to how much its predicted frames
+    change (the share of pixels that change, summed over the K trained transitions; see frame_change), so
+    big moves and carries, a small part of the data, are trained on more often than hovering.
     """
 
-    def __init__(self, eps: Episodes, num_hist: int, rollout_steps: int, p_pad: float, p_infer: float):
+    def __init__(self, eps: Episodes, num_hist: int, rollout_steps: int, p_pad: float, p_infer: float,
+                 p_motion: float = 0.0):
         self.eps, self.n, self.length = eps, num_hist, num_hist + rollout_steps
         if self.length > eps.horizon + 1:
             raise ValueError(f"window of {self.length} frames is longer than the episodes ({eps.horizon + 1})")
-        self.p_pad, self.p_infer = p_pad, p_infer
+        self.p_pad, self.p_infer, self.p_motion = p_pad, p_infer, p_motion
+        self._window_cdf: np.ndarray | None = None
+        if p_motion > 0:
+            change = frame_change(eps.obs)  # N,T
+            starts = eps.horizon + 2 - self.length
+            first = num_hist - 1  # the first trained transition is frame start+n-1 -> start+n
+            weights = np.stack([change[:, s + first : s + self.length - 1].sum(1) for s in range(starts)], 1)
+            flat = weights.ravel().astype(np.float64)
+            cdf = np.cumsum(flat if flat.sum() > 0 else np.ones_like(flat))  # nothing moves: uniform
+            self._window_cdf = cdf / cdf[-1]
 
     @property
     def windows_per_epoch(self) -> int:
         return len(self.eps) * (self.eps.horizon + 2 - self.length)
 
-    def indices(self, rng: np.random.Generator) -> np.ndarray:
-        """-> L frame indices into one episode (with repeats when padded)."""
+    def indices(self, rng: np.random.Generator) -> tuple[int, np.ndarray]:
+        """-> (episode, L frame indices into it, with repeats when padded)."""
         if self.n > 1 and rng.random() < self.p_pad:
             n_pad = int(rng.integers(1, self.n))
-            return np.concatenate([np.zeros(n_pad, int), np.arange(self.length - n_pad)])
-        start = int(rng.integers(0, self.eps.horizon + 2 - self.length))
-        return np.arange(start, start + self.length)
+            return int(rng.integers(0, len(self.eps))), np.concatenate([np.zeros(n_pad, int), np.arange(self.length - n_pad)])
+        starts = self.eps.horizon + 2 - self.length
+        if self._window_cdf is not None and rng.random() < self.p_motion:
+            flat = min(int(np.searchsorted(self._window_cdf, rng.random(), side="right")), len(self._window_cdf) - 1)
+            episode, start = divmod(flat, starts)
+        else:
+            episode, start = int(rng.integers(0, len(self.eps))), int(rng.integers(0, starts))
+        return episode, np.arange(start, start + self.length)
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
         """-> obs: B,L,H,W,3 uint8; actions: B,L-1,4 raw; proprio: B,L,4 raw."""
         e = self.eps
-        ep = rng.integers(0, len(e), batch_size)
         obs, acts, props = [], [], []
-        for i in ep:
-            idx = self.indices(rng)
+        for _ in range(batch_size):
+            i, idx = self.indices(rng)
             prop = e.proprio[i, idx]
             act = e.actions[i, np.minimum(idx[:-1], e.horizon - 1)].copy()
             repeat = idx[1:] == idx[:-1]
@@ -102,3 +119,13 @@ class WindowSampler:
             acts.append(act)
             props.append(prop)
         return {"obs": np.stack(obs), "actions": np.stack(acts).astype(np.float32), "proprio": np.stack(props).astype(np.float32)}
+
+
+def frame_change(obs: np.ndarray, threshold: int = 20, chunk: int = 64) -> np.ndarray:
+    """obs: N,T+1,H,W,3 uint8 -> N,T float32: the share of pixels whose largest channel change from frame t
+    to t+1 exceeds `threshold` (0-255)."""
+    out = np.empty((obs.shape[0], obs.shape[1] - 1), np.float32)
+    for s in range(0, len(obs), chunk):
+        o = obs[s : s + chunk].astype(np.int16)
+        out[s : s + chunk] = (np.abs(o[:, 1:] - o[:, :-1]).max(-1) > threshold).mean((-1, -2))
+    return out

@@ -6,7 +6,7 @@ from safetensors.numpy import load_file
 from services.world_model.model.checkpoint import load_checkpoint
 from services.world_model.train import LOG_FILE, train
 from services.world_model.train_config import RunConfig
-from services.world_model.train_data import WindowSampler, load_episodes
+from services.world_model.train_data import Episodes, WindowSampler, frame_change, load_episodes
 from tests.world_model.conftest import TINY_MODEL
 
 
@@ -24,6 +24,35 @@ def test_sampler_padding_and_hold_actions(tiny_data):
     assert b["obs"].shape == (16, 5, 64, 64, 3) and b["actions"].shape == (16, 4, 4)
     assert np.array_equal(b["obs"][:, 0], b["obs"][:, 1])  # padded windows start with a repeated frame 0
     assert np.allclose(b["actions"][:, 0], b["proprio"][:, 0])  # ... whose action is "hold"
+
+
+def _static_episodes(n: int, steps: int) -> Episodes:
+    return Episodes(obs=np.zeros((n, steps + 1, 64, 64, 3), np.uint8), actions=np.zeros((n, steps, 4), np.float32),
+                    proprio=np.zeros((n, steps + 1, 4), np.float32), kind=np.zeros(n, np.int8),
+                    scene_seed=np.arange(n, dtype=np.int64))
+
+
+def test_frame_change_is_the_share_of_changed_pixels():
+    eps = _static_episodes(2, 4)
+    eps.obs[1, 3:, :16] = 200  # a quarter of the frame changes between frames 2 and 3
+    eps.obs[1, 4:, :, :, 0] = 210  # a tiny change (10 < threshold) between 3 and 4 ...
+    change = frame_change(eps.obs)
+    assert change.shape == (2, 4)
+    assert change[1, 2] == 0.25 and change[0].sum() == 0
+    assert np.isclose(change[1, 3], 0.75)  # ... except where the red channel jumped from 0
+
+
+def test_motion_sampling_draws_the_windows_whose_predicted_frames_change():
+    eps = _static_episodes(6, 10)
+    eps.obs[4, 7:, 20:30, 20:30] = 255  # only episode 4 moves, between frames 6 and 7
+    s = WindowSampler(eps, num_hist=3, rollout_steps=2, p_pad=0.0, p_infer=0.0, p_motion=1.0)
+    rng = np.random.default_rng(0)
+    picks = [s.indices(rng) for _ in range(200)]
+    assert {ep for ep, _ in picks} == {4}
+    # the window's trained transitions are frames start+2 -> start+3 and start+3 -> start+4; one of them is 6 -> 7
+    assert {int(idx[0]) for _, idx in picks} == {3, 4}
+    uniform = WindowSampler(eps, num_hist=3, rollout_steps=2, p_pad=0.0, p_infer=0.0)
+    assert len({ep for ep, _ in (uniform.indices(rng) for _ in range(200))}) == 6
 
 
 def test_training_smoke_loss_decreases(tiny_data, tmp_path):
