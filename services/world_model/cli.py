@@ -22,6 +22,8 @@ def train_world_model(
     minutes: Optional[float] = typer.Option(None, help="wall-time budget of training steps (overrides the config)"),
     epochs: Optional[int] = typer.Option(None, help="epoch budget (overrides the config; with --minutes, the first reached)"),
     resume: bool = typer.Option(False, "--resume", help="continue from the run folder's state/"),
+    init_from: Optional[Path] = typer.Option(None, help="fine-tune: start from this checkpoint folder (its weights, model "
+                                                        "config and normalisation; no autoencoder phase)"),
     seed: Optional[int] = typer.Option(None, help="random seed (overrides the config)"),
     threads: Optional[int] = typer.Option(None, help="torch intra-op threads (overrides the config)"),
     export: Optional[Path] = typer.Option(None, help="also write the final checkpoint here (e.g. checkpoints/world_model)"),
@@ -40,6 +42,10 @@ def train_world_model(
         t.seed = seed
     if threads is not None:
         t.threads = threads
+    if init_from is not None:
+        if not (init_from / "model.safetensors").is_file():
+            raise typer.BadParameter(f"{init_from} is not a checkpoint folder (no model.safetensors)", param_hint="--init-from")
+        t.init_from = str(init_from)
     t.__post_init__()
     record = train(data, out, rc, resume=resume, val=val, log=typer.echo)
     if export is not None:

@@ -22,7 +22,7 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
-from services.world_model.model.checkpoint import save_checkpoint
+from services.world_model.model.checkpoint import load_checkpoint, save_checkpoint
 from services.world_model.model.losses import motion_loss, pixel_loss
 from services.world_model.model.world_model import WorldModel, count_parameters
 from services.world_model.train_config import RunConfig, TrainConfig
@@ -54,7 +54,7 @@ def compute_losses(model: WorldModel, batch: dict[str, np.ndarray], rc: RunConfi
     t, n = rc.train, model.cfg.num_hist
     frames = to_images(batch["obs"])  # B,L,3,H,W
     proprio = model.norm_proprio(torch.from_numpy(batch["proprio"]))  # B,L,4
-    frozen = t.freeze_encoder_after_ae and t.ae_fraction > 0
+    frozen = t.freeze_encoder_after_ae and (t.ae_fraction > 0 or t.init_from is not None)
     with torch.set_grad_enabled(torch.is_grad_enabled() and not frozen):
         z = model.encode(frames)  # B,L,P,D
     pe = model.proprio_encoder(proprio)  # B,L,Dp
@@ -124,7 +124,10 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
     rng = np.random.default_rng(t.seed)
     eps = load_episodes(data)
     val_eps: Episodes | None = load_episodes(val) if val is not None and Path(val).exists() else None
-    if not resuming:
+    if not resuming and t.init_from is not None:  # fine-tune: the checkpoint's model config, norm stats included
+        rc.model = load_checkpoint(Path(t.init_from)).cfg
+        log(f"fine-tuning from {t.init_from} (its model config and normalisation; the given model section is unused)")
+    elif not resuming:
         rc.model.norm = compute_norm_stats(eps)
         if rc.model.camera_projection == "sim" or rc.model.robot_base == "sim":  # the data's calibrated camera
             from services.world_model.model.spatial import sim_camera_projection
@@ -134,6 +137,8 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
     model = WorldModel(rc.model)
     opt = build_optimizer(model, rc)
     progress = {"epoch": 0, "step": 0, "elapsed_s": 0.0}
+    if not resuming and t.init_from is not None:
+        model.load_state_dict(load_checkpoint(Path(t.init_from)).state_dict())
     if resuming:
         progress = load_state(out, model, opt, rng)
         log(f"resumed from {out} at epoch {progress['epoch']} step {progress['step']}")
@@ -152,7 +157,7 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
             factor = lr_factor(_progress_fraction(t, progress, spe), progress["step"], t.warmup_steps, t.min_lr_ratio)
             for g in opt.param_groups:
                 g["lr"] = g["base_lr"] * factor
-            if _progress_fraction(t, progress, spe) < t.ae_fraction:
+            if t.init_from is None and _progress_fraction(t, progress, spe) < t.ae_fraction:
                 loss, parts = autoencoder_loss(model, eps, t.ae_batch_frames, rc, rng)
             else:
                 loss, parts = compute_losses(model, sampler.sample(t.batch_size, rng), rc)

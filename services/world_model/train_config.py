@@ -34,6 +34,8 @@ class TrainConfig:
     ae_fraction: float = 0.0  # first part of the budget: encoder/decoder only, as an autoencoder on single frames
     ae_batch_frames: int = 64
     freeze_encoder_after_ae: bool = True  # then the encoder is a fixed (pretrained) feature map, as DINO-WM's DINOv2
+    init_from: str | None = None  # fine-tune: start from this checkpoint folder's weights, model config and norm
+    # stats (no autoencoder phase: its encoder counts as pretrained and is frozen when freeze_encoder_after_ae)
     rollout_steps: int = 3  # K: autoregressive steps per window (1 = DINO-WM's teacher-forced step only)
     p_pad: float = 0.35
     p_infer: float = 0.5

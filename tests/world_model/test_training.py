@@ -94,3 +94,30 @@ def test_cli_trains_and_exports(tiny_data, tmp_path):
     assert result.exit_code == 0, result.output
     assert (tmp_path / "export" / "model.safetensors").exists() and (tmp_path / "run" / "log.jsonl").exists()
     load_checkpoint(tmp_path / "export")
+
+
+def test_fine_tune_starts_from_the_checkpoint_without_an_autoencoder_phase(tiny_data, tmp_path):
+    train_dir = tiny_data[0]
+    train(train_dir, tmp_path / "base", _rc(1, ae_fraction=0.5), log=lambda s: None)
+    base = tmp_path / "base" / "checkpoint"
+    still = {"encoder_lr": 0.0, "decoder_lr": 0.0, "predictor_lr": 0.0, "action_encoder_lr": 0.0, "init_from": str(base),
+             "ae_fraction": 0.5}
+    rc = _rc(1, **still)
+    rc.model.latent_dim += 8  # ignored: a fine-tune keeps the checkpoint's model config
+    train(train_dir, tmp_path / "tuned", rc, log=lambda s: None)
+    a, b = load_file(str(base / "model.safetensors")), load_file(str(tmp_path / "tuned" / "checkpoint" / "model.safetensors"))
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)  # zero learning rate: unchanged
+    record = json.loads((tmp_path / "tuned" / LOG_FILE).read_text().splitlines()[0])
+    assert "latent" in record  # world-model steps from the first step, no reconstruction-only warm-up
+    saved = json.loads((tmp_path / "tuned" / "run_config.json").read_text())
+    assert saved["train"]["init_from"] == str(base) and saved["model"] == json.loads((base / "config.json").read_text())
+
+
+def test_cli_rejects_an_init_from_that_is_not_a_checkpoint(tiny_data, tmp_path):
+    from typer.testing import CliRunner
+
+    from reoi.cli import app
+
+    result = CliRunner().invoke(app, ["train", "world-model", "--data", str(tiny_data[0]), "--out", str(tmp_path / "r"),
+                                      "--init-from", str(tmp_path), "--epochs", "1"])
+    assert result.exit_code == 2 and "--init-from" in result.output
