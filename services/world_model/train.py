@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from services.world_model.model.checkpoint import load_checkpoint, save_checkpoint
 from services.world_model.model.losses import motion_loss, pixel_loss
+from services.world_model.model.config import WorldModelConfig
 from services.world_model.model.world_model import WorldModel, count_parameters
 from services.world_model.train_config import RunConfig, TrainConfig
 from services.world_model.train_data import Episodes, WindowSampler, compute_norm_stats, load_episodes
@@ -125,8 +126,10 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
     eps = load_episodes(data)
     val_eps: Episodes | None = load_episodes(val) if val is not None and Path(val).exists() else None
     if not resuming and t.init_from is not None:  # fine-tune: the checkpoint's model config, norm stats included
-        rc.model = load_checkpoint(Path(t.init_from)).cfg
-        log(f"fine-tuning from {t.init_from} (its model config and normalisation; the given model section is unused)")
+        base = load_checkpoint(Path(t.init_from))
+        rc.model = WorldModelConfig.from_dict({**base.cfg.to_dict(), **t.init_overrides})
+        log(f"fine-tuning from {t.init_from} (its model config and normalisation, the given model section is "
+            f"unused; overrides: {t.init_overrides or 'none'})")
     elif not resuming:
         rc.model.norm = compute_norm_stats(eps)
         if rc.model.camera_projection == "sim" or rc.model.robot_base == "sim":  # the data's calibrated camera
@@ -138,7 +141,9 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
     opt = build_optimizer(model, rc)
     progress = {"epoch": 0, "step": 0, "elapsed_s": 0.0}
     if not resuming and t.init_from is not None:
-        model.load_state_dict(load_checkpoint(Path(t.init_from)).state_dict())
+        grown = load_grown(model, base.state_dict())
+        if grown:
+            log(f"new inputs start at zero weight in: {', '.join(grown)}")
     if resuming:
         progress = load_state(out, model, opt, rng)
         log(f"resumed from {out} at epoch {progress['epoch']} step {progress['step']}")
@@ -190,6 +195,28 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
             save_state(out, model, opt, progress, rng)
             save_checkpoint(model, out / CHECKPOINT_DIR, meta={"steps": progress["step"], "train": record, "data": str(data)})
     return record
+
+
+def load_grown(model: torch.nn.Module, source: dict[str, torch.Tensor]) -> list[str]:
+    """Copies `source` into `model`'s parameters: equal shapes as they are; a tensor whose last (input) dim
+    grew keeps the old values in its leading slice and zeros in the new columns (so the grown model starts
+    out computing what the old one did). Any other mismatch raises. -> names of the grown tensors."""
+    target = model.state_dict()
+    if set(target) != set(source):
+        raise ValueError(f"checkpoint tensors differ: missing {sorted(set(target) - set(source))}, "
+                         f"unexpected {sorted(set(source) - set(target))}")
+    grown, merged = [], {}
+    for name, new in target.items():
+        old = source[name]
+        if old.shape == new.shape:
+            merged[name] = old
+        elif old.dim() == new.dim() and old.shape[:-1] == new.shape[:-1] and old.shape[-1] < new.shape[-1]:
+            merged[name] = torch.cat([old, old.new_zeros(*old.shape[:-1], new.shape[-1] - old.shape[-1])], -1)
+            grown.append(name)
+        else:
+            raise ValueError(f"{name}: checkpoint {tuple(old.shape)} cannot initialise {tuple(new.shape)}")
+    model.load_state_dict(merged)
+    return grown
 
 
 def _finished(t: TrainConfig, progress: dict) -> bool:

@@ -36,6 +36,8 @@ class TrainConfig:
     freeze_encoder_after_ae: bool = True  # then the encoder is a fixed (pretrained) feature map, as DINO-WM's DINOv2
     init_from: str | None = None  # fine-tune: start from this checkpoint folder's weights, model config and norm
     # stats (no autoencoder phase: its encoder counts as pretrained and is frozen when freeze_encoder_after_ae)
+    init_overrides: dict = field(default_factory=dict)  # model fields changed on top of init_from's config, e.g.
+    # {"spatial_features": 3}: tensors that grow in their last (input) dim keep the old weights, new inputs start at 0
     rollout_steps: int = 3  # K: autoregressive steps per window (1 = DINO-WM's teacher-forced step only)
     p_pad: float = 0.35
     p_infer: float = 0.5

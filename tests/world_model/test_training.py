@@ -121,3 +121,19 @@ def test_cli_rejects_an_init_from_that_is_not_a_checkpoint(tiny_data, tmp_path):
     result = CliRunner().invoke(app, ["train", "world-model", "--data", str(tiny_data[0]), "--out", str(tmp_path / "r"),
                                       "--init-from", str(tmp_path), "--epochs", "1"])
     assert result.exit_code == 2 and "--init-from" in result.output
+
+
+def test_load_grown_keeps_old_weights_and_zeroes_new_inputs():
+    import pytest
+    import torch
+
+    from services.world_model.train import load_grown
+
+    old, new = torch.nn.Linear(3, 2), torch.nn.Linear(4, 2)
+    assert load_grown(new, old.state_dict()) == ["weight"]
+    x = torch.randn(5, 3)
+    assert torch.allclose(new(torch.cat([x, torch.randn(5, 1)], -1)), old(x))  # the new input is ignored at first
+    with pytest.raises(ValueError, match="cannot initialise"):
+        load_grown(torch.nn.Linear(3, 5), old.state_dict())  # outputs may not grow
+    with pytest.raises(ValueError, match="missing"):
+        load_grown(torch.nn.Linear(3, 2, bias=False).requires_grad_(False), {})
