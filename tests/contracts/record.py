@@ -49,6 +49,9 @@ async def record(seed: int, root: Path = RECORDINGS) -> dict:
         answer = response.json()
         if response.status_code != 200 or answer["decision"] == "escalate" and "failed" in answer["plans"][0]["reason"]:
             raise SystemExit(f"{mode}: the gateway did not get through the stages: {response.status_code} {answer}")
+        if mode == "reoi" and not any(h.service == "inpainting" for h in hops):
+            raise SystemExit(f"seed {seed}: no distractor was detected, so the recording would miss the inpaint, "
+                             "reimagine and composite hops; pick another --seed")
         save(mode, {"request": body, "response": answer}, hops, root)
         summary["modes"][mode] = {"decision": answer["decision"], "selected": answer["selected"],
                                   "distractors": [d["mask_id"] for d in answer["distractors"]],
