@@ -71,6 +71,28 @@ def region_mae(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> list[fl
     return [float(err[:, t][mask[:, t]].mean()) if mask[:, t].any() else float("nan") for t in range(err.shape[1])]
 
 
+def target_tracking(pred: np.ndarray, truth: np.ndarray) -> tuple[list[float], list[float]]:
+    """pred, truth: N,T,H,W,3 uint8 -> per step (share of rollouts whose prediction still shows the target
+    where the truth shows it, mean centroid distance in px where both show it). Says whether the world
+    model carries the pepper: a lost or left-behind pepper fails the verifier's task check."""
+    from sim.bench.metrics import target_centroid
+
+    kept, error = [], []
+    for t in range(truth.shape[1]):
+        shown, dist = 0, []
+        for p, g in zip(pred[:, t], truth[:, t]):
+            ct = target_centroid(g)
+            if ct is None:
+                continue
+            shown += 1
+            cp = target_centroid(p)
+            if cp is not None:
+                dist.append(float(np.hypot(cp[0] - ct[0], cp[1] - ct[1])))
+        kept.append(len(dist) / shown if shown else float("nan"))
+        error.append(float(np.mean(dist)) if dist else float("nan"))
+    return kept, error
+
+
 def evaluate(checkpoint: Path, scenes: int, steps: int, distractor_file: Path, data: Optional[Path] = None,
              threads: int = 2, plans: str = "demo") -> tuple[dict, dict[str, np.ndarray]]:
     from services.world_model.model.runtime import WorldModelRuntime
@@ -94,6 +116,8 @@ def evaluate(checkpoint: Path, scenes: int, steps: int, distractor_file: Path, d
                         "copy_first_frame_ssim_by_step": by_step(ssim(copy, truth))}
     report["with_distractors"]["distractor_region_mae_by_step"] = region_mae(pred[:, 1], sim["truth"][:, 1], sim["distractor_mask"])
     report["in_distribution"]["distractor_region_mae_by_step"] = region_mae(pred[:, 0], sim["truth"][:, 0], sim["distractor_mask"])
+    kept, error = target_tracking(pred[:, 0], sim["truth"][:, 0])
+    report["in_distribution"] |= {"target_kept_by_step": kept, "target_error_px_by_step": error}
     return report, {**sim, "pred": pred}
 
 
@@ -116,12 +140,14 @@ def print_table(report: dict) -> None:
 
     ind, wd = report["in_distribution"], report["with_distractors"]
     table = Table(title=f"world model vs simulator: {report['scenes']} held-out scenes")
-    for col in ("step", "SSIM", "SSIM +distr.", "PSNR", "PSNR +distr.", "region MAE, no distr.", "distr. MAE"):
+    for col in ("step", "SSIM", "SSIM +distr.", "PSNR", "PSNR +distr.", "region MAE, no distr.", "distr. MAE",
+                "target kept", "target error px"):
         table.add_column(col, justify="right")
     for t in range(report["steps"]):
         table.add_row(str(t + 1), f"{ind['ssim_by_step'][t]:.3f}", f"{wd['ssim_by_step'][t]:.3f}",
                       f"{ind['psnr_by_step'][t]:.2f}", f"{wd['psnr_by_step'][t]:.2f}",
-                      f"{ind['distractor_region_mae_by_step'][t]:.1f}", f"{wd['distractor_region_mae_by_step'][t]:.1f}")
+                      f"{ind['distractor_region_mae_by_step'][t]:.1f}", f"{wd['distractor_region_mae_by_step'][t]:.1f}",
+                      f"{ind['target_kept_by_step'][t]:.2f}", f"{ind['target_error_px_by_step'][t]:.1f}")
     Console().print(table)
 
 

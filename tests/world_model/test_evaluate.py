@@ -4,7 +4,7 @@ import numpy as np
 import torch
 from typer.testing import CliRunner
 
-from services.world_model.evaluate import eval_world_model, held_out_seeds, region_mae
+from services.world_model.evaluate import eval_world_model, held_out_seeds, region_mae, target_tracking
 from services.world_model.model.checkpoint import save_checkpoint
 from services.world_model.model.world_model import WorldModel
 
@@ -16,6 +16,20 @@ def test_region_mae():
     mask[0, 0, :2] = True
     out = region_mae(a, b, mask)
     assert out[0] == 10.0 and np.isnan(out[1])
+
+
+def _with_pepper(x: int, y: int) -> np.ndarray:
+    frame = np.full((16, 16, 3), 200, np.uint8)
+    frame[y : y + 2, x : x + 2] = (40, 168, 52)  # the pepper's palette colour: 4 green px
+    return frame
+
+
+def test_target_tracking_counts_kept_pepper_and_its_offset():
+    empty = np.full((16, 16, 3), 200, np.uint8)
+    truth = np.stack([np.stack([_with_pepper(2, 2), _with_pepper(10, 2)]), np.stack([_with_pepper(2, 2), empty])])
+    pred = np.stack([np.stack([_with_pepper(2, 2), _with_pepper(10, 6)]), np.stack([empty, empty])])
+    kept, error = target_tracking(pred, truth)  # step 1: kept in 1 of 2; step 2: truth shows it once, 4 px off
+    assert kept == [0.5, 1.0] and error == [0.0, 4.0]
 
 
 def test_held_out_seeds_exclude_training():

@@ -137,3 +137,13 @@ def test_load_grown_keeps_old_weights_and_zeroes_new_inputs():
         load_grown(torch.nn.Linear(3, 5), old.state_dict())  # outputs may not grow
     with pytest.raises(ValueError, match="missing"):
         load_grown(torch.nn.Linear(3, 2, bias=False).requires_grad_(False), {})
+
+
+def test_shipped_training_configs_load():
+    from pathlib import Path
+
+    folder = Path(__file__).parents[2] / "services" / "world_model"
+    configs = [folder / "train_default.json", *sorted((folder / "finetune").glob("*.json"))]
+    assert len(configs) >= 3
+    for path in configs:
+        RunConfig.load(path)  # validated: unknown keys or bad values raise
