@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shared.constants import ACTION_HIGH, ACTION_LOW
+from sim.exploration import explore_trajectory
 from sim.scene import TaskLayout
 
 CLOSE, OPEN = 1.0, 0.0
@@ -144,8 +145,6 @@ def sample_demo(layout: TaskLayout, rng: np.random.Generator, start: np.ndarray,
     `plan_paced` demo moves at the pace of the gateway's candidate plans (sample_plans(horizon=8): about
     one keypoint per step, plus 0-4 sub-steps) and spends the rest of the episode exploring from where it
     ended (sim.exploration): the world model has to see carries at the pace it is asked to predict."""
-    from sim.exploration import explore_trajectory
-
     mode = DEMO_MODES[int(rng.integers(len(DEMO_MODES)))]
     kps = mode_keypoints(layout, mode, rng, noise)
     if plan_paced:
