@@ -75,19 +75,11 @@ def target_tracking(pred: np.ndarray, truth: np.ndarray) -> tuple[list[float], l
     """pred, truth: N,T,H,W,3 uint8 -> per step (share of rollouts whose prediction still shows the target
     where the truth shows it, mean centroid distance in px where both show it). Says whether the world
     model carries the pepper: a lost or left-behind pepper fails the verifier's task check."""
-    from sim.bench.metrics import target_centroid
+    from sim.bench.metrics import target_end_errors
 
     kept, error = [], []
     for t in range(truth.shape[1]):
-        shown, dist = 0, []
-        for p, g in zip(pred[:, t], truth[:, t]):
-            ct = target_centroid(g)
-            if ct is None:
-                continue
-            shown += 1
-            cp = target_centroid(p)
-            if cp is not None:
-                dist.append(float(np.hypot(cp[0] - ct[0], cp[1] - ct[1])))
+        dist, _, shown = target_end_errors(pred[:, : t + 1], truth[:, : t + 1])  # judged on frame t
         kept.append(len(dist) / shown if shown else float("nan"))
         error.append(float(np.mean(dist)) if dist else float("nan"))
     return kept, error

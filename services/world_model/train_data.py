@@ -76,31 +76,30 @@ class WindowSampler:
         if self.length > eps.horizon + 1:
             raise ValueError(f"window of {self.length} frames is longer than the episodes ({eps.horizon + 1})")
         self.p_pad, self.p_infer, self.p_motion = p_pad, p_infer, p_motion
+        self.starts = eps.horizon + 2 - self.length  # window start positions per episode
         self._window_cdf: np.ndarray | None = None
         if p_motion > 0:
             change = frame_change(eps.obs)  # N,T
-            starts = eps.horizon + 2 - self.length
             first = num_hist - 1  # the first trained transition is frame start+n-1 -> start+n
-            weights = np.stack([change[:, s + first : s + self.length - 1].sum(1) for s in range(starts)], 1)
+            weights = np.stack([change[:, s + first : s + self.length - 1].sum(1) for s in range(self.starts)], 1)
             flat = weights.ravel().astype(np.float64)
             cdf = np.cumsum(flat if flat.sum() > 0 else np.ones_like(flat))  # nothing moves: uniform
             self._window_cdf = cdf / cdf[-1]
 
     @property
     def windows_per_epoch(self) -> int:
-        return len(self.eps) * (self.eps.horizon + 2 - self.length)
+        return len(self.eps) * self.starts
 
     def indices(self, rng: np.random.Generator) -> tuple[int, np.ndarray]:
         """-> (episode, L frame indices into it, with repeats when padded)."""
         if self.n > 1 and rng.random() < self.p_pad:
             n_pad = int(rng.integers(1, self.n))
             return int(rng.integers(0, len(self.eps))), np.concatenate([np.zeros(n_pad, int), np.arange(self.length - n_pad)])
-        starts = self.eps.horizon + 2 - self.length
         if self._window_cdf is not None and rng.random() < self.p_motion:
             flat = min(int(np.searchsorted(self._window_cdf, rng.random(), side="right")), len(self._window_cdf) - 1)
-            episode, start = divmod(flat, starts)
+            episode, start = divmod(flat, self.starts)
         else:
-            episode, start = int(rng.integers(0, len(self.eps))), int(rng.integers(0, starts))
+            episode, start = int(rng.integers(0, len(self.eps))), int(rng.integers(0, self.starts))
         return episode, np.arange(start, start + self.length)
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
