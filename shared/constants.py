@@ -15,6 +15,9 @@ ACTION_DIM = 4
 ACTION_LOW = (-0.6, -0.4, 0.0, 0.0)
 ACTION_HIGH = (0.6, 0.4, 0.5, 1.0)
 GRIPPER_CLOSE_THRESHOLD = 0.5
+# One step moves the gripper in a straight line toward its waypoint, at most this many metres, and then
+# applies the gripper command.
+MAX_STEP_DISTANCE = 0.45
 
 # Proprioception: the gripper's current position (x, y, z) and whether it is closed (0/1).
 PROPRIO_DIM = 4

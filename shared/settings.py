@@ -38,6 +38,9 @@ class Settings(BaseSettings):
 
     world_model_backend: str = "embedded"
     world_model_checkpoint: Path = REPO_ROOT / "checkpoints" / "world_model"
+    world_model_substep_m: float = Field(
+        0.12, ge=0, description="embedded: split plan moves longer than this (metres) into sub-steps the model "
+        "predicts in turn (services/world_model/model/substeps.py); 0: one model step per plan step")
     segmentation_backend: str = "opencv"
     inpainting_backend: str = "opencv"
     depth_backend: str = "embedded"

@@ -12,13 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shared.constants import ACTION_HIGH, ACTION_LOW, GRIPPER_CLOSE_THRESHOLD
+from shared.constants import ACTION_HIGH, ACTION_LOW, GRIPPER_CLOSE_THRESHOLD, MAX_STEP_DISTANCE
 from sim.physics import colliding_names, pepper_collision_points, support_height
 from sim.render import BlobShadow, Renderer
 from sim.robot import robot_collision_points, robot_primitives
 from sim.scene import PEPPER_ID, PEPPER_RADII, ROBOT_ID, Scene, pepper_primitives, scene_entities
 
-MAX_STEP_DISTANCE = 0.45      # metres the gripper moves at most per step
 SUBSTEP_DISTANCE = 0.015      # collision-check resolution along the move
 GRASP_RADIUS = 0.045          # grasp point within this of the pepper centre grasps it
 IN_PAN_MARGIN = 0.02          # pepper centre must be this far inside the pan's inner wall

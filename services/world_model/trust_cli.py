@@ -50,8 +50,8 @@ def window_errors(runtime, data: dict, windows: np.ndarray, horizon: int, progre
         with torch.inference_mode():
             x = torch.from_numpy(obs).to(runtime.device).movedim(-1, -3).float() / 127.5 - 1
             true = model.encode(x[:, 1:])                                        # B,T,P,D
-            vis, prop_emb, hist, start = model.history_inputs(x[:, :1], torch.from_numpy(prop))
-            act_emb = torch.cat([hist, model.embed_actions(torch.from_numpy(act), start)], 1)
+            vis, prop_emb, hist, last = model.history_inputs(x[:, :1], torch.from_numpy(prop))
+            act_emb = torch.cat([hist, model.embed_actions(torch.from_numpy(act), last[:, None, :3])], 1)
             _, _, pred, _ = model.unroll(vis, prop_emb, act_emb)
         errors.append((pred - true).flatten(1).norm(dim=1).numpy())
         latents.append(vis[:, -1].numpy().astype(np.float32))

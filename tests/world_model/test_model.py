@@ -86,3 +86,19 @@ def test_config_validation():
         WorldModelConfig.from_dict({"nonsense": 1})
     cfg = WorldModelConfig()
     assert WorldModelConfig.from_dict(cfg.to_dict()) == cfg
+
+
+def test_last_only_prediction_equals_the_last_row_of_the_full_pass(tiny_cfg):
+    m = _model(tiny_cfg)
+    tokens = torch.randn(2, tiny_cfg.num_hist, tiny_cfg.num_patches, tiny_cfg.token_dim)
+    with torch.no_grad():
+        full, last = m.predictor(tokens), m.predictor(tokens, last_only=True)
+    assert last.shape == (2, 1, *full.shape[2:])
+    assert torch.allclose(last[:, 0], full[:, -1], atol=1e-5)
+    obs = torch.rand(2, 1, 3, IMAGE_SIZE, IMAGE_SIZE) * 2 - 1
+    z, pe = m.encode(obs).expand(-1, tiny_cfg.num_hist, -1, -1), torch.randn(2, tiny_cfg.num_hist, tiny_cfg.proprio_emb_dim)
+    ae = m.embed_actions(torch.rand(2, tiny_cfg.num_hist + 3, 4))
+    with torch.no_grad():
+        _, _, v_full, p_full = m.unroll(z, pe, ae)
+        _, _, v_fast, p_fast = m.unroll(z, pe, ae, need_first=False)
+    assert torch.allclose(v_full, v_fast, atol=1e-5) and torch.allclose(p_full, p_fast, atol=1e-5)

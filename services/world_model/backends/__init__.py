@@ -11,7 +11,8 @@ def load_backend(settings: Settings):
     if settings.world_model_backend == "embedded":
         from services.world_model.backends.embedded import EmbeddedWorldModel
 
-        return EmbeddedWorldModel(settings.world_model_checkpoint, torch_threads=settings.torch_threads)
+        return EmbeddedWorldModel(settings.world_model_checkpoint, torch_threads=settings.torch_threads,
+                                  substep_m=settings.world_model_substep_m)
     if settings.world_model_backend == "dino_wm":
         from services.world_model.backends.dino_wm import DinoWMWorldModel
 

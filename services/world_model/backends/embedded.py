@@ -2,7 +2,8 @@
 
 Wraps the model's own `WorldModelRuntime`; torch is imported only when this backend is built, with
 intra-op threads = settings.torch_threads. All B plans go through the model in one batched rollout
-(the observation history is shared and broadcast).
+(the observation history is shared and broadcast); moves longer than `substep_m` metres are predicted in
+sub-steps (model/substeps.py; 0 turns that off).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from services.world_model.backends.base import WorldModelBackend
 class EmbeddedWorldModel(WorldModelBackend):
     name = "embedded"
 
-    def __init__(self, checkpoint: Path, torch_threads: int = 1):
+    def __init__(self, checkpoint: Path, torch_threads: int = 1, substep_m: float = 0.0):
         from services.world_model.model.checkpoint import CONFIG_FILE, META_FILE
         from services.world_model.model.runtime import WorldModelRuntime
 
@@ -27,6 +28,7 @@ class EmbeddedWorldModel(WorldModelBackend):
             raise FileNotFoundError(f"no world-model checkpoint in {checkpoint} (train one: `reoi train world-model`)")
         self.runtime = WorldModelRuntime.from_checkpoint(checkpoint, threads=torch_threads)
         self.max_history = self.runtime.cfg.num_hist
+        self.substep_m = substep_m or None
         meta_path = checkpoint / META_FILE
         meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
         steps = meta.get("train", meta).get("step", meta.get("steps"))          # training steps, if recorded
@@ -37,7 +39,7 @@ class EmbeddedWorldModel(WorldModelBackend):
         return self._model
 
     def rollout(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> dict[str, np.ndarray]:
-        out = self.runtime.rollout_numpy(observations, plans, proprio)
+        out = self.runtime.rollout_numpy(observations, plans, proprio, substep_m=self.substep_m)
         return {
             "frames": out["frames"],                                    # B,T,H,W,3 uint8
             "latents": out["latents"].astype(np.float32, copy=False),   # B,T,P,D

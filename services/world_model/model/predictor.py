@@ -35,12 +35,13 @@ class Block(nn.Module):
         hidden = int(width * mlp_ratio)
         self.mlp = nn.Sequential(nn.Linear(width, hidden), nn.GELU(), nn.Linear(hidden, width))
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """x: B,N,W -> B,N,W."""
+    def forward(self, x: torch.Tensor, mask: torch.Tensor, first_query: int = 0) -> torch.Tensor:
+        """x: B,N,W -> B,N-first_query,W: the outputs of tokens first_query.. (all attend to every key they may)."""
         b, n, w = x.shape
         q, k, v = self.qkv(self.norm1(x)).view(b, n, 3, self.heads, w // self.heads).permute(2, 0, 3, 1, 4)
-        att = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)  # B,h,N,w/h
-        x = x + self.proj(att.transpose(1, 2).reshape(b, n, w))
+        q, mask, x = q[:, :, first_query:], mask[first_query:], x[:, first_query:]
+        att = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)  # B,h,N',w/h
+        x = x + self.proj(att.transpose(1, 2).reshape(b, n - first_query, w))
         return x + self.mlp(self.norm2(x))
 
 
@@ -64,17 +65,20 @@ class ViTPredictor(nn.Module):
             nn.init.zeros_(self.out_proj.bias)
         self.register_buffer("mask", frame_causal_mask(cfg.num_hist, cfg.num_patches), persistent=False)
 
-    def forward(self, tokens: torch.Tensor) -> torch.Tensor:
-        """tokens: B,T,P,token_dim -> B,T,P,D+Dp (row t predicts frame t+1)."""
+    def forward(self, tokens: torch.Tensor, last_only: bool = False) -> torch.Tensor:
+        """tokens: B,T,P,token_dim -> B,T,P,D+Dp (row t predicts frame t+1), or with `last_only` B,1,P,D+Dp:
+        the last row only, the same numbers for less work (the last block computes the last frame's
+        queries only; frame-causal attention makes the other rows irrelevant to it)."""
         b, t, p, _ = tokens.shape
         if t > self.num_hist or p != self.num_patches:
             raise ValueError(f"predictor takes <= {self.num_hist} frames of {self.num_patches} patches, got {t}x{p}")
         n = t * p
         x = self.in_proj(tokens.reshape(b, n, -1)) + self.pos_emb[:, :n]
         mask = self.mask[:n, :n]
-        for block in self.blocks:
-            x = block(x, mask)
-        out = self.out_proj(self.norm(x)).view(b, t, p, self.out_dim)
+        for i, block in enumerate(self.blocks):
+            x = block(x, mask, first_query=n - p if last_only and i == len(self.blocks) - 1 else 0)
+        rows = 1 if last_only else t
+        out = self.out_proj(self.norm(x)).view(b, rows, p, self.out_dim)
         if self.residual:
-            out = out + tokens[..., : self.out_dim]
+            out = out + tokens[:, t - rows :, :, : self.out_dim]
         return out

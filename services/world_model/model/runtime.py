@@ -35,10 +35,11 @@ class WorldModelRuntime:
         return self.cfg.image_size
 
     def rollout_numpy(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None = None,
-                      history_actions: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                      history_actions: np.ndarray | None = None, substep_m: float | None = None) -> dict[str, np.ndarray]:
         """observations: N_h,H,W,3 uint8 (shared by all plans) or B,N_h,H,W,3 (N_h in 1..num_hist, oldest first);
         plans: B,T,4 float32 raw actions; proprio: 4 or B,4 of the latest frame, or None (estimated);
-        history_actions: N_h-1,4 or B,N_h-1,4, or None.
+        history_actions: N_h-1,4 or B,N_h-1,4, or None; substep_m: longest move predicted in one pass
+        (model/substeps.py), None: one pass per action.
         -> dict(frames: B,T,H,W,3 uint8, latents: B,T,P,D float32, proprio: B,T,4 float32, obs_latent: B,P,D float32).
         """
         obs = np.asarray(observations)
@@ -55,7 +56,7 @@ class WorldModelRuntime:
             x = torch.from_numpy(np.ascontiguousarray(obs)).to(self.device).movedim(-1, -3).float() / 127.5 - 1
             p = self._per_plan(proprio, b, 1)
             h = self._per_plan(history_actions, b, 2)
-            out = self.model.rollout(x, p, torch.from_numpy(plans).to(self.device), h)
+            out = self.model.rollout(x, p, torch.from_numpy(plans).to(self.device), h, substep_m=substep_m)
         return {k: v.cpu().numpy() for k, v in out.items()}
 
     def _per_plan(self, arr: np.ndarray | None, b: int, ndim: int) -> torch.Tensor | None:

@@ -18,6 +18,7 @@ from services.world_model.model.decoder import ConvDecoder
 from services.world_model.model.encoders import ConvPatchEncoder, ObservationEncoder, VectorEncoder
 from services.world_model.model.predictor import ViTPredictor
 from services.world_model.model.spatial import SpatialActionFeatures
+from services.world_model.model.substeps import subdivide
 
 
 class ProprioHead(nn.Module):
@@ -79,7 +80,7 @@ class WorldModel(nn.Module):
         """latents: B,T,P,D -> images B,T,3,H,W in [-1,1]."""
         return self.decoder(latents)
 
-    def predict(self, visual: torch.Tensor, proprio_emb: torch.Tensor, action_emb: torch.Tensor):
+    def predict(self, visual: torch.Tensor, proprio_emb: torch.Tensor, action_emb: torch.Tensor, last_only: bool = False):
         """One predictor pass over a window of T <= num_hist frames.
 
         visual: B,T,P,D; proprio_emb: B,T,Dp; action_emb: B,T,Da or B,T,P,Da' (from embed_actions;
@@ -89,25 +90,26 @@ class WorldModel(nn.Module):
         if action_emb.ndim == 3:
             action_emb = action_emb[:, :, None].expand(-1, -1, p, -1)
         tokens = torch.cat([visual, proprio_emb[:, :, None].expand(-1, -1, p, -1), action_emb], -1)
-        out = self.predictor(tokens)
+        out = self.predictor(tokens, last_only=last_only)  # last_only: row T-1 only (B,1,...)
         d = self.cfg.latent_dim
         vis = F.layer_norm(out[..., :d], (d,))  # back onto the encoder's normalised latent sphere
         return vis, out[..., d:].mean(2)
 
-    def unroll(self, visual: torch.Tensor, proprio_emb: torch.Tensor, action_emb: torch.Tensor):
+    def unroll(self, visual: torch.Tensor, proprio_emb: torch.Tensor, action_emb: torch.Tensor, need_first: bool = True):
         """Teacher-forced first window, then autoregressive steps with a sliding window.
 
         visual: B,H,P,D and proprio_emb: B,H,Dp of the H = num_hist history frames;
         action_emb: B,H-1+K,Da (actions of the history frames, then the K future actions).
         -> (first_vis: B,H,P,D, first_prop: B,H,Dp: the teacher-forced predictions of frames 1..H,
             vis: B,K,P,D, prop: B,K,Dp: predictions of frames H..H+K-1, the k-th from k-1 predicted frames).
+        need_first=False (inference): first_* is the first window's last row only (B,1,...), less work.
         """
         h = visual.shape[1]
         k = action_emb.shape[1] - h + 1
         win_v, win_p = visual, proprio_emb
         outs_v, outs_p, first = [], [], None
-        for step in range(k):
-            pv, pp = self.predict(win_v, win_p, action_emb[:, step : step + h])
+        for step in range(k):  # after the first window only the last row is used: last_only
+            pv, pp = self.predict(win_v, win_p, action_emb[:, step : step + h], last_only=step > 0 or not need_first)
             if first is None:
                 first = (pv, pp)
             outs_v.append(pv[:, -1])
@@ -125,8 +127,8 @@ class WorldModel(nn.Module):
         proprio0: B,4 raw proprio of the latest frame, or None (estimated from its latents);
         history_actions: B,Ht-1,4 raw actions between the history frames, or None: the action of a
         history frame is then taken as the next frame's proprio (the waypoint it reached).
-        -> (visual: B,n,P,D, proprio_emb: B,n,Dp, history_action_emb: B,n-1,Da, last_position: B,1,3)
-        with n = num_hist; last_position is the gripper's x,y,z at the latest frame (where the plan starts).
+        -> (visual: B,n,P,D, proprio_emb: B,n,Dp, history_action_emb: B,n-1,Da, last_proprio: B,4)
+        with n = num_hist; last_proprio is the gripper's x, y, z, closed at the latest frame (where the plan starts).
         """
         b, ht = obs_history.shape[:2]
         n = self.cfg.num_hist
@@ -147,20 +149,26 @@ class WorldModel(nn.Module):
         hold = prop[:, :1].expand(-1, n - ht, -1)  # padded frames: stay where frame 0 is
         acts = torch.cat([hold, acts], 1)
         hist_emb = self.embed_actions(acts, prop[:, :1, :3])
-        return vis, self.proprio_encoder(self.norm_proprio(prop)), hist_emb, prop[:, -1:, :3]
+        return vis, self.proprio_encoder(self.norm_proprio(prop)), hist_emb, prop[:, -1]
 
     @torch.inference_mode()
     def rollout(self, obs_history: torch.Tensor, proprio0: torch.Tensor | None, actions: torch.Tensor,
-                history_actions: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        """Batched autoregressive rollout: one predictor pass per step for all B plans.
+                history_actions: torch.Tensor | None = None, substep_m: float | None = None) -> dict[str, torch.Tensor]:
+        """Batched autoregressive rollout: one predictor pass per step (or sub-step) for all B plans.
 
         obs_history: B,Ht,3,H,W float in [-1,1] (Ht in 1..num_hist); proprio0: B,4 or None;
-        actions: B,T,4 raw (x, y, z, g) -> dict(frames: B,T,H,W,3 uint8 (frames 1..T after each action),
-        latents: B,T,P,D float, proprio: B,T,4 raw predicted proprio, obs_latent: B,P,D of the latest frame).
+        actions: B,T,4 raw (x, y, z, g); substep_m: split moves longer than this many metres into
+        sub-steps (model/substeps.py; None: one pass per action) -> dict(frames: B,T,H,W,3 uint8 (frames
+        1..T after each action), latents: B,T,P,D float, proprio: B,T,4 raw predicted proprio,
+        obs_latent: B,P,D of the latest frame).
         """
-        vis, prop_emb, hist_act, start = self.history_inputs(obs_history, proprio0, history_actions)
-        act_emb = torch.cat([hist_act, self.embed_actions(actions, start)], 1)
-        _, _, lat, prop = self.unroll(vis, prop_emb, act_emb)
+        vis, prop_emb, hist_act, last = self.history_inputs(obs_history, proprio0, history_actions)
+        keep = list(range(actions.shape[1]))
+        if substep_m is not None:
+            actions, keep = subdivide(actions, last, substep_m)
+        act_emb = torch.cat([hist_act, self.embed_actions(actions, last[:, None, :3])], 1)
+        _, _, lat, prop = self.unroll(vis, prop_emb, act_emb, need_first=False)
+        lat, prop = lat[:, keep], prop[:, keep]
         frames = self.decode(lat)  # B,T,3,H,W
         frames = ((frames.clamp(-1, 1) + 1) * 127.5).round().to(torch.uint8).permute(0, 1, 3, 4, 2)
         return {

@@ -1,0 +1,55 @@
+"""Sub-step rollouts: split each long plan step into short moves the world model predicts well.
+
+The gateway's plans move about one keypoint per step (a lift, a 25 cm carry). The embedded model keeps a
+carried pepper through short moves but lets it fade in one long one (sampler plans: the pepper is lost in
+113 of 192 last frames in one step per action, 14 with sub-steps of at most 12 cm). So a rollout can split
+step t into n_t equal moves along the straight line the robot takes anyway, predict every sub-step, and
+return the frames at the plan's steps only.
+
+The robot's step semantics are kept: it moves to the waypoint (at most MAX_STEP_DISTANCE), then applies
+the gripper command, so every sub-step but the last holds the previous command's gripper state.
+n_t is shared by the batch (one predictor pass per sub-step for all plans): n_t = ceil(longest move / max_m).
+
+Shapes: actions B,T,4 raw (x, y, z, g); start B,4 (gripper x, y, z, closed when the plan starts)
+-> (sub_actions B,S,4 with S = sum n_t, keep: T indices into S of the plan's steps).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from shared.constants import MAX_STEP_DISTANCE
+
+
+def cap_moves(actions: torch.Tensor, start: torch.Tensor, max_step: float = MAX_STEP_DISTANCE) -> torch.Tensor:
+    """actions: B,T,4, start: B,4 -> B,T,4 with each waypoint moved to at most max_step metres from the
+    previous (capped) one, as the robot does."""
+    out = actions.clone()
+    prev = start[:, :3]
+    for t in range(actions.shape[1]):
+        delta = out[:, t, :3] - prev
+        dist = delta.norm(dim=-1, keepdim=True)
+        scale = torch.where(dist > max_step, max_step / dist.clamp_min(1e-9), torch.ones_like(dist))
+        out[:, t, :3] = prev + delta * scale
+        prev = out[:, t, :3]
+    return out
+
+
+def subdivide(actions: torch.Tensor, start: torch.Tensor, max_m: float) -> tuple[torch.Tensor, list[int]]:
+    """actions: B,T,4, start: B,4 -> (sub_actions: B,S,4, keep: T indices of the plan's steps in S)."""
+    if max_m <= 0:
+        raise ValueError(f"max_m must be > 0, got {max_m}")
+    actions = cap_moves(actions, start)
+    prev = torch.cat([start[:, None], actions[:, :-1]], 1)                    # B,T,4: where each step starts
+    moves = (actions[..., :3] - prev[..., :3]).norm(dim=-1).amax(0)           # T: the batch's longest move
+    subs, keep = [], []
+    for t in range(actions.shape[1]):
+        n = max(1, math.ceil(float(moves[t]) / max_m - 1e-6))
+        for j in range(1, n + 1):
+            step = prev[:, t] + (actions[:, t] - prev[:, t]) * (j / n)
+            step[:, 3] = actions[:, t, 3] if j == n else prev[:, t, 3]       # gripper acts after the move
+            subs.append(step)
+        keep.append(len(subs) - 1)
+    return torch.stack(subs, 1), keep
