@@ -14,7 +14,8 @@ DEFAULT_CONFIG = Path(__file__).parent / "train_default.json"
 
 @train_app.command("world-model")
 def train_world_model(
-    data: Path = typer.Option(Path("data/train"), help="training dataset folder (shard_*.npz, see sim/README.md)"),
+    data: list[Path] = typer.Option([Path("data/train")], help="training dataset folder (shard_*.npz, see sim/README.md); "
+                                    "repeat to train on several, concatenated"),
     out: Path = typer.Option(Path("runs/wm"), help="run folder: state/, checkpoint/, samples/, log.jsonl"),
     config: Optional[Path] = typer.Option(None, help="JSON/YAML with `model` and `train` sections "
                                                       "(default: the shipped services/world_model/train_default.json)"),
@@ -47,7 +48,7 @@ def train_world_model(
             raise typer.BadParameter(f"{init_from} is not a checkpoint folder (no model.safetensors)", param_hint="--init-from")
         t.init_from = str(init_from)
     t.__post_init__()
-    record = train(data, out, rc, resume=resume, val=val, log=typer.echo)
+    record = train(data if len(data) > 1 else data[0], out, rc, resume=resume, val=val, log=typer.echo)
     if export is not None:
         export.mkdir(parents=True, exist_ok=True)
         for f in (out / CHECKPOINT_DIR).iterdir():

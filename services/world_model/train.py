@@ -75,7 +75,8 @@ def compute_losses(model: WorldModel, batch: dict[str, np.ndarray], rc: RunConfi
         "pred_pixel": pixel_loss(decoded := model.decode(pred_v[:, sel]), target, t.ssim_weight),
     }
     if t.w_motion > 0:  # where the arm moved: the few pixels a plain pixel loss underweights
-        parts["motion"] = motion_loss(decoded.flatten(0, 1), target.flatten(0, 1), previous.flatten(0, 1))
+        parts["motion"] = motion_loss(decoded.flatten(0, 1), target.flatten(0, 1), previous.flatten(0, 1),
+                                      with_predicted=t.motion_with_predicted)
     loss = (t.w_latent * parts["latent"] + t.w_proprio * parts["proprio"] + t.w_recon * parts["recon"]
             + t.w_pred_pixel * parts["pred_pixel"] + t.w_motion * parts.get("motion", 0.0))
     return loss, {k: float(v.detach()) for k, v in parts.items()}
@@ -112,9 +113,10 @@ def _run_config(out: Path, rc: RunConfig, resume: bool) -> RunConfig:
     return RunConfig.from_dict(saved)
 
 
-def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path | None = None,
+def train(data: Path | list[Path], out: Path, rc: RunConfig, resume: bool = False, val: Path | None = None,
           log: Callable[[str], None] = print) -> dict:
-    """Trains into run folder `out` (state/, checkpoint/, samples/, log.jsonl); returns the last epoch's record."""
+    """Trains into run folder `out` (state/, checkpoint/, samples/, log.jsonl) on one dataset folder or several
+    (concatenated); returns the last epoch's record."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     resuming = resume and has_state(out)
@@ -147,7 +149,7 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
     if resuming:
         progress = load_state(out, model, opt, rng)
         log(f"resumed from {out} at epoch {progress['epoch']} step {progress['step']}")
-    sampler = WindowSampler(eps, rc.model.num_hist, t.rollout_steps, t.p_pad, t.p_infer, t.p_motion)
+    sampler = WindowSampler(eps, rc.model.num_hist, t.rollout_steps, t.p_pad, t.p_infer, t.p_motion, t.p_event)
     spe = t.steps_per_epoch or max(1, sampler.windows_per_epoch // t.batch_size)
     log(f"world model: {count_parameters(model):,} parameters; {len(eps)} episodes; {spe} steps/epoch")
     record: dict = {}
@@ -193,7 +195,7 @@ def train(data: Path, out: Path, rc: RunConfig, resume: bool = False, val: Path 
         log(" ".join(f"{k}={v}" for k, v in record.items()))
         if progress["epoch"] % t.save_every_x_epoch == 0 or _finished(t, progress):
             save_state(out, model, opt, progress, rng)
-            save_checkpoint(model, out / CHECKPOINT_DIR, meta={"steps": progress["step"], "train": record, "data": str(data)})
+            save_checkpoint(model, out / CHECKPOINT_DIR, meta={"steps": progress["step"], "train": record, "data": str(data) if isinstance(data, (str, Path)) else [str(d) for d in data]})
     return record
 
 

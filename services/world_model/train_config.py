@@ -42,6 +42,7 @@ class TrainConfig:
     p_pad: float = 0.35
     p_infer: float = 0.5
     p_motion: float = 0.0  # share of unpadded windows drawn in proportion to how much their frames change
+    p_event: float = 0.0  # share of unpadded windows drawn among those whose trained steps open or close the gripper
     w_latent: float = 1.0
     w_proprio: float = 0.1
     w_recon: float = 1.0
@@ -49,6 +50,7 @@ class TrainConfig:
     w_pred_pixel: float = 1.0
     pred_pixel_frames: int | None = None  # predicted frames per window decoded for the pixel losses (None: all)
     w_motion: float = 0.0  # MSE on the pixels that change between frames (the moving arm), see losses.motion_loss
+    motion_with_predicted: bool = False  # the motion loss also covers pixels the prediction changes (hallucinated motion)
     ssim_weight: float = 0.2
     save_every_x_epoch: int = 1
     reconstruct_every_x_batch: int = 200
@@ -66,8 +68,10 @@ class TrainConfig:
             raise ValueError("minutes must be > 0")
         if self.batch_size < 1 or self.rollout_steps < 1 or self.threads < 1:
             raise ValueError("batch_size, rollout_steps and threads must be >= 1")
-        if not (0 <= self.p_pad <= 1 and 0 <= self.p_infer <= 1 and 0 <= self.p_motion <= 1 and 0 <= self.ae_fraction < 1):
-            raise ValueError("p_pad, p_infer, p_motion and ae_fraction must be in [0, 1]")
+        if not all(0 <= p <= 1 for p in (self.p_pad, self.p_infer, self.p_motion, self.p_event)) or not 0 <= self.ae_fraction < 1:
+            raise ValueError("p_pad, p_infer, p_motion, p_event and ae_fraction must be in [0, 1]")
+        if self.p_motion + self.p_event > 1:
+            raise ValueError("p_motion + p_event must be <= 1 (both are shares of the unpadded windows)")
         if min(self.encoder_lr, self.decoder_lr, self.predictor_lr, self.action_encoder_lr) < 0:
             raise ValueError("learning rates must be >= 0")
 

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
 from services.world_model.model.config import NormStats
+from shared.constants import GRIPPER_CLOSE_THRESHOLD
 
 
 @dataclass
@@ -32,10 +34,15 @@ class Episodes:
         return self.actions.shape[1]
 
 
-def load_episodes(folder: Path, limit: int | None = None) -> Episodes:
-    shards = sorted(Path(folder).glob("shard_*.npz"))
-    if not shards:
-        raise FileNotFoundError(f"no shard_*.npz in {folder}")
+def load_episodes(folder: Path | Sequence[Path], limit: int | None = None) -> Episodes:
+    """One dataset folder, or several whose episodes are concatenated in the order given."""
+    folders = [Path(folder)] if isinstance(folder, (str, Path)) else [Path(f) for f in folder]
+    shards = []
+    for f in folders:
+        found = sorted(f.glob("shard_*.npz"))
+        if not found:
+            raise FileNotFoundError(f"no shard_*.npz in {f}")
+        shards += found
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "actions", "proprio", "kind", "scene_seed")}
     for shard in shards:
         with np.load(shard, allow_pickle=False) as z:
@@ -43,7 +50,7 @@ def load_episodes(folder: Path, limit: int | None = None) -> Episodes:
                 parts[k].append(z[k])
     eps = Episodes(**{k: np.concatenate(v) for k, v in parts.items()})
     if eps.obs.dtype != np.uint8 or eps.obs.ndim != 5 or eps.actions.shape[1] + 1 != eps.obs.shape[1]:
-        raise ValueError(f"{folder}: shards do not match the dataset contract")
+        raise ValueError(f"{folder}: shards do not match the dataset contract (or differ in steps)")
     if limit is not None:
         eps = Episodes(**{k: getattr(eps, k)[:limit] for k in parts})
     return eps
@@ -68,23 +75,31 @@ class WindowSampler:
     With probability `p_motion` an unpadded window is drawn in proportion to how much its predicted frames
     change (the share of pixels that change, summed over the K trained transitions; see frame_change), so
     big moves and carries, a small part of the data, are trained on more often than hovering.
+    With probability `p_event` an unpadded window is drawn among those whose trained transitions close or
+    attempt a grasp or release (see gripper_events): grasps, misses and drops, whose outcome the model must get right.
     """
 
     def __init__(self, eps: Episodes, num_hist: int, rollout_steps: int, p_pad: float, p_infer: float,
-                 p_motion: float = 0.0):
+                 p_motion: float = 0.0, p_event: float = 0.0):
         self.eps, self.n, self.length = eps, num_hist, num_hist + rollout_steps
         if self.length > eps.horizon + 1:
             raise ValueError(f"window of {self.length} frames is longer than the episodes ({eps.horizon + 1})")
-        self.p_pad, self.p_infer, self.p_motion = p_pad, p_infer, p_motion
+        self.p_pad, self.p_infer, self.p_motion, self.p_event = p_pad, p_infer, p_motion, p_event
         self.starts = eps.horizon + 2 - self.length  # window start positions per episode
         self._window_cdf: np.ndarray | None = None
+        self._event_windows: np.ndarray | None = None
         if p_motion > 0:
-            change = frame_change(eps.obs)  # N,T
-            first = num_hist - 1  # the first trained transition is frame start+n-1 -> start+n
-            weights = np.stack([change[:, s + first : s + self.length - 1].sum(1) for s in range(self.starts)], 1)
-            flat = weights.ravel().astype(np.float64)
+            flat = self._per_window(frame_change(eps.obs)).ravel().astype(np.float64)
             cdf = np.cumsum(flat if flat.sum() > 0 else np.ones_like(flat))  # nothing moves: uniform
             self._window_cdf = cdf / cdf[-1]
+        if p_event > 0:
+            self._event_windows = np.flatnonzero(self._per_window(gripper_events(eps.actions, eps.proprio)))
+
+    def _per_window(self, per_transition: np.ndarray) -> np.ndarray:
+        """N,T per-transition values -> N,starts: their sum over each window's trained transitions
+        (the first is frame start+num_hist-1 -> start+num_hist)."""
+        first = self.n - 1
+        return np.stack([per_transition[:, s + first : s + self.length - 1].sum(1) for s in range(self.starts)], 1)
 
     @property
     def windows_per_epoch(self) -> int:
@@ -95,7 +110,10 @@ class WindowSampler:
         if self.n > 1 and rng.random() < self.p_pad:
             n_pad = int(rng.integers(1, self.n))
             return int(rng.integers(0, len(self.eps))), np.concatenate([np.zeros(n_pad, int), np.arange(self.length - n_pad)])
-        if self._window_cdf is not None and rng.random() < self.p_motion:
+        draw = rng.random() if self.p_event + self.p_motion > 0 else 1.0  # no draw: the stream of older configs
+        if self._event_windows is not None and len(self._event_windows) and draw < self.p_event:
+            episode, start = divmod(int(rng.choice(self._event_windows)), self.starts)
+        elif self._window_cdf is not None and draw < self.p_event + self.p_motion:
             flat = min(int(np.searchsorted(self._window_cdf, rng.random(), side="right")), len(self._window_cdf) - 1)
             episode, start = divmod(flat, self.starts)
         else:
@@ -128,3 +146,14 @@ def frame_change(obs: np.ndarray, threshold: int = 20, chunk: int = 64) -> np.nd
         o = obs[s : s + chunk].astype(np.int16)
         out[s : s + chunk] = (np.abs(o[:, 1:] - o[:, :-1]).max(-1) > threshold).mean((-1, -2))
     return out
+
+
+GRASP_ATTEMPT_Z = 0.10   # metres: a gripper closing below this height may grasp the pepper (resting on the board)
+
+
+def gripper_events(actions: np.ndarray, proprio: np.ndarray, max_close_z: float = GRASP_ATTEMPT_Z) -> np.ndarray:
+    """actions: N,T,4, proprio: N,T+1,4 -> N,T bool: action t is a grasp attempt (closes an open gripper
+    below max_close_z: it grasps or misses) or a release (opens a closed gripper: what it holds drops)."""
+    close = actions[..., 3] > GRIPPER_CLOSE_THRESHOLD
+    was_closed = proprio[:, :-1, 3] > GRIPPER_CLOSE_THRESHOLD
+    return (close & ~was_closed & (actions[..., 2] < max_close_z)) | (~close & was_closed)

@@ -6,7 +6,7 @@ from safetensors.numpy import load_file
 from services.world_model.model.checkpoint import load_checkpoint
 from services.world_model.train import LOG_FILE, train
 from services.world_model.train_config import RunConfig
-from services.world_model.train_data import Episodes, WindowSampler, frame_change, load_episodes
+from services.world_model.train_data import Episodes, WindowSampler, frame_change, gripper_events, load_episodes
 from tests.world_model.conftest import TINY_MODEL
 
 
@@ -147,3 +147,34 @@ def test_shipped_training_configs_load():
     assert len(configs) >= 3
     for path in configs:
         RunConfig.load(path)  # validated: unknown keys or bad values raise
+
+
+def test_gripper_events_are_low_grasp_attempts_and_releases():
+    actions = np.array([[[0, 0, 0.05, 1], [0, 0, 0.3, 1], [0, 0, 0.3, 0], [0, 0, 0.3, 1], [0, 0, 0.3, 0]]], np.float32)
+    proprio = np.zeros((1, 6, 4), np.float32)
+    proprio[0, 1:, 3] = [1, 1, 0, 1, 0]   # closed after each action as commanded
+    # close low (attempt), stay closed, open (release), close high (grasps nothing: no event), open (release)
+    assert gripper_events(actions, proprio).tolist() == [[True, False, True, False, True]]
+
+
+def test_event_sampling_draws_windows_with_a_grasp_attempt():
+    eps = _static_episodes(5, 10)
+    eps.actions[2, 6, 3] = 1.0           # episode 2 closes the gripper at table height at transition 6
+    s = WindowSampler(eps, num_hist=3, rollout_steps=2, p_pad=0.0, p_infer=0.0, p_event=1.0)
+    picks = [s.indices(np.random.default_rng(i)) for i in range(100)]
+    assert {ep for ep, _ in picks} == {2} and {int(idx[0]) for _, idx in picks} == {3, 4}
+
+
+def test_motion_loss_with_predicted_motion_sees_a_hallucinated_change():
+    import torch
+
+    from services.world_model.model.losses import motion_loss
+
+    previous = torch.zeros(1, 3, 16, 16) - 1
+    target = previous.clone()
+    target[..., :2, :2] = 1.0            # the truth changes 4 pixels
+    pred = target.clone()
+    pred[..., 8:12, 8:12] = 1.0           # the prediction also invents a 16-pixel blob
+    plain = motion_loss(pred, target, previous)
+    assert float(plain) == 0.0            # outside the truth's change: unseen
+    assert float(motion_loss(pred, target, previous, with_predicted=True)) > 0.5

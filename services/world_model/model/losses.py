@@ -30,14 +30,20 @@ def pixel_loss(pred: torch.Tensor, target: torch.Tensor, ssim_weight: float) -> 
     return loss
 
 
-def motion_loss(pred: torch.Tensor, target: torch.Tensor, previous: torch.Tensor, threshold: float = 0.08) -> torch.Tensor:
+def motion_loss(pred: torch.Tensor, target: torch.Tensor, previous: torch.Tensor, threshold: float = 0.08,
+                with_predicted: bool = False) -> torch.Tensor:
     """MSE restricted to the pixels that change between `previous` and `target` (dilated 1 px).
 
     pred, target, previous: N,3,H,W in [-1,1]. The moving arm and a carried pepper cover a few percent of
     a frame, so a plain pixel loss is dominated by the static table; this term weighs where the arm was
     and where it is now equally with the rest of the frame (normalised by the moving area).
+    with_predicted: also the pixels the prediction changes, so motion that does not happen (a pepper
+    lifted by a grasp that missed) weighs as much as motion that is missed.
     """
-    moving = ((target - previous).abs().amax(dim=1, keepdim=True) > threshold).float()
+    moving = (target - previous).abs().amax(dim=1, keepdim=True) > threshold
+    if with_predicted:
+        moving = moving | ((pred.detach() - previous).abs().amax(dim=1, keepdim=True) > threshold)
+    moving = moving.float()
     moving = F.max_pool2d(moving, 3, stride=1, padding=1)
     err = ((pred - target) ** 2).mean(dim=1, keepdim=True)
     return (err * moving).sum() / moving.sum().clamp_min(1.0)
