@@ -22,6 +22,8 @@ def generate(
     distractors: Optional[Path] = typer.Option(None, help="distractor JSON file (evaluation sets only)"),
     plan_paced: float = typer.Option(0.5, min=0.0, max=1.0, help="share of demos that move at the candidate plans' "
                                      "pace (one keypoint per step), then explore"),
+    demo_modes: Optional[str] = typer.Option(None, help="comma-separated demo modes to draw from (sim.plans.DEMO_MODES, "
+                                             "e.g. miss_grasp,retry_grasp,drop_early); default: all"),
 ) -> None:
     """Generate a trajectory dataset (the world-model training format, see sim/README.md)."""
     import time
@@ -30,13 +32,19 @@ def generate(
 
     from sim.dataset import write_dataset
     from sim.distractor_spec import load_distractors
+    from sim.plans import MODE_BY_NAME
 
     specs = load_distractors(distractors) if distractors else None
+    modes = [m.strip() for m in demo_modes.split(",") if m.strip()] if demo_modes is not None else None
+    bad = sorted(set(modes or ()) - set(MODE_BY_NAME)) if modes is not None else []
+    if bad or modes == []:
+        raise typer.BadParameter(f"unknown demo modes {bad}; known: {', '.join(MODE_BY_NAME)}", param_hint="--demo-modes")
     started = time.perf_counter()
     with tqdm(total=demos + explore, unit="ep", desc=f"generate {out}") as bar:
         manifest = write_dataset(out, demos, explore, steps=steps, seed=seed, shard_size=shard_size, with_gt=with_gt,
                                  distractors=specs, distractor_file=str(distractors) if distractors else None,
-                                 on_episode=bar.update, plan_paced_fraction=plan_paced)
+                                 on_episode=bar.update, plan_paced_fraction=plan_paced,
+                                 demo_modes=modes)
     typer.echo(f"wrote {manifest.episodes} episodes x {steps} steps in {len(manifest.shards)} shards to {out} "
                f"({time.perf_counter() - started:.1f} s)")
 

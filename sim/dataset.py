@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, IMAGE_SIZE, PROPRIO_DIM
 from sim.distractor_spec import DistractorSpec
 from sim.exploration import explore_trajectory
-from sim.plans import sample_demo
+from sim.plans import DEMO_MODES, MODE_BY_NAME, PlanMode, sample_demo
 from sim.simulator import Simulator
 
 FORMAT = "reoi-trajectories/1"
@@ -46,6 +46,7 @@ class Manifest(BaseModel):
     with_gt: bool = False
     distractors: str | None = None     # the distractor file used, None for training data
     plan_paced_fraction: float = 0.0   # share of demos at the candidate plans' pace (sim.plans.sample_demo)
+    demo_modes: list[str] | None = None   # the demo modes drawn from (None: all of sim.plans.DEMO_MODES)
 
 
 def episode_seeds(seed: int, count: int) -> np.ndarray:
@@ -54,15 +55,16 @@ def episode_seeds(seed: int, count: int) -> np.ndarray:
 
 
 def generate_episode(kind: int, scene_seed: int, steps: int, distractors: list[DistractorSpec] | None,
-                     with_gt: bool, plan_paced_fraction: float = 0.0) -> dict[str, np.ndarray]:
+                     with_gt: bool, plan_paced_fraction: float = 0.0,
+                     demo_modes: tuple[PlanMode, ...] = DEMO_MODES) -> dict[str, np.ndarray]:
     """One trajectory in scene `scene_seed` (Simulator.from_seed reproduces the scene). A demo is
-    plan-paced (sim.plans.sample_demo) with probability `plan_paced_fraction`."""
+    plan-paced (sim.plans.sample_demo) with probability `plan_paced_fraction`, of a mode in `demo_modes`."""
     sim = Simulator.from_seed(int(scene_seed), distractors)
     rng = np.random.default_rng([int(scene_seed), kind])
     start = np.asarray(sim.scene.gripper_start)
     if kind == KIND_DEMO:
         plan_paced = plan_paced_fraction > 0 and rng.random() < plan_paced_fraction
-        actions, _ = sample_demo(sim.scene.layout, rng, start, horizon=steps, plan_paced=plan_paced)
+        actions, _ = sample_demo(sim.scene.layout, rng, start, horizon=steps, plan_paced=plan_paced, modes=demo_modes)
     else:
         actions = explore_trajectory(sim.scene.layout, rng, start, steps=steps)
     first = sim.reset()
@@ -81,9 +83,14 @@ def generate_episode(kind: int, scene_seed: int, steps: int, distractors: list[D
 def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 24, seed: int = 0, shard_size: int = 100,
                   with_gt: bool = False, distractors: list[DistractorSpec] | None = None,
                   distractor_file: str | None = None, on_episode: Callable[[], None] | None = None,
-                  plan_paced_fraction: float = 0.0) -> Manifest:
+                  plan_paced_fraction: float = 0.0, demo_modes: list[str] | None = None) -> Manifest:
     """Generate demos (kind 0) then explorations (kind 1) and write them in shards; `plan_paced_fraction`
-    of the demos move at the candidate plans' pace (see generate_episode)."""
+    of the demos move at the candidate plans' pace (see generate_episode); `demo_modes` names the demo
+    modes to draw from (sim.plans.MODE_BY_NAME; None: all)."""
+    unknown = sorted(set(demo_modes or ()) - set(MODE_BY_NAME))
+    if unknown or demo_modes == []:
+        raise ValueError(f"unknown demo modes {unknown}; known: {', '.join(MODE_BY_NAME)}" if unknown else "demo_modes is empty")
+    modes = tuple(MODE_BY_NAME[m] for m in demo_modes) if demo_modes else DEMO_MODES
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     total = demos + explore
@@ -95,7 +102,7 @@ def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 24, se
         episodes = []
         for i in range(begin, end):
             episodes.append(generate_episode(int(kinds[i]), int(seeds[i]), steps, distractors, with_gt,
-                                             plan_paced_fraction))
+                                             plan_paced_fraction, modes))
             if on_episode:
                 on_episode()
         arrays = {key: np.stack([e[key] for e in episodes]) for key in episodes[0]}
@@ -105,7 +112,7 @@ def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 24, se
         shards.append(ShardEntry(file=name, episodes=end - begin))
     manifest = Manifest(steps=steps, episodes=total, seed=seed, kinds={"demo": demos, "explore": explore},
                         shards=shards, with_gt=with_gt, distractors=distractor_file,
-                        plan_paced_fraction=plan_paced_fraction)
+                        plan_paced_fraction=plan_paced_fraction, demo_modes=demo_modes)
     (out / "manifest.json").write_text(manifest.model_dump_json(indent=2) + "\n")
     return manifest
 

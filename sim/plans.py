@@ -138,14 +138,15 @@ PLAN_PACED_EXTRA_STEPS = (0, 4)   # a plan-paced demo takes its keypoint count p
 
 
 def sample_demo(layout: TaskLayout, rng: np.random.Generator, start: np.ndarray, horizon: int = 24,
-                noise: float = 0.02, plan_paced: bool = False) -> tuple[np.ndarray, str]:
+                noise: float = 0.02, plan_paced: bool = False,
+                modes: tuple[PlanMode, ...] = DEMO_MODES) -> tuple[np.ndarray, str]:
     """A scripted demonstration: actions: horizon,4 float32 of a random demo mode, and its name.
 
     By default the pick-and-place is spread over all `horizon` steps (slow, interpolated moves). A
     `plan_paced` demo moves at the pace of the gateway's candidate plans (sample_plans(horizon=8): about
     one keypoint per step, plus 0-4 sub-steps) and spends the rest of the episode exploring from where it
     ended (sim.exploration): the world model has to see carries at the pace it is asked to predict."""
-    mode = DEMO_MODES[int(rng.integers(len(DEMO_MODES)))]
+    mode = modes[int(rng.integers(len(modes)))]
     kps = mode_keypoints(layout, mode, rng, noise)
     if plan_paced:
         lead, task_steps = 0, min(horizon, len(kps) + int(rng.integers(PLAN_PACED_EXTRA_STEPS[0], PLAN_PACED_EXTRA_STEPS[1] + 1)))

@@ -62,3 +62,11 @@ def test_tampered_manifest_is_rejected(tiny, tmp_path):
     (tmp_path / "manifest.json").write_text(json.dumps(raw))
     with pytest.raises(ValueError):
         load_dataset(tmp_path)
+
+
+def test_demo_modes_are_recorded_and_unknown_ones_refused(tmp_path):
+    manifest = write_dataset(tmp_path / "miss", demos=2, explore=0, steps=STEPS, seed=1, demo_modes=["miss_grasp"])
+    assert manifest.demo_modes == ["miss_grasp"]
+    assert json.loads((tmp_path / "miss" / "manifest.json").read_text())["demo_modes"] == ["miss_grasp"]
+    with pytest.raises(ValueError, match="unknown demo modes"):
+        write_dataset(tmp_path / "bad", demos=1, explore=0, steps=STEPS, demo_modes=["teleport"])

@@ -7,7 +7,7 @@ from sim_test_scenes import corridor_box, make_scene
 
 from shared.constants import ACTION_HIGH, ACTION_LOW
 from sim.exploration import explore_trajectory
-from sim.plans import PLAN_MODES, sample_demo, sample_plans
+from sim.plans import MODE_BY_NAME, PLAN_MODES, sample_demo, sample_plans
 from sim.simulator import Simulator
 
 
@@ -69,3 +69,12 @@ def test_plan_paced_demo_carries_at_the_candidate_plans_pace_then_explores():
     fast = sample_demo(sim.scene.layout, np.random.default_rng(5), start, plan_paced=True)[0]
     mean_step = lambda a: np.linalg.norm(np.diff(a[:8, :3], axis=0), axis=1).mean()  # noqa: E731
     assert mean_step(fast) > 1.5 * mean_step(slow)
+
+
+def test_demos_draw_only_the_modes_asked_for():
+    sim = Simulator(make_scene())
+    start = np.asarray(sim.scene.gripper_start)
+    rng = np.random.default_rng(5)
+    modes = (MODE_BY_NAME["miss_grasp"], MODE_BY_NAME["drop_early"])
+    names = {sample_demo(sim.scene.layout, rng, start, modes=modes)[1] for _ in range(12)}
+    assert names == {"miss_grasp", "drop_early"}
