@@ -86,7 +86,7 @@ def target_tracking(pred: np.ndarray, truth: np.ndarray) -> tuple[list[float], l
 
 
 def evaluate(checkpoint: Path, scenes: int, steps: int, distractor_file: Path, data: Optional[Path] = None,
-             threads: int = 2, plans: str = "demo") -> tuple[dict, dict[str, np.ndarray]]:
+             threads: int = 2, plans: str = "demo", substep_m: float = 0.0) -> tuple[dict, dict[str, np.ndarray]]:
     from services.world_model.model.runtime import WorldModelRuntime
     from shared.metrics import by_step, psnr, ssim
     from sim.distractor_spec import load_distractors
@@ -96,10 +96,10 @@ def evaluate(checkpoint: Path, scenes: int, steps: int, distractor_file: Path, d
     sim = simulate(seeds, steps, load_distractors(distractor_file), plans)
     preds = []
     for k in range(2):  # 0: in distribution, 1: with distractors
-        out = rt.rollout_numpy(sim["obs0"][:, k : k + 1], sim["plans"], proprio=sim["proprio0"])
+        out = rt.rollout_numpy(sim["obs0"][:, k : k + 1], sim["plans"], proprio=sim["proprio0"], substep_m=substep_m or None)
         preds.append(out["frames"])
     pred = np.stack(preds, 1)  # N,2,T,H,W,3
-    report: dict = {"scenes": len(seeds), "steps": steps, "plans": plans, "checkpoint": str(checkpoint),
+    report: dict = {"scenes": len(seeds), "steps": steps, "plans": plans, "substep_m": substep_m, "checkpoint": str(checkpoint),
                     "distractors": str(distractor_file), "seeds": seeds}
     for k, name in enumerate(("in_distribution", "with_distractors")):
         truth, p = sim["truth"][:, k], pred[:, k]
@@ -153,9 +153,14 @@ def eval_world_model(
     strip: Path = typer.Option(Path("out/wm_strip.png"), help="PNG strip: truth/prediction rows, without/with distractors"),
     threads: int = typer.Option(2, help="torch intra-op threads"),
     plans: str = typer.Option("demo", help="demo: scripted demonstrations as in training; sampler: the gateway's plan sampler"),
+    substep_m: Optional[float] = typer.Option(None, min=0.0, help="longest move per model step, metres (0: one step per "
+                                              "action; default: the service's REOI_WORLD_MODEL_SUBSTEP_M)"),
 ) -> None:
     """Compare world-model rollouts with the simulator: SSIM/PSNR per step, without and with novel distractors."""
-    report, arrays = evaluate(checkpoint, scenes, steps, distractors, data, threads, plans)
+    from shared.settings import get_settings
+
+    sub = get_settings().world_model_substep_m if substep_m is None else substep_m
+    report, arrays = evaluate(checkpoint, scenes, steps, distractors, data, threads, plans, sub)
     print_table(report)
     ind, wd = report["in_distribution"]["ssim_by_step"][-1], report["with_distractors"]["ssim_by_step"][-1]
     typer.echo(f"step {steps}: SSIM {ind:.3f} in distribution, {wd:.3f} with distractors ({wd - ind:+.3f})")

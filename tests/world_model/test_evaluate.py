@@ -49,7 +49,7 @@ def test_eval_command_writes_json_and_strip(tiny_cfg, tmp_path):
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     report = json.loads((tmp_path / "wm.json").read_text())
-    assert report["scenes"] == 2
+    assert report["scenes"] == 2 and report["substep_m"] == 0.12  # the service's default
     for key in ("in_distribution", "with_distractors"):
         assert len(report[key]["ssim_by_step"]) == 3 and len(report[key]["psnr_by_step"]) == 3
     assert (tmp_path / "strip.png").stat().st_size > 0
