@@ -1,9 +1,9 @@
 """Segmentation against the simulator's ground truth: IoU per class, detection and false objects.
 
-    python -m services.segmentation.evaluate [--scenes 50] [--predictions/--no-predictions]
+    python -m services.segmentation.evaluate [--scenes 50] [--predictions/--no-predictions] [--distractors FILE]
 
 Sets of frames, each the first observation and the frames after steps 4 and 8 of one sampled plan:
-clean scenes, scenes with novel distractors (sim/distractors/default.json), the same renders blurred
+clean scenes, scenes with novel distractors (sim/distractors/default.json or --distractors), the same renders blurred
 (`degrade`: a stand-in for a world model's soft predictions), and, if the world-model checkpoint
 exists, its predicted frames of the same plans (scored against the simulator's frames). Distractor instances are matched to `object` instances by best IoU.
 Evaluation only: the service never imports `sim`.
@@ -12,6 +12,8 @@ Evaluation only: the service never imports `sim`.
 from __future__ import annotations
 
 from collections import defaultdict
+from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import typer
@@ -100,12 +102,13 @@ def _load_world_model():
 def main(
     scenes: int = typer.Option(50, help="scenes per set"),
     predictions: bool = typer.Option(True, help="also score world-model predictions (needs the checkpoint)"),
+    distractors: Optional[Path] = typer.Option(None, help="novel distractor file (default: sim/distractors/default.json)"),
 ) -> None:
     from sim.distractor_spec import DEFAULT_FILE, load_distractors
 
     seg = OpenCVSegmentation()
     world_model = _load_world_model() if predictions else None
-    specs = load_distractors(DEFAULT_FILE)
+    specs = load_distractors(distractors or DEFAULT_FILE)
     rng = np.random.default_rng(0)
     sets: dict[str, dict] = defaultdict(lambda: defaultdict(list))
 

@@ -31,3 +31,26 @@ def test_where_each_class_may_appear():
     where = {p.name: p.where for p in Prototypes.load().classes}
     assert {n for n, w in where.items() if w == "off_table"} == {"floor", "wall"}
     assert {n for n, w in where.items() if w == "anywhere"} == {"table", "robot_link", "robot_gripper", "pepper", "pepper_stem"}
+
+
+def test_white_brighter_than_the_lit_table_is_not_table(tmp_path):
+    """The table renders at most at 0.96 of its base colour; max_shade 1.03 keeps every rendered table
+    pixel (and a slightly bright prediction of one) table, and a white stripe of a novel object not."""
+    import json
+
+    import numpy as np
+
+    from services.segmentation.backends.colour_model import PROTOTYPES_FILE, UNKNOWN, ColourModel
+    from services.segmentation.backends.opencv import MAX_DISTANCE
+
+    loaded = Prototypes.load()
+    table = next(i for i, p in enumerate(loaded.classes) if p.name == "table")
+    colours = ColourModel(loaded, MAX_DISTANCE)
+    pixels = np.array([[[205, 204, 196], [214, 212, 204], [246, 246, 246]]], np.uint8)  # lit table, bright, white
+    cls, _ = colours.classify(ColourModel.index(pixels), np.ones(pixels.shape[:2], bool))
+    assert cls[0, 0] == table and cls[0, 1] == table and cls[0, 2] == UNKNOWN
+    raw = json.loads(PROTOTYPES_FILE.read_text())
+    raw["classes"]["table"]["max_shade"] = 2.0   # beyond shade_range: refused
+    (tmp_path / "p.json").write_text(json.dumps(raw))
+    with pytest.raises(ValueError, match="max_shade"):
+        Prototypes.load(tmp_path / "p.json")

@@ -25,6 +25,7 @@ class Prototype:
     rgb: tuple[int, int, int]   # unlit base colour
     instance: str | None        # instance it belongs to, e.g. "pepper"; None = background
     where: str                  # "anywhere" | "off_table" (floor, wall) | "on_table" (board, pan, ...)
+    max_shade: float | None = None  # brightest shade this class renders at (None: shade_range's upper end)
 
 
 @dataclass(frozen=True)
@@ -37,14 +38,17 @@ class Prototypes:
     def load(cls, path: Path = PROTOTYPES_FILE) -> "Prototypes":
         data = json.loads(Path(path).read_text())
         classes = tuple(
-            Prototype(name, tuple(c["rgb"]), c["instance"], c["where"])
+            Prototype(name, tuple(c["rgb"]), c["instance"], c["where"], c.get("max_shade"))
             for name, c in data["classes"].items()
         )
+        low, high = data["shade_range"]
         for proto in classes:
             if proto.where not in ("anywhere", "off_table", "on_table"):
                 raise ValueError(f"{path}: class {proto.name} has unknown where={proto.where!r}")
             if proto.instance is not None and proto.instance not in data["instances"]:
                 raise ValueError(f"{path}: class {proto.name} names unknown instance {proto.instance!r}")
+            if proto.max_shade is not None and not low < proto.max_shade <= high:
+                raise ValueError(f"{path}: class {proto.name} has max_shade {proto.max_shade} outside ({low}, {high}]")
         return cls(classes, dict(data["instances"]), tuple(data["shade_range"]))
 
     @property
@@ -72,7 +76,8 @@ class ColourModel:
         levels = 256 >> QUANT_SHIFT
         axis = (np.arange(levels, dtype=np.float32) + 0.5) * (1 << QUANT_SHIFT)
         grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)   # L^3,3
-        dist = np.stack([shaded_distance(grid, p.rgb, prototypes.shade_range) for p in prototypes.classes], 1)
+        low, high = prototypes.shade_range
+        dist = np.stack([shaded_distance(grid, p.rgb, (low, p.max_shade or high)) for p in prototypes.classes], 1)
         self.any_class, _ = self._tables(dist)
         self.on_table_class, self.on_table_dist = self._tables(self._without(dist, "off_table"))
         self.off_table_class, self.off_table_dist = self._tables(self._without(dist, "on_table"))
