@@ -84,6 +84,9 @@ class Settings(BaseSettings):
     vlm_backoff_s: float = Field(0.5, ge=0, description="verifier openai backend: first retry wait, doubled each retry")
 
     torch_threads: int = Field(1, ge=1, description="intra-op threads per torch service process")
+    world_model_torch_threads: int | None = Field(
+        None, ge=1, description="intra-op threads of the world-model process (default: torch_threads); its "
+        "rollout is the one stage the gateway waits on alone, so it may use every core")
     stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage")
     max_body_mb: float = Field(64.0, gt=0, description="requests larger than this get 413")
     distractor_frame_k: int = Field(5, ge=1, description="safety-check frame compared with frame 0 (paper: 5th)")
