@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from services.world_model.model.config import WorldModelConfig
-from services.world_model.model.predictor import frame_causal_mask
+from services.world_model.model.predictor import frame_causal_attention, frame_causal_mask
 from services.world_model.model.world_model import WorldModel
 from shared.constants import IMAGE_SIZE
 
@@ -23,6 +23,13 @@ def test_frame_causal_mask():
     for i in range(6):
         for j in range(6):
             assert bool(m[i, j]) == (frame[j] <= frame[i])
+
+
+def test_block_attention_equals_masked_attention():
+    q, k, v = (torch.randn(2, 3, 12, 5) for _ in range(3))  # 3 frames of 4 patches
+    masked = torch.nn.functional.scaled_dot_product_attention(q, k, v, attn_mask=frame_causal_mask(3, 4))
+    assert torch.allclose(frame_causal_attention(q, k, v, patches=4), masked, atol=1e-6)
+    assert torch.allclose(frame_causal_attention(q[:, :, 8:], k, v, patches=4, first_frame=2), masked[:, :, 8:], atol=1e-6)
 
 
 def test_predictor_is_frame_causal(tiny_cfg):

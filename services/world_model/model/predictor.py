@@ -22,8 +22,21 @@ def frame_causal_mask(num_frames: int, num_patches: int) -> torch.Tensor:
     return frame[None, :] <= frame[:, None]
 
 
+def frame_causal_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, patches: int, first_frame: int = 0) -> torch.Tensor:
+    """q: B,h,Nq,d (the queries of frames first_frame..T-1), k, v: B,h,N,d with N = T * patches
+    -> B,h,Nq,d: attention under frame_causal_mask, computed per frame block without a mask (each query
+    frame attends the key prefix of frames <= it; faster on CPU than one masked call, same numbers)."""
+    frames = k.shape[2] // patches
+    outs = []
+    for f in range(first_frame, frames):
+        rows = slice((f - first_frame) * patches, (f - first_frame + 1) * patches)
+        end = (f + 1) * patches
+        outs.append(F.scaled_dot_product_attention(q[:, :, rows], k[:, :, :end], v[:, :, :end]))
+    return torch.cat(outs, 2) if len(outs) > 1 else outs[0]
+
+
 class Block(nn.Module):
-    """Pre-norm transformer block; `mask`: bool N,N (True = attend)."""
+    """Pre-norm transformer block with frame-causal attention over T frames of `patches` tokens."""
 
     def __init__(self, width: int, heads: int, mlp_ratio: float):
         super().__init__()
@@ -35,13 +48,13 @@ class Block(nn.Module):
         hidden = int(width * mlp_ratio)
         self.mlp = nn.Sequential(nn.Linear(width, hidden), nn.GELU(), nn.Linear(hidden, width))
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor, first_query: int = 0) -> torch.Tensor:
-        """x: B,N,W -> B,N-first_query,W: the outputs of tokens first_query.. (all attend to every key they may)."""
+    def forward(self, x: torch.Tensor, patches: int, first_frame: int = 0) -> torch.Tensor:
+        """x: B,N,W (N = T * patches) -> B,N',W: the outputs of the tokens of frames first_frame.. (N' of them)."""
         b, n, w = x.shape
         q, k, v = self.qkv(self.norm1(x)).view(b, n, 3, self.heads, w // self.heads).permute(2, 0, 3, 1, 4)
-        q, mask, x = q[:, :, first_query:], mask[first_query:], x[:, first_query:]
-        att = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)  # B,h,N',w/h
-        x = x + self.proj(att.transpose(1, 2).reshape(b, n - first_query, w))
+        start = first_frame * patches
+        att = frame_causal_attention(q[:, :, start:], k, v, patches, first_frame)  # B,h,N',w/h
+        x = x[:, start:] + self.proj(att.transpose(1, 2).reshape(b, n - start, w))
         return x + self.mlp(self.norm2(x))
 
 
@@ -63,7 +76,6 @@ class ViTPredictor(nn.Module):
         if self.residual:
             nn.init.zeros_(self.out_proj.weight)
             nn.init.zeros_(self.out_proj.bias)
-        self.register_buffer("mask", frame_causal_mask(cfg.num_hist, cfg.num_patches), persistent=False)
 
     def forward(self, tokens: torch.Tensor, last_only: bool = False) -> torch.Tensor:
         """tokens: B,T,P,token_dim -> B,T,P,D+Dp (row t predicts frame t+1), or with `last_only` B,1,P,D+Dp:
@@ -74,9 +86,8 @@ class ViTPredictor(nn.Module):
             raise ValueError(f"predictor takes <= {self.num_hist} frames of {self.num_patches} patches, got {t}x{p}")
         n = t * p
         x = self.in_proj(tokens.reshape(b, n, -1)) + self.pos_emb[:, :n]
-        mask = self.mask[:n, :n]
         for i, block in enumerate(self.blocks):
-            x = block(x, mask, first_query=n - p if last_only and i == len(self.blocks) - 1 else 0)
+            x = block(x, p, first_frame=t - 1 if last_only and i == len(self.blocks) - 1 else 0)
         rows = 1 if last_only else t
         out = self.out_proj(self.norm(x)).view(b, rows, p, self.out_dim)
         if self.residual:
