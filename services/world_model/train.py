@@ -5,7 +5,8 @@ Losses per window of L = num_hist + K frames (see train_data.WindowSampler):
           K-1 further autoregressive steps (DINO-WM's loss, plus the multi-step unroll), + proprio-embedding MSE;
   recon:  pixel loss of decode(encode(frame)) against the frame;
   pred_pixel: pixel loss of decode(predicted latents) against the true next frames (what keeps rollouts sharp);
-  proprio heads: small MSE terms for the proprio decoder / estimator (inference conveniences).
+  proprio heads: small MSE terms for the proprio decoder / estimator (inference conveniences);
+  motion, target (optional): the decoded predictions' error where the arm moves / where the pepper is.
 Pixel loss = MSE on [-1,1] + ssim_weight * (1 - SSIM).
 """
 
@@ -23,7 +24,7 @@ from torch.nn import functional as F
 from tqdm import tqdm
 
 from services.world_model.model.checkpoint import load_checkpoint, save_checkpoint
-from services.world_model.model.losses import motion_loss, pixel_loss
+from services.world_model.model.losses import motion_loss, pixel_loss, target_loss
 from services.world_model.model.config import WorldModelConfig
 from services.world_model.model.world_model import WorldModel, count_parameters
 from services.world_model.train_config import RunConfig, TrainConfig
@@ -77,8 +78,11 @@ def compute_losses(model: WorldModel, batch: dict[str, np.ndarray], rc: RunConfi
     if t.w_motion > 0:  # where the arm moved: the few pixels a plain pixel loss underweights
         parts["motion"] = motion_loss(decoded.flatten(0, 1), target.flatten(0, 1), previous.flatten(0, 1),
                                       with_predicted=t.motion_with_predicted)
+    if t.w_target > 0:  # the task object (a few pixels) wherever it is or is drawn
+        parts["target"] = target_loss(decoded.flatten(0, 1), target.flatten(0, 1), t.target_channel, t.target_margin)
     loss = (t.w_latent * parts["latent"] + t.w_proprio * parts["proprio"] + t.w_recon * parts["recon"]
-            + t.w_pred_pixel * parts["pred_pixel"] + t.w_motion * parts.get("motion", 0.0))
+            + t.w_pred_pixel * parts["pred_pixel"] + t.w_motion * parts.get("motion", 0.0)
+            + t.w_target * parts.get("target", 0.0))
     return loss, {k: float(v.detach()) for k, v in parts.items()}
 
 

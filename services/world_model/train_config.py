@@ -51,6 +51,9 @@ class TrainConfig:
     pred_pixel_frames: int | None = None  # predicted frames per window decoded for the pixel losses (None: all)
     w_motion: float = 0.0  # MSE on the pixels that change between frames (the moving arm), see losses.motion_loss
     motion_with_predicted: bool = False  # the motion loss also covers pixels the prediction changes (hallucinated motion)
+    w_target: float = 0.0  # MSE where truth or prediction shows the task object (losses.target_loss)
+    target_channel: int = 1  # ... recognised as pixels whose channel (1 = green: the pepper) dominates
+    target_margin: float = 0.15  # ... the other two by this much (0-1 units)
     ssim_weight: float = 0.2
     save_every_x_epoch: int = 1
     reconstruct_every_x_batch: int = 200
@@ -70,6 +73,8 @@ class TrainConfig:
             raise ValueError("batch_size, rollout_steps and threads must be >= 1")
         if not all(0 <= p <= 1 for p in (self.p_pad, self.p_infer, self.p_motion, self.p_event)) or not 0 <= self.ae_fraction < 1:
             raise ValueError("p_pad, p_infer, p_motion, p_event and ae_fraction must be in [0, 1]")
+        if self.target_channel not in (0, 1, 2) or not 0 < self.target_margin < 1:
+            raise ValueError("target_channel must be 0, 1 or 2 and target_margin in (0, 1)")
         if self.p_motion + self.p_event > 1:
             raise ValueError("p_motion + p_event must be <= 1 (both are shares of the unpadded windows)")
         if min(self.encoder_lr, self.decoder_lr, self.predictor_lr, self.action_encoder_lr) < 0:

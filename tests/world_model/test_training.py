@@ -178,3 +178,20 @@ def test_motion_loss_with_predicted_motion_sees_a_hallucinated_change():
     plain = motion_loss(pred, target, previous)
     assert float(plain) == 0.0            # outside the truth's change: unseen
     assert float(motion_loss(pred, target, previous, with_predicted=True)) > 0.5
+
+
+def test_target_loss_weighs_a_missing_and_an_invented_pepper():
+    import torch
+
+    from services.world_model.model.losses import dominant_colour_mask, target_loss
+
+    table = torch.full((1, 3, 16, 16), 0.6)
+    truth = table.clone()
+    truth[:, :, 2:4, 2:4] = torch.tensor([-0.7, 0.3, -0.6])[:, None, None]  # a green pepper (40, 168, 52)
+    assert dominant_colour_mask(truth, 1, 0.15).sum() == 4 and dominant_colour_mask(table, 1, 0.15).sum() == 0
+    missing = table.clone()                                                  # drawn nowhere
+    invented = truth.clone()
+    invented[:, :, 10:12, 10:12] = truth[:, :, 2:4, 2:4]                     # and drawn where it is not
+    assert float(target_loss(truth, truth)) == 0.0
+    for wrong in (missing, invented):   # a plain MSE hardly sees 4 of 256 pixels; this term does
+        assert float(target_loss(wrong, truth)) > 5 * float(torch.nn.functional.mse_loss(wrong, truth)) > 0

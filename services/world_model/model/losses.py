@@ -47,3 +47,25 @@ def motion_loss(pred: torch.Tensor, target: torch.Tensor, previous: torch.Tensor
     moving = F.max_pool2d(moving, 3, stride=1, padding=1)
     err = ((pred - target) ** 2).mean(dim=1, keepdim=True)
     return (err * moving).sum() / moving.sum().clamp_min(1.0)
+
+
+def dominant_colour_mask(images: torch.Tensor, channel: int, margin: float) -> torch.Tensor:
+    """images: N,3,H,W in [-1,1] -> N,1,H,W bool: pixels whose `channel` exceeds both others by `margin`
+    (in [0,1] units)."""
+    x = (images + 1) / 2
+    others = [c for c in range(3) if c != channel]
+    return (x[:, channel] - torch.maximum(x[:, others[0]], x[:, others[1]]) > margin)[:, None]
+
+
+def target_loss(pred: torch.Tensor, target: torch.Tensor, channel: int = 1, margin: float = 0.15) -> torch.Tensor:
+    """MSE over the pixels where the truth or the prediction shows the task object (dilated 1 px),
+    recognised by its colour: in our training scenes the pepper is the only green-dominant thing.
+
+    pred, target: N,3,H,W in [-1,1]. The pepper covers about 10 of 4096 pixels, so every other loss lets
+    the model hedge (fade it, or leave it in the pan every demo ends in); this term weighs a pepper that is
+    missing where it lies and one drawn where it is not as much as the rest of the frame.
+    """
+    where = dominant_colour_mask(target, channel, margin) | dominant_colour_mask(pred.detach(), channel, margin)
+    where = F.max_pool2d(where.float(), 3, stride=1, padding=1)
+    err = ((pred - target) ** 2).mean(dim=1, keepdim=True)
+    return (err * where).sum() / where.sum().clamp_min(1.0)
