@@ -115,6 +115,6 @@ class ReoiFlow:
             static_layers=[
                 StaticLayer(id=layer.id, label=layer.label, mask=encode_array(layer.mask.astype(np.uint8)),
                             depth=encode_array(layer.depth))
-                for layer in imagined.layers
+                for layer in imagined.layers + imagined.obstacles
             ],
         )

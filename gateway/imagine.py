@@ -5,6 +5,9 @@ reoi:   roll out the safety-check plan | segment (with overlay) | depth of the o
         -> none: as direct. Otherwise inpaint the (dilated) distractors, cut their layers from the
            original observation, roll out all K plans from the inpainted observation (one batch),
            segment | depth all K*T frames (one batch each), composite the layers back in.
+        Every other `object` of the observation (not flagged) also goes to the verifier as a static
+        obstacle layer (settings.reoi_observed_obstacles): a distractor the detector missed fades in
+        the predictions, but the robot must still not drive through it.
 direct: roll out all K plans from the observation, segment | depth the frames, nothing composited.
 trust_region: as direct, and the world model also checks each (observation, plan) against its
         trust region (the gateway then rejects untrusted plans: gateway.trust_region).
@@ -36,6 +39,7 @@ from shared.settings import Settings
 from shared.tensors import encode_array
 
 S = IMAGE_SIZE
+OBSTACLE_LABEL = "object"   # observed instances of this label are static obstacles (shared.constants.LABELS)
 
 
 @dataclass
@@ -60,6 +64,7 @@ class Imagination:
     instances: list[list[list[Instance]]]  # K x T lists of the instances in id_maps
     depth: np.ndarray                    # K,T,H,W float32: depth of the predicted frames (pre-composite)
     layers: list[DistractorLayer]        # the reinserted distractors ([] in direct mode or without any)
+    obstacles: list[DistractorLayer] = field(default_factory=list)  # observed objects judged as static colliders, not composited
     inpainted: np.ndarray | None = None  # H,W,3 uint8: the observation the plans were rolled out from, if changed
     trust: list[TrustResult] | None = None  # per plan, mode trust_region only
 
@@ -116,8 +121,12 @@ class Imaginer:
         run.distractors = [
             DistractorOut(mask_id=i, bbox=by_id[i].bbox, score=scores.get(i, 1.0), label=by_id[i].label) for i in ids
         ]
+        others = [i.id for i in instances if i.label == OBSTACLE_LABEL and i.id not in ids]
+        obstacles = cut_layers(observation, id_map, obs_depth, instances, others) if self.settings.reoi_observed_obstacles else []
         if not ids:
-            return await self.predict(observation, plans, proprio, run)
+            predicted = await self.predict(observation, plans, proprio, run)
+            predicted.obstacles = obstacles
+            return predicted
 
         mask = inpaint_mask(id_map, ids)
         filled = await run.timed("inpaint", self.stages.inpaint(
@@ -127,7 +136,7 @@ class Imaginer:
         predicted = await self.predict(inpainted, plans, proprio, run)
         predicted.frames = await run.timed(
             "composite", asyncio.to_thread(composite, predicted.frames, predicted.depth, layers))
-        predicted.layers, predicted.inpainted = layers, inpainted
+        predicted.layers, predicted.inpainted, predicted.obstacles = layers, inpainted, obstacles
         return predicted
 
     async def predict(

@@ -90,6 +90,9 @@ class Settings(BaseSettings):
     stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage")
     max_body_mb: float = Field(64.0, gt=0, description="requests larger than this get 413")
     distractor_frame_k: int = Field(5, ge=1, description="safety-check frame compared with frame 0 (paper: 5th)")
+    reoi_observed_obstacles: bool = Field(
+        True, description="reoi: the observation's unflagged `object` instances also go to the verifier as static "
+        "obstacles (a missed distractor fades in the predictions)")
     record_dir: Path = Field(REPO_ROOT / "out" / "decisions", description="gateway: JSONL record of every answer")
 
     @field_validator("gateway_url", "world_model_url", "segmentation_url", "inpainting_url", "depth_url", "verifier_url")

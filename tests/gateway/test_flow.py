@@ -15,9 +15,9 @@ from tests.gateway.fakes import BOX, BOX_SLICE, GRIPPER, TABLE, FakeStages, obse
 PLANS = [[[0.0, 0.0, 0.3, 0.0]] * 6] * 3
 
 
-def _select(stages: FakeStages, **fields):
+def _select(stages: FakeStages, settings: dict | None = None, **fields):
     request = SelectRequest(observation=observation_png(), plans=PLANS, **fields)
-    return asyncio.run(ReoiFlow(stages, Settings(distractor_frame_k=5)).select(request))
+    return asyncio.run(ReoiFlow(stages, Settings(distractor_frame_k=5, **(settings or {}))).select(request))
 
 
 def test_reoi_finds_inpaints_and_reinserts_the_box():
@@ -52,11 +52,15 @@ def test_gripper_behind_the_box_is_hidden():
     assert (frames[0, 3][BOX_SLICE] == BOX).all()
 
 
-def test_no_distractor_verifies_the_direct_rollouts():
+def test_no_distractor_verifies_the_direct_rollouts_with_the_observed_objects_as_obstacles():
     stages = FakeStages(box_vanishes=False)
     answer = _select(stages)
     assert answer.decision == "execute" and answer.distractors == []
     assert "inpaint" not in answer.timings_ms and not stages.requests("inpainting")
+    verify = stages.requests("verifier")[-1]
+    (obstacle,) = verify.static_layers                       # the unflagged box, from the observation
+    assert obstacle.id == 1 and obstacle.mask.to_numpy().sum() == 144
+    _select(stages := FakeStages(box_vanishes=False), settings={"reoi_observed_obstacles": False})
     assert stages.requests("verifier")[-1].static_layers == []
 
 
