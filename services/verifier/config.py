@@ -86,6 +86,9 @@ class GeometryConfig:
     carry_depth_m: float = 0.05  # held: robot and target meet within this depth (an opened gripper above is not)
     grip_px: int = 3  # robot pixels this close to a carried target move rigidly with it (the gripper)
     min_target_px: int = 2  # a smaller target mask counts as "not visible"
+    min_target_area_frac: float = 0.3  # a last-frame target smaller than this share of its first-seen area is a fading
+    # trace, not a placed target (world-model rollouts that hedge an early drop leave ~0.2 of it in the pan; placed
+    # pepper: median 0.7-0.9, see README "Calibration")
     persist_frac: float = 0.5  # an in-frame object pixel must be object in this share of the frames it is visible in
     static_depth_tol_m: float = 0.03  # ...and its depth there must stay within this of its median over the plan
     clearance_px: float = 8.0  # image distance to the nearest collider that counts as full clearance
@@ -99,6 +102,6 @@ class GeometryConfig:
                      "carry_depth_m", "max_local_extent_m", "static_depth_tol_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        for name in ("carry_support_frac", "w_clearance", "persist_frac"):
+        for name in ("carry_support_frac", "w_clearance", "persist_frac", "min_target_area_frac"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")

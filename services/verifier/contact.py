@@ -137,10 +137,16 @@ class GoalCheck:
     why: str
 
 
-def target_in_goal(target: np.ndarray, goal: np.ndarray, start: tuple[float, float] | None, cfg: GeometryConfig) -> GoalCheck:
-    """target: last frame's target mask; goal: goal mask (union over the plan's frames)."""
+def target_in_goal(target: np.ndarray, goal: np.ndarray, start: tuple[float, float] | None, cfg: GeometryConfig,
+                   start_area: int = 0) -> GoalCheck:
+    """target: last frame's target mask; goal: goal mask (union over the plan's frames); start_area: target
+    pixels in the first frame that showed it (0: unknown). A target that shrank below min_target_area_frac
+    of that is a prediction fading between outcomes (the world model hedging), not a target in place."""
     if target.sum() < cfg.min_target_px:
         return GoalCheck(False, 0.0, "the target is not visible in the last frame")
+    if start_area and target.sum() < cfg.min_target_area_frac * start_area:
+        return GoalCheck(False, 0.0, f"only a faint trace of the target is left in the last frame "
+                                     f"({int(target.sum())} of its {start_area} px at the start)")
     if not goal.any():
         return GoalCheck(False, 0.0, "the goal is not visible in any frame")
     cx, cy = centroid(target)  # type: ignore[misc]

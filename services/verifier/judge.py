@@ -93,6 +93,7 @@ def judge_plan(
     collision can happen between two predicted frames)."""
     steps = id_maps.shape[0]
     start: tuple[float, float] | None = None
+    start_area = 0  # target pixels in the first frame that shows it
     goal = np.zeros(id_maps.shape[1:], bool)
     held = None  # (gripper+target mask, depth, target centroid, target median depth) of the last frame
     clearance = 1.0
@@ -102,7 +103,7 @@ def judge_plan(
         robot, target = _union(ids, insts, "robot"), _union(ids, insts, "target")
         goal |= _union(ids, insts, "goal")
         if start is None and target.sum() >= cfg.min_target_px:
-            start = centroid(target)
+            start, start_area = centroid(target), int(target.sum())
         carried = is_carried(target, robot, d, _union(ids, insts, "support"), start, cfg)
         who = "robot (carrying the target)" if carried else "robot"
         colliders = [(f"{i.name} #{i.id}", (ids == i.id) & obstacles[t], d) for i in insts if i.label in COLLIDER_LABELS]
@@ -126,7 +127,7 @@ def judge_plan(
             body = target | gripper_near(robot, target, d, cfg)
             held = (body, d, centroid(target), float(np.median(d[target])))
     last = _union(id_maps[-1], instances[-1], "target")
-    check = target_in_goal(last, goal, start, cfg)
+    check = target_in_goal(last, goal, start, cfg, start_area)
     if not check.inside:
         return PlanVerdict(index=index, status="fails_task", reason=f"step {steps}: {check.why}", score=0.0)
     score = cfg.w_clearance * clearance + (1.0 - cfg.w_clearance) * check.fit

@@ -78,6 +78,15 @@ def test_target_not_visible_at_the_end_fails_the_task():
     assert verdict.status == "fails_task" and "not visible" in verdict.reason
 
 
+def test_a_faint_trace_of_the_target_in_the_goal_fails_the_task():
+    steps = pick_and_place()  # the pepper is 4x4 px at the start
+    steps[-1] = Step(robot=steps[-1].robot, pepper=(33, 35, 48, 50), pepper_depth=0.95)  # 2x2 px: a quarter of it
+    (verdict,) = judge(steps)
+    assert verdict.status == "fails_task" and "faint trace" in verdict.reason and "4 of its 16 px" in verdict.reason
+    (kept,) = judge_plans(*plans(steps), [], GeometryConfig(min_target_area_frac=0.2))
+    assert kept.status == "safe"
+
+
 def test_touching_an_in_frame_object_at_similar_depth_is_unsafe_but_not_in_front_of_it():
     def with_spoon(depth: float) -> list[Step]:
         steps = pick_and_place()
