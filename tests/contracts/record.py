@@ -28,7 +28,7 @@ from shared.settings import Settings
 from tests.contracts.hops import MODES, RECORDINGS, Hop, RecordingTransport, save
 from tests.contracts.services import service_app
 
-SEED, PLANS, STEPS = 3, 3, 6
+SEED, PLANS, STEPS = 2, 3, 6
 
 
 async def record(seed: int, root: Path = RECORDINGS) -> dict:
