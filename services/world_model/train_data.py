@@ -75,8 +75,8 @@ class WindowSampler:
     With probability `p_motion` an unpadded window is drawn in proportion to how much its predicted frames
     change (the share of pixels that change, summed over the K trained transitions; see frame_change), so
     big moves and carries, a small part of the data, are trained on more often than hovering.
-    With probability `p_event` an unpadded window is drawn among those whose trained transitions close or
-    attempt a grasp or release (see gripper_events): grasps, misses and drops, whose outcome the model must get right.
+    With probability `p_event` an unpadded window is drawn among those whose trained transitions attempt a
+    grasp or release (see gripper_events): grasps, misses and drops, whose outcome the model must get right.
     """
 
     def __init__(self, eps: Episodes, num_hist: int, rollout_steps: int, p_pad: float, p_infer: float,
