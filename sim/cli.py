@@ -32,13 +32,15 @@ def generate(
 
     from sim.dataset import write_dataset
     from sim.distractor_spec import load_distractors
-    from sim.plans import MODE_BY_NAME
+    from sim.plans import modes_by_name
 
     specs = load_distractors(distractors) if distractors else None
     modes = [m.strip() for m in demo_modes.split(",") if m.strip()] if demo_modes is not None else None
-    bad = sorted(set(modes or ()) - set(MODE_BY_NAME)) if modes is not None else []
-    if bad or modes == []:
-        raise typer.BadParameter(f"unknown demo modes {bad}; known: {', '.join(MODE_BY_NAME)}", param_hint="--demo-modes")
+    if modes is not None:
+        try:
+            modes_by_name(modes)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--demo-modes") from exc
     started = time.perf_counter()
     with tqdm(total=demos + explore, unit="ep", desc=f"generate {out}") as bar:
         manifest = write_dataset(out, demos, explore, steps=steps, seed=seed, shard_size=shard_size, with_gt=with_gt,

@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, IMAGE_SIZE, PROPRIO_DIM
 from sim.distractor_spec import DistractorSpec
 from sim.exploration import explore_trajectory
-from sim.plans import DEMO_MODES, MODE_BY_NAME, PlanMode, sample_demo
+from sim.plans import DEMO_MODES, PlanMode, modes_by_name, sample_demo
 from sim.simulator import Simulator
 
 FORMAT = "reoi-trajectories/1"
@@ -87,10 +87,7 @@ def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 24, se
     """Generate demos (kind 0) then explorations (kind 1) and write them in shards; `plan_paced_fraction`
     of the demos move at the candidate plans' pace (see generate_episode); `demo_modes` names the demo
     modes to draw from (sim.plans.MODE_BY_NAME; None: all)."""
-    unknown = sorted(set(demo_modes or ()) - set(MODE_BY_NAME))
-    if unknown or demo_modes == []:
-        raise ValueError(f"unknown demo modes {unknown}; known: {', '.join(MODE_BY_NAME)}" if unknown else "demo_modes is empty")
-    modes = tuple(MODE_BY_NAME[m] for m in demo_modes) if demo_modes else DEMO_MODES
+    modes = DEMO_MODES if demo_modes is None else modes_by_name(demo_modes)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     total = demos + explore

@@ -48,6 +48,14 @@ DEMO_MODES: tuple[PlanMode, ...] = PLAN_MODES + (
 MODE_BY_NAME = {m.name: m for m in DEMO_MODES}
 
 
+def modes_by_name(names: list[str]) -> tuple[PlanMode, ...]:
+    """Demo mode names -> their PlanModes; ValueError naming any unknown one (or an empty list)."""
+    unknown = sorted(set(names) - set(MODE_BY_NAME))
+    if unknown or not names:
+        raise ValueError(f"unknown demo modes {unknown}; known: {', '.join(MODE_BY_NAME)}" if unknown else "no demo modes given")
+    return tuple(MODE_BY_NAME[n] for n in names)
+
+
 def _u(rng, lo_hi) -> float:
     return float(rng.uniform(*lo_hi))
 

@@ -96,7 +96,7 @@ def evaluate(checkpoint: Path, scenes: int, steps: int, distractor_file: Path, d
     sim = simulate(seeds, steps, load_distractors(distractor_file), plans)
     preds = []
     for k in range(2):  # 0: in distribution, 1: with distractors
-        out = rt.rollout_numpy(sim["obs0"][:, k : k + 1], sim["plans"], proprio=sim["proprio0"], substep_m=substep_m or None)
+        out = rt.rollout_numpy(sim["obs0"][:, k : k + 1], sim["plans"], proprio=sim["proprio0"], substep_m=substep_m)
         preds.append(out["frames"])
     pred = np.stack(preds, 1)  # N,2,T,H,W,3
     report: dict = {"scenes": len(seeds), "steps": steps, "plans": plans, "substep_m": substep_m, "checkpoint": str(checkpoint),

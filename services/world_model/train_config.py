@@ -42,7 +42,7 @@ class TrainConfig:
     p_pad: float = 0.35
     p_infer: float = 0.5
     p_motion: float = 0.0  # share of unpadded windows drawn in proportion to how much their frames change
-    p_event: float = 0.0  # share of unpadded windows drawn among those whose trained steps open or close the gripper
+    p_event: float = 0.0  # share of unpadded windows drawn among those with a grasp attempt or release (train_data.gripper_events)
     w_latent: float = 1.0
     w_proprio: float = 0.1
     w_recon: float = 1.0

@@ -20,7 +20,7 @@ class EmbeddedDepth(DepthBackend):
         torch.set_num_threads(threads)
         self._torch = torch
         self._checkpoint = Path(checkpoint)
-        # channels_last: oneDNN's faster convolution layout on CPU (same numbers; 64 frames 198 -> 132 ms, 1 thread)
+        # channels_last: oneDNN's faster convolution layout on CPU (same numbers; 64 frames 198 -> 143 ms, 1 thread)
         self.net = load_checkpoint(self._checkpoint).to(memory_format=torch.channels_last)
         self.image_size = self.net.cfg.image_size
 

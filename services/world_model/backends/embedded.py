@@ -28,7 +28,7 @@ class EmbeddedWorldModel(WorldModelBackend):
             raise FileNotFoundError(f"no world-model checkpoint in {checkpoint} (train one: `reoi train world-model`)")
         self.runtime = WorldModelRuntime.from_checkpoint(checkpoint, threads=torch_threads)
         self.max_history = self.runtime.cfg.num_hist
-        self.substep_m = substep_m or None
+        self.substep_m = substep_m
         meta_path = checkpoint / META_FILE
         meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
         steps = meta.get("train", meta).get("step", meta.get("steps"))          # training steps, if recorded

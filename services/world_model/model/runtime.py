@@ -39,7 +39,7 @@ class WorldModelRuntime:
         """observations: N_h,H,W,3 uint8 (shared by all plans) or B,N_h,H,W,3 (N_h in 1..num_hist, oldest first);
         plans: B,T,4 float32 raw actions; proprio: 4 or B,4 of the latest frame, or None (estimated);
         history_actions: N_h-1,4 or B,N_h-1,4, or None; substep_m: longest move predicted in one pass
-        (model/substeps.py), None: one pass per action.
+        (model/substeps.py), None or 0: one pass per action.
         -> dict(frames: B,T,H,W,3 uint8, latents: B,T,P,D float32, proprio: B,T,4 float32, obs_latent: B,P,D float32).
         """
         obs = np.asarray(observations)

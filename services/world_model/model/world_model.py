@@ -158,13 +158,13 @@ class WorldModel(nn.Module):
 
         obs_history: B,Ht,3,H,W float in [-1,1] (Ht in 1..num_hist); proprio0: B,4 or None;
         actions: B,T,4 raw (x, y, z, g); substep_m: split moves longer than this many metres into
-        sub-steps (model/substeps.py; None: one pass per action) -> dict(frames: B,T,H,W,3 uint8 (frames
+        sub-steps (model/substeps.py; None or 0: one pass per action) -> dict(frames: B,T,H,W,3 uint8 (frames
         1..T after each action), latents: B,T,P,D float, proprio: B,T,4 raw predicted proprio,
         obs_latent: B,P,D of the latest frame).
         """
         vis, prop_emb, hist_act, last = self.history_inputs(obs_history, proprio0, history_actions)
         keep = list(range(actions.shape[1]))
-        if substep_m is not None:
+        if substep_m:  # None or 0: one pass per action
             actions, keep = subdivide(actions, last, substep_m)
         act_emb = torch.cat([hist_act, self.embed_actions(actions, last[:, None, :3])], 1)
         _, _, lat, prop = self.unroll(vis, prop_emb, act_emb, need_first=False)
