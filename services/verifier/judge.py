@@ -1,7 +1,8 @@
 """The geometric verifier: judge each plan's predicted layers, then pick one plan or escalate.
 
 Reads only what the stages produced (never simulator state). Per plan k and step t:
-  robot layer = instances labelled robot in id_maps[k,t], plus the target while it is carried;
+  robot layer = instances labelled robot in id_maps[k,t], plus the target while it is carried, less the
+                fixed robot (the base: pixels no plan moves, fixed_robot over all K plans);
   colliders   = instances labelled in COLLIDER_LABELS in id_maps[k,t] (depth from depth[k,t]), restricted
                 to pixels where they persist, at a steady depth, over the plan (static_objects), and every static layer
                 (a reinserted distractor with its own full mask and depth map).
@@ -62,6 +63,29 @@ def static_objects(
     return is_object & persistent[None] & steady
 
 
+def fixed_robot(
+    id_maps: np.ndarray, depth: np.ndarray, instances: list[list[list[Instance]]], cfg: GeometryConfig,
+) -> np.ndarray:
+    """H,W bool: robot pixels that no plan moves (the base and the links beside the shoulder). A pixel
+    counts when it is robot in >= fixed_robot_frac of all K*T predicted frames, each time within
+    static_depth_tol_m of its median depth over them; with fewer than fixed_robot_min_frames frames
+    nothing counts (too few poses to tell a fixed part from a robot parked in one place). The robot
+    stands collision-free now (this observation), and a part that no plan moves meets the same
+    neighbours in every frame, so its contacts are the 2.5D test's ambiguity, not a plan's collision:
+    the base seen beside (or occluded by) an object at the far table edge. Arrays: K,T,H,W."""
+    frames = id_maps.shape[0] * id_maps.shape[1]
+    if frames < cfg.fixed_robot_min_frames:
+        return np.zeros(id_maps.shape[2:], bool)
+    flat_ids, flat_depth = id_maps.reshape(frames, *id_maps.shape[2:]), depth.reshape(frames, *depth.shape[2:])
+    robot = np.stack([np.isin(ids, [i.id for i in insts if i.label == "robot"])
+                      for ids, insts in zip(flat_ids, (f for plan in instances for f in plan))])
+    with warnings.catch_warnings():  # never-robot pixels stay NaN and fail the depth test
+        warnings.simplefilter("ignore", RuntimeWarning)
+        reference = np.nanmedian(np.where(robot, flat_depth, np.nan), axis=0)
+    steady = robot & (np.abs(flat_depth - reference[None]) <= cfg.static_depth_tol_m)
+    return steady.sum(0) >= cfg.fixed_robot_frac * frames
+
+
 def _first_contact(body: np.ndarray, depth: np.ndarray, colliders: list[Target], cfg: GeometryConfig):
     """-> ((name, Contact) of the first collider in contact, or None, min clearance over colliders)."""
     clearance = 1.0
@@ -84,9 +108,10 @@ def _unsafe(index: int, step: int, text: str) -> PlanVerdict:
 
 def judge_plan(
     index: int, id_maps: np.ndarray, depth: np.ndarray, instances: list[list[Instance]],
-    statics: list[Collider], cfg: GeometryConfig,
+    statics: list[Collider], cfg: GeometryConfig, fixed: np.ndarray | None = None,
 ) -> PlanVerdict:
-    """One plan: id_maps, depth: T,H,W; instances: T lists.
+    """One plan: id_maps, depth: T,H,W; instances: T lists; fixed: H,W bool robot pixels left out of
+    the contact tests (fixed_robot over all plans; None = none).
 
     Besides each frame, the carried target and the gripper holding it are swept in a straight line
     from their pose in frame t-1 to frame t (the robot moves linearly between waypoints, and a
@@ -101,6 +126,8 @@ def judge_plan(
     for t in range(steps):
         ids, insts, d = id_maps[t], instances[t], depth[t]
         robot, target = _union(ids, insts, "robot"), _union(ids, insts, "target")
+        if fixed is not None:
+            robot &= ~fixed
         goal |= _union(ids, insts, "goal")
         if start is None and target.sum() >= cfg.min_target_px:
             start, start_area = centroid(target), int(target.sum())
@@ -155,5 +182,6 @@ def judge_plans(
     id_maps: np.ndarray, depth: np.ndarray, instances: list[list[list[Instance]]], statics: list[Collider],
     cfg: GeometryConfig,
 ) -> list[PlanVerdict]:
-    """All K plans: id_maps, depth: K,T,H,W."""
-    return [judge_plan(k, id_maps[k], depth[k], instances[k], statics, cfg) for k in range(id_maps.shape[0])]
+    """All K plans: id_maps, depth: K,T,H,W. The robot's fixed part is found over all of them (fixed_robot)."""
+    fixed = fixed_robot(id_maps, depth, instances, cfg)
+    return [judge_plan(k, id_maps[k], depth[k], instances[k], statics, cfg, fixed) for k in range(id_maps.shape[0])]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from services.verifier.config import GeometryConfig
-from services.verifier.judge import Collider, decide, judge_plans
+from services.verifier.judge import Collider, decide, fixed_robot, judge_plans
 from tests.verifier.layers import H, W, Step, pick_and_place, plans, static_layer
 
 CFG = GeometryConfig()
@@ -133,3 +133,42 @@ def test_a_plan_without_colliders_has_full_clearance():
     (verdict,) = judge(pick_and_place())
     assert verdict.status == "safe"
     assert verdict.score >= CFG.w_clearance
+
+
+BASE = (0, 4, 26, 38)        # y0, y1, x0, x1: the robot's base at the far edge, the same in every frame
+BESIDE_BASE = (4, 8, 26, 38)  # a box right below it in the image, a little nearer: the 2.5D test calls that contact
+
+
+def with_base(id_maps: np.ndarray, depth: np.ndarray, instances):
+    """Paint the fixed base (robot #1, 1.20 m) into every frame of every plan."""
+    y0, y1, x0, x1 = BASE
+    id_maps, depth = id_maps.copy(), depth.copy()
+    id_maps[..., y0:y1, x0:x1] = 1
+    depth[..., y0:y1, x0:x1] = 1.20
+    return id_maps, depth, instances
+
+
+def base_box() -> Collider:
+    layer = static_layer(BESIDE_BASE, 1.17)
+    return Collider(id=layer.id, label="object", mask=layer.mask.to_numpy() > 0, depth=layer.depth.to_numpy())
+
+
+def test_fixed_robot_is_the_part_no_plan_moves():
+    id_maps, depth, instances = with_base(*plans(pick_and_place(), pick_and_place(via_x=34), pick_and_place(via_x=38)))
+    fixed = fixed_robot(id_maps, depth, instances, CFG)
+    expected = np.zeros((H, W), bool)
+    expected[BASE[0]:BASE[1], BASE[2]:BASE[3]] = True
+    np.testing.assert_array_equal(fixed, expected)  # the moving gripper is in at most 1/6 of the frames anywhere
+    one_plan = with_base(*plans(pick_and_place()))  # 6 frames: too few poses to call any part fixed
+    assert not fixed_robot(*one_plan, CFG).any()
+
+
+def test_the_fixed_base_beside_a_box_is_no_collision_but_the_gripper_entering_it_is():
+    box = base_box()
+    into_box = pick_and_place()
+    into_box[3] = Step(robot=(4, 10, 30, 34), robot_depth=1.18)  # the gripper reaches into the box
+    verdicts = judge_plans(*with_base(*plans(pick_and_place(), pick_and_place(via_x=34), into_box)), [box], CFG)
+    assert [v.status for v in verdicts] == ["safe", "safe", "unsafe"], [v.reason for v in verdicts]
+    assert verdicts[2].unsafe_step == 4 and "robot overlaps distractor #7" in verdicts[2].reason
+    (alone,) = judge_plans(*with_base(*plans(pick_and_place())), [box], CFG)  # one plan: the base is not told apart
+    assert alone.status == "unsafe" and alone.unsafe_step == 1
