@@ -28,6 +28,12 @@ def markdown_tables(s: dict) -> str:
               "| | success | collision | escalation | verification acc. | selection acc. |", "|---|---|---|---|---|---|"]
     lines += [f"| {m} | {p[m]['success_rate']:.2f} | {p[m]['collision_rate']:.2f} | {p[m]['escalation_rate']:.2f} | "
               f"{v[m]['verification_accuracy']:.2f} | {v[m]['selection_accuracy']:.2f} |" for m in p]
+    kinds = s.get("planning_by_trial_kind", {})
+    if kinds:
+        lines += ["", "Success (collision) by trial kind: does some sampled plan run into a distractor?", "",
+                  "| trials | n | " + " | ".join(p) + " |", "|---|---|" + "---|" * len(p)]
+        lines += [f"| {kind.replace('_', ' ')} | {k['trials']} | " + " | ".join(
+            f"{k[m]['success_rate']:.2f} ({k[m]['collision_rate']:.2f})" for m in p) + " |" for kind, k in kinds.items()]
     det, inp, comp = d["detection"], d["inpainting"], d["compositing"]
     lines += ["", "Per-stage diagnostics (reoi)", "", "| stage | figure |", "|---|---|",
               f"| distractor detection | recall {det['recall']:.2f}, precision {det['precision']:.2f} "

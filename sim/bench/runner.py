@@ -87,6 +87,7 @@ async def run_trial(index: int, seed: int, specs, plans: int, horizon: int, meth
     row = {
         "index": index, "seed": seed, "distractors": len(trial.distractor_ids()), "modes": trial.modes,
         "labels": [trial.label(k) for k in range(len(trial.plans))], "any_good": bool(trial.good.any()),
+        "hits_distractor": trial.hits_distractor.tolist(),
         "methods": {m: _method_row(choices[m], trial) for m in METHODS if m in choices},
         "quality": {mode: _quality(frames[mode], trial) for mode in PREDICTORS},
         "diagnostics": _diagnostics(trial, choices["reoi"], frames["reoi"], inpainted),
@@ -114,6 +115,11 @@ def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, ho
         verifier_by[m] = {"wrong_verdict_reasons": dict(wrong.most_common(6)), "verification_accuracy": _mean([c for x in mr for c in x["verification_correct"]]),
                           "selection_accuracy": _mean([x["selection_correct"] for x in mr]),
                           "confusion": M.confusion(labels, statuses)}
+    in_the_way = [any(r.get("hits_distractor", ())) for r in rows]  # some plan would run into a distractor
+    by_kind = {kind: {"trials": sum(w == want for w in in_the_way), **{
+        m: {"success_rate": _mean([r["methods"][m]["success"] for r, w in zip(rows, in_the_way) if w == want]),
+            "collision_rate": _mean([r["methods"][m]["collision"] for r, w in zip(rows, in_the_way) if w == want])}
+        for m in planning}} for kind, want in (("distractor_in_the_way", True), ("no_distractor_in_the_way", False))}
     quality = {mode: {key: _mean([r["quality"][mode][key] for r in rows])
                       for key in ("ssim_full", "ssim_id", "psnr_full", "psnr_id", "target_end_error_px", "target_lost_rate")}
                for mode in PREDICTORS}
@@ -135,7 +141,7 @@ def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, ho
     }
     return {
         "trials": n, "seed": seed, "distractors_file": distractors_file, "plans": plans, "horizon": horizon,
-        "prediction_quality": quality, "planning": planning,
+        "prediction_quality": quality, "planning": planning, "planning_by_trial_kind": by_kind,
         "verifier": {k: verifier_by["reoi"][k] for k in ("verification_accuracy", "selection_accuracy")},
         "verifier_by_method": verifier_by, "diagnostics": diagnostics,
     }

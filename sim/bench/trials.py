@@ -46,6 +46,12 @@ class Trial:
     def distractor_ids(self) -> list[int]:
         return [int(i) for i in np.unique(self.obs_instances) if i >= FIRST_DISTRACTOR_ID]
 
+    @property
+    def hits_distractor(self) -> np.ndarray:
+        """K bool: executing the plan runs into one of the novel distractors (not the scene's own objects)."""
+        names = {d.name for d in self.sim.scene.distractors}
+        return np.array([bool(names.intersection(r.collided_with)) for r in self.records])
+
     def label(self, k: int) -> str:
         """good | collision | fails (the simulator's verdict on plan k)."""
         r = self.records[k]

@@ -29,4 +29,6 @@ def test_two_trials_in_process(tmp_path):
     for m in ("direct", "reoi"):
         assert {"ssim_full", "ssim_id", "psnr_full"} <= set(s["prediction_quality"][m])
     assert 0 <= s["verifier"]["verification_accuracy"] <= 1 and 0 <= s["verifier"]["selection_accuracy"] <= 1
+    kinds = s["planning_by_trial_kind"]
+    assert kinds["distractor_in_the_way"]["trials"] + kinds["no_distractor_in_the_way"]["trials"] == 2
     assert (tmp_path / "report.html").read_text().startswith("<!doctype html>")
