@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from services.verifier.config import GeometryConfig
-from services.verifier.judge import Collider, decide, fixed_robot, judge_plans
+from services.verifier.judge import Collider, decide, fixed_robot, judge_plans, masked_median
 from tests.verifier.layers import H, W, Step, pick_and_place, plans, static_layer
 
 CFG = GeometryConfig()
@@ -172,3 +174,17 @@ def test_the_fixed_base_beside_a_box_is_no_collision_but_the_gripper_entering_it
     assert verdicts[2].unsafe_step == 4 and "robot overlaps distractor #7" in verdicts[2].reason
     (alone,) = judge_plans(*with_base(*plans(pick_and_place())), [box], CFG)  # one plan: the base is not told apart
     assert alone.status == "unsafe" and alone.unsafe_step == 1
+
+
+def test_masked_median_equals_nanmedian():
+    rng = np.random.default_rng(0)
+    values = rng.uniform(0.5, 2.0, (9, 5, 6)).astype(np.float32)
+    mask = rng.random((9, 5, 6)) < 0.5
+    mask[:, 0, 0] = False  # never masked: NaN
+    mask[:, 0, 1] = [True, True] + [False] * 7  # an even count: the mean of the two
+    with warnings.catch_warnings():  # nanmedian warns on the all-NaN pixel
+        warnings.simplefilter("ignore", RuntimeWarning)
+        expected = np.nanmedian(np.where(mask, values, np.nan), axis=0)
+    np.testing.assert_allclose(masked_median(values, mask), expected, rtol=1e-6)
+    assert np.isnan(masked_median(values, mask)[0, 0])
+    assert masked_median(values, mask)[0, 1] == np.float32((values[0, 0, 1] + values[1, 0, 1]) / 2)
