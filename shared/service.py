@@ -18,6 +18,8 @@ from fastapi import APIRouter, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
+from starlette.datastructures import Headers, MutableHeaders
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness
 from shared.logs import REQUEST_ID_HEADER, configure_logging, new_request_id, reset_request_id, set_request_id
@@ -85,28 +87,46 @@ class ServiceMetrics:
         self.service = service
 
 
-def install_middleware(app: FastAPI, service: str, max_body_bytes: int, metrics: ServiceMetrics) -> None:
-    @app.middleware("http")
-    async def _request_context(request: Request, call_next: Callable) -> Response:
-        rid = request.headers.get(REQUEST_ID_HEADER) or new_request_id()
-        request.state.request_id = rid
+class RequestContext:
+    """Pure ASGI middleware on every route: the request id (from X-Request-ID or new; logged, echoed in the
+    answer), the body-size limit (413 before the body is read) and the Prometheus request metrics.
+
+    Not `@app.middleware("http")`: Starlette's BaseHTTPMiddleware runs the route in a second task and
+    relays the request body and the answer through memory streams, 3-8 ms per multi-MB hop here."""
+
+    def __init__(self, app: ASGIApp, service: str, max_body_bytes: int, metrics: ServiceMetrics):
+        self.app, self.service, self.max_body_bytes, self.metrics = app, service, max_body_bytes, metrics
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        headers = Headers(scope=scope)
+        rid = headers.get(REQUEST_ID_HEADER) or new_request_id()
+        scope.setdefault("state", {})["request_id"] = rid  # request.state.request_id for the error handlers
+        status = 500  # what an exception that escapes the app becomes
+
+        async def send_with_id(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = message["status"]
+                MutableHeaders(scope=message)[REQUEST_ID_HEADER] = rid
+            await send(message)
+
         token = set_request_id(rid)
         start = time.perf_counter()
         try:
-            length = request.headers.get("content-length")
-            if length is not None and length.isdigit() and int(length) > max_body_bytes:
-                detail = ErrorDetail(field="body", message=f"{length} bytes exceeds the limit of {max_body_bytes}")
-                response: Response = error_response(413, "request body too large", [detail], request)
+            length = headers.get("content-length")
+            if length is not None and length.isdigit() and int(length) > self.max_body_bytes:
+                detail = ErrorDetail(field="body", message=f"{length} bytes exceeds the limit of {self.max_body_bytes}")
+                await error_response(413, "request body too large", [detail], Request(scope))(scope, receive, send_with_id)
             else:
-                response = await call_next(request)
+                await self.app(scope, receive, send_with_id)
         finally:
             reset_request_id(token)
-        route = request.scope.get("route")
-        path = getattr(route, "path", "unmatched")
-        metrics.requests.labels(service, path, str(response.status_code)).inc()
-        metrics.latency.labels(service, path).observe(time.perf_counter() - start)
-        response.headers[REQUEST_ID_HEADER] = rid
-        return response
+            path = getattr(scope.get("route"), "path", "unmatched")
+            self.metrics.requests.labels(self.service, path, str(status)).inc()
+            self.metrics.latency.labels(self.service, path).observe(time.perf_counter() - start)
 
 
 def get_backend(request: Request) -> Any:
@@ -155,7 +175,7 @@ def create_service_app(
     app.state.settings = settings
     app.state.metrics = metrics
     install_error_handlers(app)
-    install_middleware(app, name, int(settings.max_body_mb * 2**20), metrics)
+    app.add_middleware(RequestContext, service=name, max_body_bytes=int(settings.max_body_mb * 2**20), metrics=metrics)
 
     @app.get("/healthz", tags=["ops"])
     def read_health() -> dict:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -64,7 +65,10 @@ def check_readiness_waits_for_backend(create_app: Callable, service: str, backen
         assert ready.json()["backend"] == backend.name
         assert probe(client).status_code == 200
         metrics = client.get("/metrics")
-        assert metrics.status_code == 200 and "reoi_requests" in metrics.text
+        assert metrics.status_code == 200
+        for status in ("503", "200"):  # the probe, counted under its route with the status it got
+            line = rf'reoi_requests_total{{path="/v1/[a-z_]+",service="{service}",status="{status}"}} 1.0'
+            assert re.search(line, metrics.text), metrics.text
 
 
 @pytest.fixture
