@@ -11,7 +11,7 @@ import pytest
 from services.depth.backends.embedded import EmbeddedDepth
 from services.depth.evaluate import order_accuracy, render_eval
 from shared.settings import Settings
-from sim.distractor_spec import ALT_FILE, DEFAULT_FILE
+from sim.distractor_spec import ALT_FILE, DEFAULT_FILE, HOLDOUT_FILE
 from sim.scene import FIRST_DISTRACTOR_ID
 
 MAX_MAE_M = 0.05             # all pixels
@@ -24,7 +24,7 @@ def backend():
     return EmbeddedDepth(Settings().depth_checkpoint, threads=1)
 
 
-@pytest.mark.parametrize("path", [DEFAULT_FILE, ALT_FILE], ids=["default", "alt"])
+@pytest.mark.parametrize("path", [DEFAULT_FILE, ALT_FILE, HOLDOUT_FILE], ids=["default", "alt", "holdout"])
 def test_error_on_fresh_renders(backend, path):
     a, b, c = (f.arrays() for f in render_eval(path, n_scenes=4, poses=3, seed=424_242))
     (rgb_a, d_a, i_a), (rgb_b, d_b, i_b), (rgb_c, d_c, i_c) = a, b, c

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from sim.distractor_spec import ALT_FILE, DEFAULT_FILE, DistractorFileError, load_distractors
+from sim.distractor_spec import ALT_FILE, DEFAULT_FILE, HOLDOUT_FILE, DistractorFileError, load_distractors
 from sim.palette import PALETTE
 from sim.sampling import CORRIDOR_X, sample_scene
 from sim.scene import FIRST_DISTRACTOR_ID
@@ -75,7 +75,7 @@ def test_same_seed_same_scene_with_and_without_distractors():
 
 def test_shipped_distractor_colours_are_novel():
     palette = np.array(list(PALETTE.values()), dtype=float)
-    for path in (DEFAULT_FILE, ALT_FILE):
+    for path in (DEFAULT_FILE, ALT_FILE, HOLDOUT_FILE):
         for spec in load_distractors(path):
             for color in spec.colors:
                 assert np.min(np.linalg.norm(palette - np.asarray(color, float), axis=1)) > 40, spec.name
