@@ -89,8 +89,11 @@ class GeometryConfig:
     min_target_area_frac: float = 0.3  # a last-frame target smaller than this share of its first-seen area is a fading
     # trace, not a placed target (world-model rollouts that hedge an early drop leave ~0.2 of it in the pan; placed
     # pepper: median 0.7-0.9, see README "Calibration")
+    min_grasp_cover: float = 0.25  # the robot must touch this share of the target in a frame before carrying it
+    grasp_min_frames: int = 2  # ...judged only when the carry starts at this frame index or later (0-based)
     persist_frac: float = 0.5  # an in-frame object pixel must be object in this share of the frames it is visible in
     static_depth_tol_m: float = 0.03  # ...and its depth there must stay within this of its median over the plan
+    min_robot_part_px: int = 6  # robot parts apart from its largest one need this many pixels (1 = keep all)
     fixed_robot_frac: float = 0.75  # robot at a steady depth in this share of all K*T frames: a part no plan moves
     # (the base; the arm passing in front of it in one step of every plan hides it in 1/8 of the frames)
     fixed_robot_min_frames: int = 16  # fewer predicted frames in a request: no part is called fixed
@@ -99,12 +102,15 @@ class GeometryConfig:
     w_clearance: float = 0.8  # score = w * clearance + (1 - w) * how centred the target ends in the goal
 
     def __post_init__(self) -> None:
-        if self.touch_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px, self.fixed_robot_min_frames) < 1:
-            raise ValueError("touch_px must be >= 0, min_contact_px, min_target_px, grip_px and fixed_robot_min_frames >= 1")
+        if self.touch_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px, self.fixed_robot_min_frames,
+                                    self.grasp_min_frames, self.min_robot_part_px) < 1:
+            raise ValueError("touch_px must be >= 0; min_contact_px, min_target_px, grip_px, fixed_robot_min_frames, "
+                             "grasp_min_frames and min_robot_part_px >= 1")
         for name in ("depth_tol_m", "depth_tol_behind_m", "clearance_px", "clearance_depth_m", "carry_shift_px",
                      "carry_depth_m", "max_local_extent_m", "static_depth_tol_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        for name in ("carry_support_frac", "w_clearance", "persist_frac", "min_target_area_frac", "fixed_robot_frac"):
+        for name in ("carry_support_frac", "w_clearance", "persist_frac", "min_target_area_frac", "fixed_robot_frac",
+                     "min_grasp_cover"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")

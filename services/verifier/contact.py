@@ -100,6 +100,14 @@ def is_carried(
     return bool(ring.any()) and float(support[ring].mean()) < cfg.carry_support_frac
 
 
+def touched_share(robot: np.ndarray, target: np.ndarray, cfg: GeometryConfig) -> float:
+    """The share of the target's pixels within touch_px of a robot pixel (0 when the target is not visible)."""
+    if target.sum() < cfg.min_target_px:
+        return 0.0
+    near = cv2.dilate(robot.astype(np.uint8), _kernel(cfg.touch_px)) > 0
+    return float(near[target].mean())
+
+
 def gripper_near(robot: np.ndarray, target: np.ndarray, depth: np.ndarray, cfg: GeometryConfig) -> np.ndarray:
     """The robot pixels within grip_px of the target and carry_depth_m of its median depth: the
     gripper that moves rigidly with it (not the arm links behind it in the image)."""

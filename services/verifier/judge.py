@@ -1,13 +1,14 @@
 """The geometric verifier: judge each plan's predicted layers, then pick one plan or escalate.
 
 Reads only what the stages produced (never simulator state). Per plan k and step t:
-  robot layer = instances labelled robot in id_maps[k,t], plus the target while it is carried, less the
-                fixed robot (the base: pixels no plan moves, fixed_robot over all K plans);
+  robot layer = instances labelled robot in id_maps[k,t] without stray specks (robot_body), plus the target
+                while it is carried, less the fixed robot (the base: pixels no plan moves, fixed_robot);
   colliders   = instances labelled in COLLIDER_LABELS in id_maps[k,t] (depth from depth[k,t]), restricted
                 to pixels where they persist, at a steady depth, over the plan (static_objects), and every static layer
                 (a reinserted distractor with its own full mask and depth map).
 A plan is unsafe at its first step with a contact (contact.contact); otherwise it fails the task
-when the target does not end inside the goal; otherwise it is safe, scored by its clearance.
+when its grasp missed (the robot never touched the target before carrying it) or the target does not
+end inside the goal; otherwise it is safe, scored by its clearance.
 
 Arrays: id_maps: K,T,H,W int32; depth: K,T,H,W float32 metres; instances: K x T lists.
 """
@@ -16,10 +17,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from services.verifier.config import COLLIDER_LABELS, GeometryConfig
-from services.verifier.contact import Contact, centroid, contact, gripper_near, is_carried, sweep, target_in_goal
+from services.verifier.contact import (
+    Contact, centroid, contact, gripper_near, is_carried, sweep, target_in_goal, touched_share,
+)
 from shared.contracts import Instance, PlanVerdict
 
 
@@ -91,6 +95,20 @@ def fixed_robot(
     return steady.sum(0) >= cfg.fixed_robot_frac * frames
 
 
+def robot_body(robot: np.ndarray, cfg: GeometryConfig) -> np.ndarray:
+    """H,W bool: the robot mask without stray specks: its largest 8-connected part, plus every part of at least
+    min_robot_part_px pixels (a gripper seen apart from the arm). A speck of a few robot pixels elsewhere
+    is the segmenter reading the pan's dark rim or a shadow as the gripper's slate blue."""
+    if cfg.min_robot_part_px <= 1 or not robot.any():
+        return robot
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(robot.astype(np.uint8), connectivity=8)
+    if count <= 2:
+        return robot
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = np.flatnonzero((areas >= cfg.min_robot_part_px) | (areas == areas.max())) + 1
+    return np.isin(labels, keep)
+
+
 def _first_contact(body: np.ndarray, depth: np.ndarray, colliders: list[Target], cfg: GeometryConfig):
     """-> ((name, Contact) of the first collider in contact, or None, min clearance over colliders)."""
     clearance = 1.0
@@ -120,23 +138,35 @@ def judge_plan(
 
     Besides each frame, the carried target and the gripper holding it are swept in a straight line
     from their pose in frame t-1 to frame t (the robot moves linearly between waypoints, and a
-    collision can happen between two predicted frames)."""
+    collision can happen between two predicted frames).
+
+    A grasp is judged where the target first moves with the robot: in no earlier frame (of at least
+    grasp_min_frames) did the robot touch min_grasp_cover of the target, so the gripper closed beside
+    it and the world model carries on with a pepper it never held (it cannot resolve a 3-5 px offset in
+    its 8 px patches, but it does draw the gripper beside the pepper). That plan fails the task."""
     steps = id_maps.shape[0]
     start: tuple[float, float] | None = None
     start_area = 0  # target pixels in the first frame that shows it
     goal = np.zeros(id_maps.shape[1:], bool)
     held = None  # (gripper+target mask, depth, target centroid, target median depth) of the last frame
     clearance = 1.0
+    grasp_cover, carrying, missed = 0.0, False, ""  # most of the target touched before it was carried
     obstacles = static_objects(id_maps, depth, instances, cfg)
     for t in range(steps):
         ids, insts, d = id_maps[t], instances[t], depth[t]
-        robot, target = _union(ids, insts, "robot"), _union(ids, insts, "target")
+        robot, target = robot_body(_union(ids, insts, "robot"), cfg), _union(ids, insts, "target")
         if fixed is not None:
             robot &= ~fixed
         goal |= _union(ids, insts, "goal")
         if start is None and target.sum() >= cfg.min_target_px:
             start, start_area = centroid(target), int(target.sum())
         carried = is_carried(target, robot, d, _union(ids, insts, "support"), start, cfg)
+        if carried and not carrying and t >= cfg.grasp_min_frames and grasp_cover < cfg.min_grasp_cover:
+            missed = (f"step {t + 1}: the target moves with the robot, but the gripper never touched more than "
+                      f"{grasp_cover:.0%} of it before (a missed grasp)")
+        carrying |= carried
+        if not carrying:
+            grasp_cover = max(grasp_cover, touched_share(robot, target, cfg))
         who = "robot (carrying the target)" if carried else "robot"
         colliders = [(f"{i.name} #{i.id}", (ids == i.id) & obstacles[t], d) for i in insts if i.label in COLLIDER_LABELS]
         colliders += [(f"distractor #{s.id}", s.mask, s.depth) for s in statics]
@@ -158,6 +188,8 @@ def judge_plan(
         if carried:
             body = target | gripper_near(robot, target, d, cfg)
             held = (body, d, centroid(target), float(np.median(d[target])))
+    if missed:
+        return PlanVerdict(index=index, status="fails_task", reason=missed, score=0.0)
     last = _union(id_maps[-1], instances[-1], "target")
     check = target_in_goal(last, goal, start, cfg, start_area)
     if not check.inside:

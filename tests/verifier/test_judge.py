@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 
 from services.verifier.config import GeometryConfig
-from services.verifier.judge import Collider, decide, fixed_robot, judge_plans, masked_median
+from services.verifier.judge import Collider, decide, fixed_robot, judge_plans, masked_median, robot_body
 from tests.verifier.layers import H, W, Step, pick_and_place, plans, static_layer
 
 CFG = GeometryConfig()
@@ -188,3 +188,26 @@ def test_masked_median_equals_nanmedian():
     np.testing.assert_allclose(masked_median(values, mask), expected, rtol=1e-6)
     assert np.isnan(masked_median(values, mask)[0, 0])
     assert masked_median(values, mask)[0, 1] == np.float32((values[0, 0, 1] + values[1, 0, 1]) / 2)
+
+
+def test_a_grasp_beside_the_target_that_the_prediction_carries_on_fails_the_task():
+    missed = pick_and_place()
+    missed[1] = Step(robot=(29, 37, 17, 21), robot_depth=0.93)  # closes 3 px right of the pepper (cols 10..14)
+    (verdict,) = judge(missed)  # ...and the prediction still lifts and places the pepper
+    assert verdict.status == "fails_task"
+    assert verdict.reason == "step 3: the target moves with the robot, but the gripper never touched more than 0% of it before (a missed grasp)"
+    (ok,) = judge(pick_and_place())  # the gripper on the pepper touches its top row: 4 of 16 px
+    assert ok.status == "safe", ok.reason
+    (unjudged,) = judge_plans(*plans(missed), [], GeometryConfig(grasp_min_frames=3))  # carried from frame 2 < 3
+    assert unjudged.status == "safe"
+
+
+def test_a_stray_robot_speck_is_not_the_robot_but_a_detached_gripper_is():
+    speck, gripper = np.zeros((H, W), bool), np.zeros((H, W), bool)
+    arm = np.zeros((H, W), bool)
+    arm[4:20, 30:34] = True
+    speck[40:42, 50:52] = True  # 4 px: the pan's dark rim read as gripper
+    gripper[40:43, 50:53] = True  # 9 px, apart from the arm (occluded between them)
+    assert not robot_body(arm | speck, CFG)[speck].any() and robot_body(arm | speck, CFG)[arm].all()
+    assert robot_body(arm | gripper, CFG)[gripper].all()
+    assert robot_body(arm | speck, GeometryConfig(min_robot_part_px=1))[speck].all()
