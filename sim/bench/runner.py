@@ -100,6 +100,17 @@ def _mean(values) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
+def _by_trial_kind(rows: list[dict], methods: list[str]) -> dict:
+    """Success and collision per method, over the trials where some plan runs into a distractor and the rest."""
+    out = {}
+    for kind, in_the_way in (("distractor_in_the_way", True), ("no_distractor_in_the_way", False)):
+        chosen = [r for r in rows if any(r.get("hits_distractor", ())) == in_the_way]
+        out[kind] = {"trials": len(chosen), **{
+            m: {"success_rate": _mean([r["methods"][m]["success"] for r in chosen]),
+                "collision_rate": _mean([r["methods"][m]["collision"] for r in chosen])} for m in methods}}
+    return out
+
+
 def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, horizon: int) -> dict:
     """The `--json` document (the issue's keys, plus per-method verifier figures and diagnostics)."""
     n = len(rows)
@@ -115,11 +126,7 @@ def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, ho
         verifier_by[m] = {"wrong_verdict_reasons": dict(wrong.most_common(6)), "verification_accuracy": _mean([c for x in mr for c in x["verification_correct"]]),
                           "selection_accuracy": _mean([x["selection_correct"] for x in mr]),
                           "confusion": M.confusion(labels, statuses)}
-    in_the_way = [any(r.get("hits_distractor", ())) for r in rows]  # some plan would run into a distractor
-    by_kind = {kind: {"trials": sum(w == want for w in in_the_way), **{
-        m: {"success_rate": _mean([r["methods"][m]["success"] for r, w in zip(rows, in_the_way) if w == want]),
-            "collision_rate": _mean([r["methods"][m]["collision"] for r, w in zip(rows, in_the_way) if w == want])}
-        for m in planning}} for kind, want in (("distractor_in_the_way", True), ("no_distractor_in_the_way", False))}
+    by_kind = _by_trial_kind(rows, list(planning))
     quality = {mode: {key: _mean([r["quality"][mode][key] for r in rows])
                       for key in ("ssim_full", "ssim_id", "psnr_full", "psnr_id", "target_end_error_px", "target_lost_rate")}
                for mode in PREDICTORS}
