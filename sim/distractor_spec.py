@@ -23,7 +23,7 @@ from sim.scene import Distractor
 DISTRACTOR_DIR = Path(__file__).parent / "distractors"
 DEFAULT_FILE = DISTRACTOR_DIR / "default.json"
 ALT_FILE = DISTRACTOR_DIR / "alt.json"
-HOLDOUT_FILE = DISTRACTOR_DIR / "holdout.json"  # written after every threshold was set; never used to tune one
+HOLDOUT_FILE = DISTRACTOR_DIR / "holdout.json"  # never used to choose a threshold or a checkpoint
 
 Range = tuple[float, float]
 Channel = Annotated[int, Field(ge=0, le=255)]
