@@ -195,7 +195,8 @@ def test_a_grasp_beside_the_target_that_the_prediction_carries_on_fails_the_task
     missed[1] = Step(robot=(29, 37, 17, 21), robot_depth=0.93)  # closes 3 px right of the pepper (cols 10..14)
     (verdict,) = judge(missed)  # ...and the prediction still lifts and places the pepper
     assert verdict.status == "fails_task"
-    assert verdict.reason == "step 3: the target moves with the robot, but the gripper never touched more than 0% of it before (a missed grasp)"
+    assert verdict.reason == ("step 3: the target moves with the robot, but the gripper never touched more than "
+                              "0% of it before (a missed grasp)")
     (ok,) = judge(pick_and_place())  # the gripper on the pepper touches its top row: 4 of 16 px
     assert ok.status == "safe", ok.reason
     (unjudged,) = judge_plans(*plans(missed), [], GeometryConfig(grasp_min_frames=3))  # carried from frame 2 < 3
