@@ -88,8 +88,7 @@ def fixed_robot(
     if frames < cfg.fixed_robot_min_frames:
         return np.zeros(id_maps.shape[2:], bool)
     flat_ids, flat_depth = id_maps.reshape(frames, *id_maps.shape[2:]), depth.reshape(frames, *depth.shape[2:])
-    robot = np.stack([np.isin(ids, [i.id for i in insts if i.label == "robot"])
-                      for ids, insts in zip(flat_ids, (f for plan in instances for f in plan))])
+    robot = np.stack([_union(ids, insts, "robot") for ids, insts in zip(flat_ids, (f for plan in instances for f in plan))])
     reference = masked_median(flat_depth, robot)  # NaN where never robot: fails the depth test
     steady = robot & (np.abs(flat_depth - reference[None]) <= cfg.static_depth_tol_m)
     return steady.sum(0) >= cfg.fixed_robot_frac * frames

@@ -104,7 +104,7 @@ def _by_trial_kind(rows: list[dict], methods: list[str]) -> dict:
     """Success and collision per method, over the trials where some plan runs into a distractor and the rest."""
     out = {}
     for kind, in_the_way in (("distractor_in_the_way", True), ("no_distractor_in_the_way", False)):
-        chosen = [r for r in rows if any(r.get("hits_distractor", ())) == in_the_way]
+        chosen = [r for r in rows if any(r["hits_distractor"]) == in_the_way]
         out[kind] = {"trials": len(chosen), **{
             m: {"success_rate": _mean([r["methods"][m]["success"] for r in chosen]),
                 "collision_rate": _mean([r["methods"][m]["collision"] for r in chosen])} for m in methods}}
