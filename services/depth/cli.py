@@ -24,6 +24,9 @@ def train_depth_command(
     lr: float = typer.Option(None),
     threads: int = typer.Option(None, help="torch threads (the cores are shared)"),
     seed: int = typer.Option(None),
+    robot_weight: float = typer.Option(None, help="loss weight of robot pixels [default: same as other objects, 4]"),
+    near_fraction: float = typer.Option(None, help="share of gripper poses next to a distractor [default: 0.6]"),
+    init_from: Path = typer.Option(None, help="continue from this checkpoint folder (a fine-tune on new renders)"),
     progress: bool = typer.Option(True, help="show progress bars"),
 ) -> None:
     """Train the embedded depth U-Net on simulator renders and write a safetensors checkpoint."""
@@ -33,7 +36,8 @@ def train_depth_command(
 
     configure_logging("depth-train")
     given = {"minutes": minutes, "steps": steps, "n_scenes": scenes, "poses_per_scene": poses,
-             "batch_size": batch_size, "lr": lr, "threads": threads, "seed": seed}
+             "batch_size": batch_size, "lr": lr, "threads": threads, "seed": seed,
+             "robot_weight": robot_weight, "near_fraction": near_fraction, "init_from": init_from}
     cfg = TrainConfig(**{k: v for k, v in given.items() if v is not None})
     meta = train_depth(out, cfg, progress=progress)
     typer.echo(f"wrote {out}: {meta['steps']} steps in {meta['train_s']:.0f}s, val MAE {meta['val']['mae_m']:.4f} m, "

@@ -85,9 +85,10 @@ def near_pose(rng: np.random.Generator, target: Distractor) -> np.ndarray:
     return np.array([xy[0], xy[1], rng.uniform(GRIPPER_Z[0], GRIPPER_Z[1] * 0.7)])
 
 
-def random_gripper(rng: np.random.Generator, sim: Simulator) -> np.ndarray:
-    """(3,) a gripper position: anywhere in the action box, or next to a distractor (in front/behind/above)."""
-    if sim.scene.distractors and rng.random() < NEAR_FRACTION:
+def random_gripper(rng: np.random.Generator, sim: Simulator, near_fraction: float = NEAR_FRACTION) -> np.ndarray:
+    """(3,) a gripper position: anywhere in the action box, or (with probability `near_fraction` when the
+    scene has distractors) next to one (in front/behind/above)."""
+    if sim.scene.distractors and rng.random() < near_fraction:
         grip = near_pose(rng, sim.scene.distractors[int(rng.integers(len(sim.scene.distractors)))])
     else:
         grip = np.r_[rng.uniform(ACTION_LOW[:2], ACTION_HIGH[:2]), rng.uniform(*GRIPPER_Z)]
@@ -105,6 +106,7 @@ def pose_robot(sim: Simulator, gripper: np.ndarray, closed: bool, holding: bool)
 def render_dataset(
     n_scenes: int, poses_per_scene: int, seed: int,
     specs: list[DistractorSpec] | None = None, n_distractors: tuple[int, int] = (0, 4), progress=None,
+    near_fraction: float = NEAR_FRACTION,
 ) -> Renders:
     """`n_scenes * poses_per_scene` renders; `specs=None` draws random distractor kinds per scene."""
     rng = np.random.default_rng(seed)
@@ -114,7 +116,7 @@ def render_dataset(
         sim = Simulator(sample_scene(rng, kinds, n_distractors=n_distractors, with_spoon=bool(rng.random() < 0.7)))
         for _ in range(poses_per_scene):
             holding = bool(rng.random() < 0.15)
-            pose_robot(sim, random_gripper(rng, sim), bool(rng.random() < 0.5), holding)
+            pose_robot(sim, random_gripper(rng, sim, near_fraction), bool(rng.random() < 0.5), holding)
             obs = sim.observe()
             rgb.append(obs.rgb), depth.append(obs.depth), inst.append(obs.instances)
         if progress is not None:

@@ -1,9 +1,11 @@
 """`train_depth`: render simulator scenes (random novel objects, robot poses everywhere), fit the U-Net.
 
 Loss on log-depth (so errors are relative): a weighted L1 (object and robot pixels count
-OBJECT_WEIGHT times the room's; they are what compositing orders) plus an L1 on the log-depth's
-image gradients (sharp, correctly placed occlusion edges). Time-budgeted: the cosine learning-rate
-schedule runs over whichever ends first, `steps` or `minutes`.
+OBJECT_WEIGHT times the room's, robot pixels `robot_weight` times; they are what compositing orders
+and the verifier's contact test compares) plus an L1 on the log-depth's image gradients (sharp,
+correctly placed occlusion edges). Time-budgeted: the cosine learning-rate schedule runs over
+whichever ends first, `steps` or `minutes`. `init_from` continues from a checkpoint (a fine-tune:
+same network config, new renders from `seed`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from services.depth.data import NEAR_FRACTION
 from services.depth.model.config import DepthNetConfig
 
 log = logging.getLogger("reoi.depth.train")
@@ -37,6 +40,9 @@ class TrainConfig:
     steps: int | None = None       # optional step cap
     threads: int = 1
     seed: int = 0
+    robot_weight: float = OBJECT_WEIGHT   # loss weight of robot pixels (other objects: OBJECT_WEIGHT)
+    near_fraction: float = NEAR_FRACTION  # share of gripper poses placed next to a distractor
+    init_from: Path | None = None         # checkpoint folder to continue from (its network config is kept)
     net: DepthNetConfig = field(default_factory=DepthNetConfig)
 
 
@@ -49,18 +55,23 @@ def depth_loss(pred_log, true_log, weight):
     return l1 + GRADIENT_WEIGHT * (gx + gy)
 
 
-def _tensors(renders, prior_log):
+def _tensors(renders, prior_log, robot_weight: float = OBJECT_WEIGHT):
     import torch
+
+    from sim.scene import ROBOT_ID
 
     x = torch.from_numpy(renders.rgb).permute(0, 3, 1, 2).contiguous()              # N,3,H,W uint8
     log_depth = torch.from_numpy(np.log(renders.depth)).float() - prior_log          # N,H,W offsets
-    weight = torch.from_numpy(np.where(renders.instances > 0, OBJECT_WEIGHT, 1.0).astype(np.float32))
-    return x, log_depth, weight
+    weight = np.where(renders.instances > 0, OBJECT_WEIGHT, 1.0)
+    weight[renders.instances == ROBOT_ID] = robot_weight
+    return x, log_depth, torch.from_numpy(weight.astype(np.float32))
 
 
 def validate(net, renders) -> dict:
-    """MAE (m) and AbsRel of `net` on `renders`, overall and on object/robot pixels."""
+    """MAE (m) and AbsRel of `net` on `renders`, overall, on object/robot pixels, and on the robot alone."""
     import torch
+
+    from sim.scene import ROBOT_ID
 
     with torch.inference_mode():
         pred = np.concatenate([net.predict(torch.from_numpy(renders.rgb[i:i + 64])).numpy()
@@ -68,7 +79,8 @@ def validate(net, renders) -> dict:
     err = np.abs(pred - renders.depth)
     objects = renders.instances > 0
     return {"mae_m": float(err.mean()), "absrel": float((err / renders.depth).mean()),
-            "object_mae_m": float(err[objects].mean()), "object_absrel": float((err / renders.depth)[objects].mean())}
+            "object_mae_m": float(err[objects].mean()), "object_absrel": float((err / renders.depth)[objects].mean()),
+            "robot_mae_m": float(err[renders.instances == ROBOT_ID].mean())}
 
 
 def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True) -> dict:
@@ -78,7 +90,7 @@ def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True
 
     from services.depth.augment import augment
     from services.depth.data import empty_scene_depth, render_dataset
-    from services.depth.model.checkpoint import save_checkpoint
+    from services.depth.model.checkpoint import load_checkpoint, save_checkpoint
     from services.depth.model.network import DepthUNet, count_parameters
 
     cfg = cfg or TrainConfig()
@@ -89,15 +101,21 @@ def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True
     start = time.perf_counter()
     n_train = cfg.n_scenes * cfg.poses_per_scene
     with tqdm(total=n_train, desc="render", unit="img", disable=not progress) as bar:
-        train = render_dataset(cfg.n_scenes, cfg.poses_per_scene, cfg.seed, progress=bar.update)
+        train = render_dataset(cfg.n_scenes, cfg.poses_per_scene, cfg.seed, progress=bar.update,
+                               near_fraction=cfg.near_fraction)
     val = render_dataset(cfg.val_scenes, cfg.poses_per_scene, cfg.seed + VAL_SEED_OFFSET)
     render_s = time.perf_counter() - start
     log.info("rendered %d train / %d val images in %.0fs", len(train), len(val), render_s)
 
-    net = DepthUNet(cfg.net)
-    net.set_prior(torch.from_numpy(empty_scene_depth()))
+    if cfg.init_from is not None:
+        net = load_checkpoint(cfg.init_from).train()   # weights, prior and network config of that checkpoint
+        cfg.net = net.cfg
+        log.info("continuing from %s", cfg.init_from)
+    else:
+        net = DepthUNet(cfg.net)
+        net.set_prior(torch.from_numpy(empty_scene_depth()))
     log.info("DepthUNet %s: %d parameters", cfg.net.widths, count_parameters(net))
-    x_all, logd_all, w_all = _tensors(train, net.prior_log)
+    x_all, logd_all, w_all = _tensors(train, net.prior_log, cfg.robot_weight)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     budget = cfg.minutes * 60
     t0 = time.perf_counter()
@@ -133,7 +151,8 @@ def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True
     meta = {
         "steps": step, "train_images": len(train), "val_images": len(val), "render_s": round(render_s, 1),
         "train_s": round(train_s, 1), "threads": cfg.threads, "parameters": count_parameters(net),
-        "val": metrics, "config": {k: v for k, v in asdict(cfg).items() if k != "net"},
+        "val": metrics,
+        "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items() if k != "net"},
     }
     save_checkpoint(net, out, meta=meta)
     log.info("wrote %s", out)

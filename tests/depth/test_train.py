@@ -48,3 +48,30 @@ def test_few_step_training_writes_a_checkpoint(tmp_path):
     assert json.loads((tmp_path / META_FILE).read_text())["val"]["mae_m"] > 0
     net = load_checkpoint(tmp_path)
     assert net.predict(torch.zeros(1, 64, 64, 3, dtype=torch.uint8)).shape == (1, 64, 64)
+
+
+def test_fine_tune_continues_from_a_checkpoint(tmp_path):
+    base, tuned = tmp_path / "base", tmp_path / "tuned"
+    small = DepthNetConfig(widths=(4, 8, 8))
+    train_depth(base, TrainConfig(n_scenes=2, poses_per_scene=3, val_scenes=1, batch_size=3, steps=2, net=small),
+                progress=False)
+    # the fine-tune keeps the checkpoint's network (not TrainConfig's default widths) and its prior
+    meta = train_depth(tuned, TrainConfig(n_scenes=2, poses_per_scene=3, val_scenes=1, batch_size=3, steps=2, seed=5,
+                                          robot_weight=8.0, near_fraction=1.0, init_from=base), progress=False)
+    assert meta["config"]["init_from"] == str(base) and meta["config"]["robot_weight"] == 8.0
+    assert meta["val"]["robot_mae_m"] > 0
+    before, after = load_checkpoint(base), load_checkpoint(tuned)
+    assert after.cfg.widths == (4, 8, 8)
+    assert torch.equal(before.prior_log, after.prior_log)
+    changed = [k for k, v in before.state_dict().items() if not torch.equal(v, after.state_dict()[k])]
+    assert changed  # the optimiser moved the weights it started from
+
+
+def test_robot_pixels_get_their_own_loss_weight():
+    from services.depth.data import Renders
+    from services.depth.train import _tensors
+
+    inst = np.array([[[0, 1, 7]]], np.int32)
+    r = Renders(np.zeros((1, 1, 3, 3), np.uint8), np.ones((1, 1, 3), np.float32), inst)
+    _, _, w = _tensors(r, torch.zeros(1, 3), robot_weight=9.0)
+    assert w.tolist() == [[[1.0, 9.0, 4.0]]]
