@@ -142,6 +142,36 @@ def test_two_touching_novel_objects_get_two_ids_a_checkered_one_one(opencv):
     assert len(objects[2]) == 2
 
 
+def _components(mask: np.ndarray) -> int:
+    import cv2
+
+    return cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)[0] - 1
+
+
+def test_scattered_pattern_pixels_survive_but_do_not_join_two_objects():
+    """`_patterned`: a checker of single unknown pixels (what a 64 px render leaves of a checkered box) is an
+    object; a 1-px rim is not; a pattern between two kept objects is split between them, not a bridge."""
+    raw = np.zeros((IMAGE_SIZE, IMAGE_SIZE), np.uint8)
+    ys, xs = np.mgrid[10:22, 10:22]
+    raw[10:22, 10:22] = (ys + xs) % 2 == 0                      # 50 % of the pixels, none 4-connected
+    raw[40, 5:30] = 1                                           # a colour-mix line at an edge
+    none = np.zeros_like(raw)
+    out = OpenCVSegmentation._patterned(raw, none, none.astype(bool))
+    assert out[12:20, 12:20].all() and not out[:9].any() and _components(out) == 1   # the rim: the watershed
+    assert not out[40].any()
+    taken = np.zeros_like(raw, bool)
+    taken[10:22, 30:40] = True                                  # a known instance right of the pattern
+    assert not OpenCVSegmentation._patterned(raw, none, taken)[10:22, 26:30].any()
+
+    kept = np.zeros_like(raw)
+    kept[30:40, 10:16] = kept[30:40, 30:36] = 1                 # two objects the opening kept
+    between = kept.copy()
+    between[32:38, 17:30] = ((np.mgrid[32:38, 17:30].sum(0)) % 2 == 0)
+    out = OpenCVSegmentation._patterned(between, kept, none.astype(bool))
+    assert _components(out) == 2 and out[32:38, 17:30].mean() > 0.5
+    assert (out >= kept).all()                                  # the kept objects lose no pixel
+
+
 sim = pytest.importorskip("sim.simulator")
 
 
@@ -184,6 +214,21 @@ def test_sim_novel_distractors_become_objects(opencv, sim_renders):
                 checked += 1
         assert objects[np.isin(observation.instances, [0, 1, 2, 3])].mean() < 0.05    # not table, robot, pepper, pan
     assert checked > 0
+
+
+def test_a_checkered_crate_under_the_arm_is_an_object(opencv):
+    """alt.json's checker crate whose colours mix to near-table and near-gripper at 64 px (the opening used
+    to erase it whole, and a robot-coloured band joined the crate behind it)."""
+    from sim.distractor_spec import load_distractors
+
+    scene = sim.Simulator.from_seed(1152411295, distractors=load_distractors("sim/distractors/alt.json"),
+                                    n_distractors=(1, 3))
+    observation = scene.observe()
+    id_map, instances = opencv.segment(observation.rgb[None])
+    objects = np.isin(id_map[0], [i.id for i in instances[0] if i.label == "object"])
+    crates = [i.id for i in scene.instance_table if i.name == "checker_crate"]
+    assert len(crates) == 2
+    assert all(objects[observation.instances == c].mean() >= 0.4 for c in crates)
 
 
 def test_overlay_numbers_each_instance(opencv, sim_renders):

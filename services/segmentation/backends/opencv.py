@@ -40,9 +40,12 @@ SOLID_INSTANCES = ("cutting_board",)   # seeded from its eroded colour mask (edg
 MIN_KNOWN_AREA = 3        # px: smaller components of a known class are dropped (noise)
 SEED_FRACTION = 0.75      # pixels within this fraction of MAX_DISTANCE seed the watershed
 TABLE_CLOSE_PX = 5        # closing kernel of the table mask before its hull
+TEXTURE_WINDOW = 5        # px: window of the unknown-colour density ...
+TEXTURE_DENSITY = 0.4     # ... at which scattered unknown pixels are a patterned object, kept through the opening
 OBJECT_NAME = "object"
 
 _CROSS3 = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+_SQUARE5 = np.ones((5, 5), np.uint8)
 
 
 class OpenCVSegmentation(SegmentationBackend):
@@ -124,6 +127,37 @@ class OpenCVSegmentation(SegmentationBackend):
         markers[edges] = cv2.dilate(markers.astype(np.float32), SQUARE3)[edges].astype(np.int32)
         return np.maximum(markers - 1, 0)
 
+    @staticmethod
+    def _patterned(raw_unknown: np.ndarray, unknown: np.ndarray, taken: np.ndarray) -> np.ndarray:
+        """raw_unknown, unknown (after the opening and closing), taken: H,W -> H,W uint8: `unknown` plus the
+        patterned objects the opening erased. A checkered or striped object's colours mix at 64 px, so its
+        unknown pixels are scattered among table- and known-coloured ones. Where they are dense
+        (TEXTURE_DENSITY of a TEXTURE_WINDOW window) and away from known instances they are kept and closed.
+        A patch that would join regions the opening kept is split between them (each pixel to the nearest
+        region, with a 1-px cut), so two neighbouring objects are not joined through the pattern."""
+        dense = cv2.blur(raw_unknown.astype(np.float32), (TEXTURE_WINDOW, TEXTURE_WINDOW)) >= TEXTURE_DENSITY
+        clear = cv2.dilate(taken.astype(np.uint8), _SQUARE5) == 0
+        spared = raw_unknown.astype(bool) & dense & clear & (unknown == 0)
+        if not spared.any():
+            return unknown
+        grown = cv2.morphologyEx(unknown | spared.astype(np.uint8), cv2.MORPH_CLOSE, SQUARE3)
+        count, component = cv2.connectedComponents(grown, connectivity=8)
+        n_kept, kept = cv2.connectedComponents(unknown, connectivity=8)
+        component_of = np.zeros(n_kept, np.int32)
+        component_of[kept.ravel()] = component.ravel()       # a kept region lies inside one component
+        shared = (np.bincount(component_of[1:], minlength=count) >= 2)[component] & (grown > 0)
+        if not shared.any():
+            return grown
+        _, nearest = cv2.distanceTransformWithLabels((kept == 0).astype(np.uint8), cv2.DIST_L2, 3,
+                                                     labelType=cv2.DIST_LABEL_PIXEL)
+        region_of = np.zeros(int(nearest.max()) + 1, np.int32)
+        region_of[nearest[kept > 0]] = kept[kept > 0]
+        region = np.where(shared, region_of[nearest], 0).astype(np.float32)
+        high = cv2.dilate(region, SQUARE3)
+        low = cv2.erode(np.where(shared, region, np.float32(n_kept + 1)), SQUARE3)
+        cut = shared & (kept == 0) & ((high != region) | (low != region))
+        return (grown > 0) & ~cut
+
     # --- per frame -------------------------------------------------------------------------------
     def _segment_one(self, image: np.ndarray, groups: np.ndarray, distance: np.ndarray, id_map: np.ndarray) -> list[Instance]:
         """image: H,W,3 uint8, groups, distance: H,W uint8; fills id_map (H,W int32) in place."""
@@ -143,6 +177,8 @@ class OpenCVSegmentation(SegmentationBackend):
                 taken |= mask
         raw_unknown = (groups == self._unknown_group).astype(np.uint8)
         unknown = cv2.morphologyEx(cv2.morphologyEx(raw_unknown, cv2.MORPH_OPEN, _CROSS3), cv2.MORPH_CLOSE, SQUARE3)
+        if TEXTURE_DENSITY:
+            unknown = self._patterned(raw_unknown, unknown, taken).astype(np.uint8)
         unknown[taken] = 0
         count, labels, stats, _ = cv2.connectedComponentsWithStats(unknown, connectivity=8)
         for c in range(1, count):
