@@ -156,7 +156,7 @@ class OpenCVSegmentation(SegmentationBackend):
         high = cv2.dilate(region, SQUARE3)
         low = cv2.erode(np.where(shared, region, np.float32(n_kept + 1)), SQUARE3)
         cut = shared & (kept == 0) & ((high != region) | (low != region))
-        return (grown > 0) & ~cut
+        return ((grown > 0) & ~cut).astype(np.uint8)
 
     # --- per frame -------------------------------------------------------------------------------
     def _segment_one(self, image: np.ndarray, groups: np.ndarray, distance: np.ndarray, id_map: np.ndarray) -> list[Instance]:
@@ -178,7 +178,7 @@ class OpenCVSegmentation(SegmentationBackend):
         raw_unknown = (groups == self._unknown_group).astype(np.uint8)
         unknown = cv2.morphologyEx(cv2.morphologyEx(raw_unknown, cv2.MORPH_OPEN, _CROSS3), cv2.MORPH_CLOSE, SQUARE3)
         if TEXTURE_DENSITY:
-            unknown = self._patterned(raw_unknown, unknown, taken).astype(np.uint8)
+            unknown = self._patterned(raw_unknown, unknown, taken)
         unknown[taken] = 0
         count, labels, stats, _ = cv2.connectedComponentsWithStats(unknown, connectivity=8)
         for c in range(1, count):
