@@ -90,7 +90,7 @@ def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True
 
     from services.depth.augment import augment
     from services.depth.data import empty_scene_depth, render_dataset
-    from services.depth.model.checkpoint import load_checkpoint, save_checkpoint
+    from services.depth.model.checkpoint import load_checkpoint, read_meta, save_checkpoint
     from services.depth.model.network import DepthUNet, count_parameters
 
     cfg = cfg or TrainConfig()
@@ -154,6 +154,8 @@ def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True
         "val": metrics,
         "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items() if k != "net"},
     }
+    if cfg.init_from is not None:
+        meta["init_from_meta"] = read_meta(cfg.init_from)   # the chain of trainings this checkpoint continues
     save_checkpoint(net, out, meta=meta)
     log.info("wrote %s", out)
     return meta

@@ -60,6 +60,7 @@ def test_fine_tune_continues_from_a_checkpoint(tmp_path):
                                           robot_weight=8.0, near_fraction=1.0, init_from=base), progress=False)
     assert meta["config"]["init_from"] == str(base) and meta["config"]["robot_weight"] == 8.0
     assert meta["val"]["robot_mae_m"] > 0
+    assert meta["init_from_meta"]["steps"] == 2 and meta["init_from_meta"]["config"]["seed"] == 0
     before, after = load_checkpoint(base), load_checkpoint(tuned)
     assert after.cfg.widths == (4, 8, 8)
     assert torch.equal(before.prior_log, after.prior_log)
