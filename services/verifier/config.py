@@ -97,6 +97,8 @@ class GeometryConfig:
     fixed_robot_frac: float = 0.75  # robot at a steady depth in this share of all K*T frames: a part no plan moves
     # (the base; the arm passing in front of it in one step of every plan hides it in 1/8 of the frames)
     fixed_robot_min_frames: int = 16  # fewer predicted frames in a request: no part is called fixed
+    fixed_robot_depth_tol_m: float = 0.10  # a frame's robot pixel over the fixed part, farther than this in depth from
+    # the part's median: the moving arm passing in front of the base, tested for contact like the rest of the arm
     clearance_px: float = 8.0  # image distance to the nearest collider that counts as full clearance
     clearance_depth_m: float = 0.15  # depth gap (when overlapping in the image) that counts as full clearance
     w_clearance: float = 0.8  # score = w * clearance + (1 - w) * how centred the target ends in the goal
@@ -107,7 +109,7 @@ class GeometryConfig:
             raise ValueError("touch_px must be >= 0; min_contact_px, min_target_px, grip_px, fixed_robot_min_frames, "
                              "grasp_min_frames and min_robot_part_px >= 1")
         for name in ("depth_tol_m", "depth_tol_behind_m", "clearance_px", "clearance_depth_m", "carry_shift_px",
-                     "carry_depth_m", "max_local_extent_m", "static_depth_tol_m"):
+                     "carry_depth_m", "max_local_extent_m", "static_depth_tol_m", "fixed_robot_depth_tol_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         for name in ("carry_support_frac", "w_clearance", "persist_frac", "min_target_area_frac", "fixed_robot_frac",

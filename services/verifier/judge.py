@@ -74,9 +74,22 @@ def static_objects(
     return is_object & persistent[None] & steady
 
 
+@dataclass(frozen=True)
+class FixedRobot:
+    """The robot part no plan moves: mask H,W bool; depth H,W float32, its median depth (NaN off the mask)."""
+
+    mask: np.ndarray
+    depth: np.ndarray
+
+    def at_rest(self, depth: np.ndarray, cfg: GeometryConfig) -> np.ndarray:
+        """H,W bool: the fixed pixels a frame (depth H,W) shows at the fixed part's depth. Where it does not,
+        the moving arm passes in front of the base there, and those pixels are tested like any other."""
+        return self.mask & (np.abs(depth - self.depth) <= cfg.fixed_robot_depth_tol_m)
+
+
 def fixed_robot(
     id_maps: np.ndarray, depth: np.ndarray, instances: list[list[list[Instance]]], cfg: GeometryConfig,
-) -> np.ndarray:
+) -> FixedRobot:
     """H,W bool: robot pixels that no plan moves (the base and the links beside the shoulder). A pixel
     counts when it is robot in >= fixed_robot_frac of all K*T predicted frames, each time within
     static_depth_tol_m of its median depth over them; with fewer than fixed_robot_min_frames frames
@@ -86,12 +99,12 @@ def fixed_robot(
     the base seen beside (or occluded by) an object at the far table edge. Arrays: K,T,H,W."""
     frames = id_maps.shape[0] * id_maps.shape[1]
     if frames < cfg.fixed_robot_min_frames:
-        return np.zeros(id_maps.shape[2:], bool)
+        return FixedRobot(np.zeros(id_maps.shape[2:], bool), np.full(id_maps.shape[2:], np.nan, np.float32))
     flat_ids, flat_depth = id_maps.reshape(frames, *id_maps.shape[2:]), depth.reshape(frames, *depth.shape[2:])
     robot = np.stack([_union(ids, insts, "robot") for ids, insts in zip(flat_ids, (f for plan in instances for f in plan))])
     reference = masked_median(flat_depth, robot)  # NaN where never robot: fails the depth test
     steady = robot & (np.abs(flat_depth - reference[None]) <= cfg.static_depth_tol_m)
-    return steady.sum(0) >= cfg.fixed_robot_frac * frames
+    return FixedRobot(steady.sum(0) >= cfg.fixed_robot_frac * frames, reference)
 
 
 def robot_body(robot: np.ndarray, cfg: GeometryConfig) -> np.ndarray:
@@ -130,10 +143,10 @@ def _unsafe(index: int, step: int, text: str) -> PlanVerdict:
 
 def judge_plan(
     index: int, id_maps: np.ndarray, depth: np.ndarray, instances: list[list[Instance]],
-    statics: list[Collider], cfg: GeometryConfig, fixed: np.ndarray | None = None,
+    statics: list[Collider], cfg: GeometryConfig, fixed: FixedRobot | None = None,
 ) -> PlanVerdict:
-    """One plan: id_maps, depth: T,H,W; instances: T lists; fixed: H,W bool robot pixels left out of
-    the contact tests (fixed_robot over all plans; None = none).
+    """One plan: id_maps, depth: T,H,W; instances: T lists; fixed: the robot part left out of the contact
+    tests where a frame shows it at rest (fixed_robot over all plans; None = none).
 
     Besides each frame, the carried target and the gripper holding it are swept in a straight line
     from their pose in frame t-1 to frame t (the robot moves linearly between waypoints, and a
@@ -155,7 +168,7 @@ def judge_plan(
         ids, insts, d = id_maps[t], instances[t], depth[t]
         robot, target = robot_body(_union(ids, insts, "robot"), cfg), _union(ids, insts, "target")
         if fixed is not None:
-            robot &= ~fixed
+            robot &= ~fixed.at_rest(d, cfg)
         goal |= _union(ids, insts, "goal")
         if start is None and target.sum() >= cfg.min_target_px:
             start, start_area = centroid(target), int(target.sum())

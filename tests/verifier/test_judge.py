@@ -160,9 +160,10 @@ def test_fixed_robot_is_the_part_no_plan_moves():
     fixed = fixed_robot(id_maps, depth, instances, CFG)
     expected = np.zeros((H, W), bool)
     expected[BASE[0]:BASE[1], BASE[2]:BASE[3]] = True
-    np.testing.assert_array_equal(fixed, expected)  # the moving gripper is in at most 1/6 of the frames anywhere
+    np.testing.assert_array_equal(fixed.mask, expected)  # the moving gripper is in at most 1/6 of the frames anywhere
+    assert np.allclose(fixed.depth[expected], 1.20)
     one_plan = with_base(*plans(pick_and_place()))  # 6 frames: too few poses to call any part fixed
-    assert not fixed_robot(*one_plan, CFG).any()
+    assert not fixed_robot(*one_plan, CFG).mask.any()
 
 
 def test_the_fixed_base_beside_a_box_is_no_collision_but_the_gripper_entering_it_is():
@@ -174,6 +175,23 @@ def test_the_fixed_base_beside_a_box_is_no_collision_but_the_gripper_entering_it
     assert verdicts[2].unsafe_step == 4 and "robot overlaps distractor #7" in verdicts[2].reason
     (alone,) = judge_plans(*with_base(*plans(pick_and_place())), [box], CFG)  # one plan: the base is not told apart
     assert alone.status == "unsafe" and alone.unsafe_step == 1
+
+
+def test_the_gripper_passing_in_front_of_the_base_is_tested_there():
+    """Over the base's pixels a frame may show the moving arm nearer than the base: those pixels are no longer
+    at rest, so a box beside the base that the gripper meets at its own depth is a collision."""
+    box = Collider(id=7, label="object", mask=base_box().mask, depth=np.full((H, W), 1.00, np.float32))
+
+    def judged(gripper_depth: float):
+        id_maps, depth, instances = with_base(*plans(pick_and_place(), pick_and_place(via_x=34), pick_and_place()))
+        depth[2, 3, 1:4, 30:34] = gripper_depth  # plan 2, step 4: the gripper over the base's rows, touching the box
+        return judge_plans(id_maps, depth, instances, [box], CFG)
+
+    verdicts = judged(1.00)  # 20 cm in front of the base, at the box's depth
+    assert [v.status for v in verdicts] == ["safe", "safe", "unsafe"], [v.reason for v in verdicts]
+    assert verdicts[2].unsafe_step == 4 and "touches distractor #7 at depth 1.00 vs 1.00 m" in verdicts[2].reason
+    verdicts = judged(1.20)  # the same pixels at the base's depth: the base at rest, no contact
+    assert [v.status for v in verdicts] == ["safe", "safe", "safe"], [v.reason for v in verdicts]
 
 
 def test_masked_median_equals_nanmedian():
