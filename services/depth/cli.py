@@ -1,6 +1,7 @@
 """`reoi train depth`: the depth service's training command (added to the train sub-app in reoi/cli.py).
 
-Options left out keep `services.depth.train.TrainConfig`'s defaults (the shipped config).
+Options left out keep `services.depth.train.TrainConfig`'s defaults. The shipped checkpoint took two runs
+(from scratch, then `--init-from`): services/depth/README.md gives both command lines.
 """
 
 from __future__ import annotations

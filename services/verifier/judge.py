@@ -90,8 +90,8 @@ class FixedRobot:
 def fixed_robot(
     id_maps: np.ndarray, depth: np.ndarray, instances: list[list[list[Instance]]], cfg: GeometryConfig,
 ) -> FixedRobot:
-    """H,W bool: robot pixels that no plan moves (the base and the links beside the shoulder). A pixel
-    counts when it is robot in >= fixed_robot_frac of all K*T predicted frames, each time within
+    """The robot pixels that no plan moves (the base and the links beside the shoulder), with their median
+    depth. A pixel counts when it is robot in >= fixed_robot_frac of all K*T predicted frames, each time within
     static_depth_tol_m of its median depth over them; with fewer than fixed_robot_min_frames frames
     nothing counts (too few poses to tell a fixed part from a robot parked in one place). The robot
     stands collision-free now (this observation), and a part that no plan moves meets the same
