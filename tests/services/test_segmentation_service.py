@@ -157,11 +157,13 @@ def test_scattered_pattern_pixels_survive_but_do_not_join_two_objects():
     raw[40, 5:30] = 1                                           # a colour-mix line at an edge
     none = np.zeros_like(raw)
     out = OpenCVSegmentation._patterned(raw, none, none.astype(bool))
-    assert out[12:20, 12:20].all() and not out[:9].any() and _components(out) == 1   # the rim: the watershed
+    # the pattern's outer pixels see less than TEXTURE_DENSITY in their window: the watershed adds them later
+    assert out[12:20, 12:20].all() and not out[:9].any() and _components(out) == 1
     assert not out[40].any()
     taken = np.zeros_like(raw, bool)
-    taken[10:22, 30:40] = True                                  # a known instance right of the pattern
-    assert not OpenCVSegmentation._patterned(raw, none, taken)[10:22, 26:30].any()
+    taken[10:22, 22:30] = True                                  # a known instance right against the pattern
+    near_known = OpenCVSegmentation._patterned(raw, none, taken)
+    assert not near_known[10:22, 20:22].any() and near_known[12:20, 12:18].all()   # kept >= 3 px from it
 
     kept = np.zeros_like(raw)
     kept[30:40, 10:16] = kept[30:40, 30:36] = 1                 # two objects the opening kept
@@ -170,6 +172,11 @@ def test_scattered_pattern_pixels_survive_but_do_not_join_two_objects():
     out = OpenCVSegmentation._patterned(between, kept, none.astype(bool))
     assert _components(out) == 2 and out[32:38, 17:30].mean() > 0.5
     assert (out >= kept).all()                                  # the kept objects lose no pixel
+    # a third object 3 px below, in a blob of its own and nearer to the pattern's middle than either
+    # object: no pattern pixel goes to it (that left a cut-off 1-px piece)
+    kept[41:44, 18:28] = between[41:44, 18:28] = 1
+    out = OpenCVSegmentation._patterned(between, kept, none.astype(bool))
+    assert _components(out) == 3 and out[32:38, 17:30].mean() > 0.5
 
 
 sim = pytest.importorskip("sim.simulator")
@@ -229,6 +236,8 @@ def test_a_checkered_crate_under_the_arm_is_an_object(opencv):
     crates = [i.id for i in scene.instance_table if i.name == "checker_crate"]
     assert len(crates) == 2
     assert all(objects[observation.instances == c].mean() >= 0.4 for c in crates)
+    majority = [np.bincount(id_map[0][(observation.instances == c) & objects]).argmax() for c in crates]
+    assert majority[0] != majority[1]                           # two crates, two objects
 
 
 def test_overlay_numbers_each_instance(opencv, sim_renders):

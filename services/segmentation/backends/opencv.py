@@ -12,10 +12,11 @@ Per frame:
   4. a small known-colour patch mostly surrounded by UNKNOWN pixels is part of that novel object
      (the shaded side of a purple pot can be as dark as the robot's slate-blue gripper).
   5. UNKNOWN pixels are opened (removes the 1-px colour-mix rims of anti-aliased or blurred edges),
-     closed (joins striped or checkered objects), and every component of at least `MIN_OBJECT_AREA`
-     px is one `object` instance: a novel object on or above the table. The edge pixels the opening
-     removed join the instance next to them, and so does a near-known-colour blob touching a known
-     instance (the smeared rim of a blurred frame).
+     closed (joins striped or checkered objects); patterned objects the opening erased whole come
+     back where their unknown pixels are dense (`_patterned`); every component of at least
+     `MIN_OBJECT_AREA` px is one `object` instance: a novel object on or above the table. The edge
+     pixels the opening removed join the instance next to them, and so does a near-known-colour blob
+     touching a known instance (the smeared rim of a blurred frame).
   6. a watershed on the image grows every instance's confident pixels (and the background's) over
      the uncertain ones, so mixed edge pixels end where the colour edge is.
 Instances are numbered 1..n by label (shared.constants.LABELS order), then by decreasing area.
@@ -45,7 +46,7 @@ TEXTURE_DENSITY = 0.4     # ... at which scattered unknown pixels are a patterne
 OBJECT_NAME = "object"
 
 _CROSS3 = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-_SQUARE5 = np.ones((5, 5), np.uint8)
+_KNOWN_MARGIN = np.ones((5, 5), np.uint8)   # dilating known instances by it: pattern pixels must be >= 3 px away
 
 
 class OpenCVSegmentation(SegmentationBackend):
@@ -133,10 +134,12 @@ class OpenCVSegmentation(SegmentationBackend):
         patterned objects the opening erased. A checkered or striped object's colours mix at 64 px, so its
         unknown pixels are scattered among table- and known-coloured ones. Where they are dense
         (TEXTURE_DENSITY of a TEXTURE_WINDOW window) and away from known instances they are kept and closed.
-        A patch that would join regions the opening kept is split between them (each pixel to the nearest
-        region, with a 1-px cut), so two neighbouring objects are not joined through the pattern."""
+        A patch that would join regions the opening kept is split between them: each pixel goes to the nearest
+        kept region of its own blob, and the pixels bordering another region are cut (a 2-px gap, so the
+        parts stay apart under 8-connectivity); two neighbouring objects are not joined through the pattern.
+        TEXTURE_DENSITY = 0 turns the step off (how the "without" figures in the README were measured)."""
         dense = cv2.blur(raw_unknown.astype(np.float32), (TEXTURE_WINDOW, TEXTURE_WINDOW)) >= TEXTURE_DENSITY
-        clear = cv2.dilate(taken.astype(np.uint8), _SQUARE5) == 0
+        clear = cv2.dilate(taken.astype(np.uint8), _KNOWN_MARGIN) == 0
         spared = raw_unknown.astype(bool) & dense & clear & (unknown == 0)
         if not spared.any():
             return unknown
@@ -152,10 +155,12 @@ class OpenCVSegmentation(SegmentationBackend):
                                                      labelType=cv2.DIST_LABEL_PIXEL)
         region_of = np.zeros(int(nearest.max()) + 1, np.int32)
         region_of[nearest[kept > 0]] = kept[kept > 0]
-        region = np.where(shared, region_of[nearest], 0).astype(np.float32)
+        assigned = region_of[nearest]
+        own = shared & (component_of[assigned] == component)   # the nearest region lies in the pixel's own blob
+        region = np.where(own, assigned, 0).astype(np.float32)
         high = cv2.dilate(region, SQUARE3)
-        low = cv2.erode(np.where(shared, region, np.float32(n_kept + 1)), SQUARE3)
-        cut = shared & (kept == 0) & ((high != region) | (low != region))
+        low = cv2.erode(np.where(own, region, np.float32(n_kept + 1)), SQUARE3)
+        cut = shared & (kept == 0) & (~own | (high != region) | (low != region))
         return ((grown > 0) & ~cut).astype(np.uint8)
 
     # --- per frame -------------------------------------------------------------------------------
