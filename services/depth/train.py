@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -107,9 +107,11 @@ def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True
     render_s = time.perf_counter() - start
     log.info("rendered %d train / %d val images in %.0fs", len(train), len(val), render_s)
 
+    init_meta = None
     if cfg.init_from is not None:
         net = load_checkpoint(cfg.init_from).train()   # weights, prior and network config of that checkpoint
-        cfg.net = net.cfg
+        init_meta = read_meta(cfg.init_from)           # read now: `out` may be the same folder
+        cfg = replace(cfg, net=net.cfg)
         log.info("continuing from %s", cfg.init_from)
     else:
         net = DepthUNet(cfg.net)
@@ -154,8 +156,8 @@ def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True
         "val": metrics,
         "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items() if k != "net"},
     }
-    if cfg.init_from is not None:
-        meta["init_from_meta"] = read_meta(cfg.init_from)   # the chain of trainings this checkpoint continues
+    if init_meta is not None:
+        meta["init_from_meta"] = init_meta   # the chain of trainings this checkpoint continues
     save_checkpoint(net, out, meta=meta)
     log.info("wrote %s", out)
     return meta

@@ -76,7 +76,8 @@ def static_objects(
 
 @dataclass(frozen=True)
 class FixedRobot:
-    """The robot part no plan moves: mask H,W bool; depth H,W float32, its median depth (NaN off the mask)."""
+    """The robot part no plan moves: mask H,W bool; depth H,W float32, the robot's median depth over all frames
+    (NaN where no frame shows the robot; only read under the mask)."""
 
     mask: np.ndarray
     depth: np.ndarray

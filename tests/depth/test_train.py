@@ -66,6 +66,12 @@ def test_fine_tune_continues_from_a_checkpoint(tmp_path):
     assert torch.equal(before.prior_log, after.prior_log)
     changed = [k for k, v in before.state_dict().items() if not torch.equal(v, after.state_dict()[k])]
     assert changed  # the optimiser moved the weights it started from
+    # with a zero learning rate the fine-tune writes back exactly the weights it loaded
+    still = tmp_path / "still"
+    train_depth(still, TrainConfig(n_scenes=1, poses_per_scene=2, val_scenes=1, batch_size=2, steps=1, lr=0.0,
+                                   weight_decay=0.0, init_from=base), progress=False)
+    same = load_checkpoint(still).state_dict()
+    assert all(torch.equal(v, same[k]) for k, v in before.state_dict().items())
 
 
 def test_robot_pixels_get_their_own_loss_weight():
