@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from services.depth.data import NEAR_FRACTION
+from services.depth.data import NEAR_FRACTION, empty_scene_depth, render_dataset
 from services.depth.model.config import DepthNetConfig
+from sim.scene import ROBOT_ID
 
 log = logging.getLogger("reoi.depth.train")
 
@@ -58,8 +59,6 @@ def depth_loss(pred_log, true_log, weight):
 def _tensors(renders, prior_log, robot_weight: float = OBJECT_WEIGHT):
     import torch
 
-    from sim.scene import ROBOT_ID
-
     x = torch.from_numpy(renders.rgb).permute(0, 3, 1, 2).contiguous()              # N,3,H,W uint8
     log_depth = torch.from_numpy(np.log(renders.depth)).float() - prior_log          # N,H,W offsets
     weight = np.where(renders.instances > 0, OBJECT_WEIGHT, 1.0)
@@ -70,8 +69,6 @@ def _tensors(renders, prior_log, robot_weight: float = OBJECT_WEIGHT):
 def validate(net, renders) -> dict:
     """MAE (m) and AbsRel of `net` on `renders`, overall, on object/robot pixels, and on the robot alone."""
     import torch
-
-    from sim.scene import ROBOT_ID
 
     with torch.inference_mode():
         pred = np.concatenate([net.predict(torch.from_numpy(renders.rgb[i:i + 64])).numpy()
@@ -89,7 +86,6 @@ def train_depth(out: Path, cfg: TrainConfig | None = None, progress: bool = True
     from tqdm import tqdm
 
     from services.depth.augment import augment
-    from services.depth.data import empty_scene_depth, render_dataset
     from services.depth.model.checkpoint import load_checkpoint, read_meta, save_checkpoint
     from services.depth.model.network import DepthUNet, count_parameters
 
