@@ -1,7 +1,7 @@
 from __future__ import annotations
 
 import pytest
-from sim_test_scenes import make_scene
+from tests.sim.sim_test_scenes import make_scene
 
 from sim.scene import Scene
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from sim_test_scenes import corridor_box, make_scene
+from tests.sim.sim_test_scenes import corridor_box, make_scene
 
 from shared.constants import ACTION_HIGH, ACTION_LOW
 from sim.exploration import explore_trajectory

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from sim_test_scenes import PAN_XY, corridor_box, make_scene, pick_and_place
+from tests.sim.sim_test_scenes import PAN_XY, corridor_box, make_scene, pick_and_place
 
 from shared.constants import IMAGE_SIZE, PROPRIO_DIM
 from sim.scene import PEPPER_ID, PEPPER_RADII
