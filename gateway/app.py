@@ -23,7 +23,7 @@ from shared.contracts import (
 from shared.service import create_service_app, error_response, get_backend
 from shared.settings import Settings, get_settings
 
-_ERRORS = {413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "gateway starting"}}
+_ERRORS = {401: {"model": ErrorResponse}, 413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "gateway starting"}}
 
 
 def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) -> ReoiFlow:
@@ -72,7 +72,7 @@ def create_app(settings: Settings | None = None, stages: Stages | None = None, i
     settings = settings or get_settings()
     app = create_service_app(
         "gateway", settings, _load_local if in_process else _load_http, router,
-        description="ReOI plan selection robust to novel visual distractors.",
+        description="ReOI plan selection robust to novel visual distractors.", robot_facing=True,
     )
     if stages is not None:
         app.state.backend = stages

@@ -13,6 +13,7 @@ from typing import Protocol
 
 import httpx
 
+from shared.auth import read_service_token
 from shared.client import ServiceClient
 from shared.contracts import (
     DepthRequest, DepthResponse, DistractorRequest, DistractorResponse, InpaintRequest, InpaintResponse,
@@ -47,7 +48,9 @@ class Stages(Protocol):
 
 
 class HttpStages:
-    """The stages over HTTP at settings.<service>_url, each call bounded by settings.stage_timeout_s."""
+    """The stages over HTTP at settings.<service>_url, each call bounded by settings.stage_timeout_s and
+    authenticated with the service token of settings.service_token_file (read once, here: a missing or
+    unusable file raises CredentialError, which the gateway's /readyz reports)."""
 
     name = "http"
     model = None
@@ -57,8 +60,10 @@ class HttpStages:
         unknown = set(transports) - set(STAGE_SERVICES)
         if unknown:
             raise ValueError(f"transports for unknown services {sorted(unknown)}; known: {', '.join(STAGE_SERVICES)}")
+        token = read_service_token(settings.service_token_file)
         self.clients = {
-            service: ServiceClient(service, settings.url_of(service), settings.stage_timeout_s, transports.get(service))
+            service: ServiceClient(service, settings.url_of(service), settings.stage_timeout_s, transports.get(service),
+                                   token=token)
             for service in STAGE_SERVICES
         }
 

@@ -99,7 +99,7 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
     ports = {name: free_port() for name in SERVICES}
     print(f"starting {', '.join(SERVICES)} (logs in {out_dir / 'logs'}) ...", flush=True)
     with Stack(SERVICES, ports=ports, log_dir=out_dir / "logs", env=env, ready_timeout_s=ready_timeout_s) as stack:
-        with httpx.Client(base_url=stack.urls["gateway"], timeout=600, trust_env=False) as client:
+        with httpx.Client(base_url=stack.urls["gateway"], timeout=600, trust_env=False, headers=stack.robot_headers) as client:
             body = scene.select_body(mode="reoi", return_frames=True)
             (out_dir / "request.json").write_text(json.dumps(body))
             decision = _post(client, "/v1/select", body)
@@ -109,6 +109,7 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
             direct_frames = _post(client, "/v1/reimagine", {**reimagine, "mode": "direct"})
             reoi_frames = _post(client, "/v1/reimagine", {**reimagine, "mode": "reoi"})
             baseline = _post(client, "/v1/select", {**body, "mode": "direct", "return_frames": False})
+            client.headers.update(stack.service_headers)  # a stage's route needs the service token, not a robot key
             segmented = _post(client, stack.urls["segmentation"] + "/v1/segment",
                               {"images": encode_array(scene.observation[None]).model_dump(), "return_overlay": True})
     path = write_report(out_dir, scene, decision, baseline, direct_frames, reoi_frames, segmented)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import threading
+from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
@@ -39,13 +40,18 @@ def up(
     only: Annotated[Optional[str], typer.Option(help="comma-separated subset, e.g. segmentation,inpainting")] = None,
     wait: Annotated[bool, typer.Option("--wait/--no-wait", help="wait for every /readyz before printing the table")] = True,
     timeout: Annotated[float, typer.Option(help="seconds to wait for readiness")] = 180.0,
+    log_dir: Annotated[Optional[Path], typer.Option(help="this stack's log folder (default: out/logs/<time>-<pid>)")] = None,
 ) -> None:
-    """Start the services as subprocesses, wait until ready, run until Ctrl-C, then stop them."""
+    """Start the services as subprocesses, wait until ready, run until Ctrl-C, then stop them.
+
+    A service that crashes is restarted with backoff while the others keep running (the gateway
+    escalates meanwhile). Credentials are the settings' files, created if missing (`reoi keys init`);
+    robots need a key: `reoi keys add NAME`."""
     from rich.console import Console
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
-    from reoi.stack import Stack, StackError
+    from reoi.stack import Stack, StackError, new_log_dir
 
     try:
         names = parse_names(only)
@@ -53,7 +59,8 @@ def up(
         raise typer.BadParameter(str(exc), param_hint="--only") from None
     console = Console()
     signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops the children too, like Ctrl-C
-    stack = Stack(names, ready_timeout_s=timeout).start()
+    stack = Stack(names, ready_timeout_s=timeout, log_dir=log_dir or new_log_dir(), credentials="settings",
+                  on_event=lambda name, message: console.print(f"[yellow]{message}")).start()
     try:
         if wait:
             with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(), console=console) as progress:
@@ -69,10 +76,11 @@ def up(
         for name, svc in stack.services.items():
             table.add_row(name, svc.url, str(svc.log_path))
         console.print(table)
-        console.print("Ctrl-C stops them.")
+        keys, _ = stack.credential_files
+        console.print(f"robot keys: {keys} (add one: reoi keys add NAME). Ctrl-C stops them.")
         idle = threading.Event()
-        while not idle.wait(1.0):
-            stack.check_alive()
+        while not idle.wait(0.2):
+            stack.supervise()
     except KeyboardInterrupt:
         console.print("stopping...")
     except StackError as exc:

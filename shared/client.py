@@ -26,13 +26,16 @@ class StageError(RuntimeError):
 
 
 class ServiceClient:
-    """One stage service at `base_url`. `transport` lets tests replay recorded responses."""
+    """One stage service at `base_url`. `transport` lets tests replay recorded responses; `token` (the
+    internal service token) goes out as `Authorization: Bearer <token>` on every call, `/readyz` included."""
 
-    def __init__(self, stage: str, base_url: str, timeout_s: float, transport: httpx.AsyncBaseTransport | None = None):
+    def __init__(self, stage: str, base_url: str, timeout_s: float, transport: httpx.AsyncBaseTransport | None = None,
+                 token: str | None = None):
         self.stage = stage
         self.base_url = base_url
         self._client = httpx.AsyncClient(
             base_url=base_url, timeout=httpx.Timeout(timeout_s), transport=transport,
+            headers={"Authorization": f"Bearer {token}"} if token else None,
             limits=httpx.Limits(max_keepalive_connections=16, max_connections=64),
         )
         self.last_elapsed_ms: float = 0.0

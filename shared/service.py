@@ -21,6 +21,7 @@ from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, H
 from starlette.datastructures import Headers, MutableHeaders
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from shared.auth import Authenticator, AuthGuard, Policy
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness
 from shared.logs import REQUEST_ID_HEADER, configure_logging, new_request_id, reset_request_id, set_request_id
 from shared.settings import Settings
@@ -29,7 +30,7 @@ from shared.tensors import TensorDecodeError
 
 # The error answers every stage route documents in its OpenAPI (`responses=` of its route).
 ERROR_RESPONSES: dict[int | str, dict] = {
-    413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend not loaded yet"},
+    401: {"model": ErrorResponse}, 413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend not loaded yet"},
 }
 
 
@@ -145,7 +146,9 @@ def create_service_app(
     load_backend: Callable[[Settings], Backend],
     router: APIRouter,
     description: str = "",
+    robot_facing: bool = False,
 ) -> FastAPI:
+    """`robot_facing`: routes need a robot API key (the gateway); else the service token (a stage)."""
     log = configure_logging(name, settings.log_level)
     metrics = ServiceMetrics(name)
 
@@ -175,6 +178,10 @@ def create_service_app(
     app.state.settings = settings
     app.state.metrics = metrics
     install_error_handlers(app)
+    authenticator = Authenticator(settings.api_keys_file, settings.service_token_file)
+    # readiness_checks: callables app -> the reason this process is not ready, or None (auth, decision log, ...)
+    app.state.readiness_checks = [lambda app: authenticator.problem(robot_facing)]
+    app.add_middleware(AuthGuard, authenticator=authenticator, policy=Policy(robot_facing, settings.open_ops_endpoints))
     app.add_middleware(RequestContext, service=name, max_body_bytes=int(settings.max_body_mb * 2**20), metrics=metrics)
 
     @app.get("/healthz", tags=["ops"])
@@ -184,10 +191,11 @@ def create_service_app(
     @app.get("/readyz", tags=["ops"], response_model=Readiness, responses={503: {"model": Readiness}})
     def read_ready(request: Request) -> Response:
         backend = getattr(request.app.state, "backend", None)
+        problems = [p for check in request.app.state.readiness_checks if (p := check(request.app))]
         body = Readiness(
-            service=name, ready=backend is not None,
+            service=name, ready=backend is not None and not problems,
             backend=getattr(backend, "name", None), model=getattr(backend, "model", None),
-            error=getattr(request.app.state, "load_error", None),
+            error="; ".join(filter(None, [getattr(request.app.state, "load_error", None), *problems])) or None,
         )
         return JSONResponse(status_code=200 if body.ready else 503, content=body.model_dump())
 

@@ -94,6 +94,15 @@ class Settings(BaseSettings):
         True, description="reoi: the observation's unflagged `object` instances also go to the verifier as static "
         "obstacles (a missed distractor fades in the predictions)")
     record_dir: Path = Field(REPO_ROOT / "out" / "decisions", description="gateway: JSONL record of every answer")
+    api_keys_file: Path = Field(
+        REPO_ROOT / "out" / "secrets" / "api_keys", description="gateway: robot API keys, one `name:sha256-hex` per "
+        "line (only hashes; `reoi keys add NAME` appends one); /v1/* need `Authorization: Bearer <key>`")
+    service_token_file: Path = Field(
+        REPO_ROOT / "out" / "secrets" / "service_token", description="the internal service token (clear, mode 0600; "
+        "`reoi keys init` creates it): every stage route needs it, and only the gateway holds it")
+    open_ops_endpoints: bool = Field(
+        False, description="serve /docs, /openapi.json and /metrics without credentials (/healthz and /readyz are "
+        "always open)")
 
     @field_validator("gateway_url", "world_model_url", "segmentation_url", "inpainting_url", "depth_url", "verifier_url")
     @classmethod

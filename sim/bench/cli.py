@@ -23,7 +23,7 @@ DEFAULT_REPORT = REPO_ROOT / "out" / "bench"
 
 
 @contextmanager
-def open_system(gateway: str | None, in_process: bool, log_dir: Path):
+def open_system(gateway: str | None, in_process: bool, log_dir: Path, api_key: str | None = None):
     """-> a sim.bench.client System; starts (and stops) the process stack when neither option is given."""
     from sim.bench.client import HttpSystem, LocalSystem
 
@@ -31,7 +31,13 @@ def open_system(gateway: str | None, in_process: bool, log_dir: Path):
     if in_process:
         yield LocalSystem(settings)
     elif gateway:
-        yield HttpSystem(gateway, settings.world_model_url, settings.verifier_url)
+        from shared.auth import CredentialError, read_service_token
+
+        try:  # the trust-region fallback calls the world model and the verifier directly
+            token = read_service_token(settings.service_token_file)
+        except CredentialError:
+            token = None
+        yield HttpSystem(gateway, settings.world_model_url, settings.verifier_url, api_key=api_key, service_token=token)
     else:
         from reoi.registry import SERVICES
         from reoi.stack import Stack, free_port
@@ -39,7 +45,8 @@ def open_system(gateway: str | None, in_process: bool, log_dir: Path):
         env = {"REOI_RECORD_DIR": str(log_dir / "decisions"), "REOI_STAGE_TIMEOUT_S": "300"}
         with Stack(SERVICES, ports={n: free_port() for n in SERVICES}, log_dir=log_dir / "logs", env=env,
                    ready_timeout_s=300) as stack:
-            yield HttpSystem(stack.urls["gateway"], stack.urls["world_model"], stack.urls["verifier"])
+            yield HttpSystem(stack.urls["gateway"], stack.urls["world_model"], stack.urls["verifier"],
+                             api_key=stack.api_key, service_token=stack.service_token)
 
 
 async def run_benchmark(system, trials: int, seed: int, distractors: Path, plans: int, horizon: int,
@@ -78,13 +85,14 @@ def bench(
     report: Path = typer.Option(DEFAULT_REPORT, help="folder for report.html"),
     gateway: str = typer.Option(None, help="URL of a running gateway (default: start the stack)"),
     in_process: bool = typer.Option(False, "--in-process", help="ReoiFlow on LocalStages, no HTTP"),
+    api_key: str = typer.Option(None, envvar="REOI_API_KEY", help="robot key for --gateway (`reoi keys add NAME`)"),
     progress: bool = True,
 ) -> None:
     """Reproduce the paper's Table 1 (prediction quality) and Table 2 (planning) in simulation."""
     from sim.bench.report import print_tables, write_html
 
     report.mkdir(parents=True, exist_ok=True)
-    with open_system(gateway, in_process, report) as system:
+    with open_system(gateway, in_process, report, api_key) as system:
         summary, outputs = asyncio.run(run_benchmark(system, trials, seed, distractors, plans, horizon, progress))
     print_tables(summary)
     if json_out is not None:

@@ -46,26 +46,33 @@ class System(Protocol):
 class HttpSystem:
     name = "http"
 
-    def __init__(self, gateway_url: str, world_model_url: str, verifier_url: str):
+    def __init__(self, gateway_url: str, world_model_url: str, verifier_url: str, api_key: str | None = None,
+                 service_token: str | None = None):
+        """`api_key`: a robot key for the gateway; `service_token`: for the direct rollout/verify calls."""
         import httpx
 
         self.http = httpx.AsyncClient(timeout=TIMEOUT_S, trust_env=False)
+        self._auth = {"gateway": api_key, "world_model": service_token, "verifier": service_token}
         self.urls = {"gateway": gateway_url.rstrip("/"), "world_model": world_model_url.rstrip("/"),
                      "verifier": verifier_url.rstrip("/")}
 
     async def _post(self, service: str, path: str, body: dict[str, Any]):
-        response = await self.http.post(self.urls[service] + path, json=body)
+        response = await self.http.post(self.urls[service] + path, json=body, headers=self._headers(service))
         if response.status_code != 200:
             raise RuntimeError(f"{service} {path} answered {response.status_code}: {response.text[:400]}")
         return response.json()
 
     async def select(self, body: dict[str, Any]) -> SelectResponse:
-        response = await self.http.post(self.urls["gateway"] + "/v1/select", json=body)
+        response = await self.http.post(self.urls["gateway"] + "/v1/select", json=body, headers=self._headers("gateway"))
         if response.status_code == 422 and "mode" in response.text:
             raise ModeUnsupported(response.text[:300])
         if response.status_code != 200:
             raise RuntimeError(f"gateway /v1/select answered {response.status_code}: {response.text[:400]}")
         return SelectResponse.model_validate(response.json())
+
+    def _headers(self, service: str) -> dict[str, str]:
+        credential = self._auth[service]
+        return {"Authorization": f"Bearer {credential}"} if credential else {}
 
     async def reimagine(self, body: dict[str, Any]) -> ReimagineResponse:
         return ReimagineResponse.model_validate(await self._post("gateway", "/v1/reimagine", body))

@@ -25,6 +25,7 @@ from gateway.app import create_app
 from gateway.stages import STAGE_SERVICES, HttpStages
 from reoi.demo import make_scene
 from shared.settings import Settings
+from tests.auth_fixtures import ROBOT_HEADERS  # also points REOI_*_FILE at a throwaway robot key and token
 from tests.contracts.hops import MODES, RECORDINGS, Hop, RecordingTransport, save
 from tests.contracts.services import service_app
 
@@ -44,7 +45,8 @@ async def record(seed: int, root: Path = RECORDINGS) -> dict:
         transports = {s: RecordingTransport(s, httpx.ASGITransport(app=apps[s]), hops) for s in STAGE_SERVICES}
         gateway = create_app(settings, stages=HttpStages(settings, transports))
         body = scene.select_body(mode=mode)
-        async with httpx.AsyncClient(transport=httpx.ASGITransport(app=gateway), base_url="http://gateway") as client:
+        async with httpx.AsyncClient(transport=httpx.ASGITransport(app=gateway), base_url="http://gateway",
+                                     headers=ROBOT_HEADERS) as client:
             response = await client.post("/v1/select", json=body, timeout=600)
         answer = response.json()
         if response.status_code != 200 or answer["decision"] == "escalate" and "failed" in answer["plans"][0]["reason"]:

@@ -13,6 +13,7 @@ from gateway.stages import HttpStages
 from shared.contracts import SelectResponse
 from shared.settings import Settings
 from shared.tensors import encode_png
+from tests.auth_fixtures import ROBOT_HEADERS
 from tests.contracts.hops import MODES, RECORDINGS, fault, load_hops, load_select, replay_transports
 
 REOI_KEYS = {"rollout_safety", "segment_obs", "depth_obs", "distractors", "rollout_plans", "segment_frames",
@@ -23,7 +24,7 @@ DIRECT_KEYS = {"rollout_plans", "segment_frames", "depth_frames", "verify", "tot
 def _gateway(tmp_path, mode: str, faults=None) -> TestClient:
     settings = Settings(record_dir=tmp_path, stage_timeout_s=5.0)
     stages = HttpStages(settings, transports=replay_transports(load_hops(mode), faults))
-    return TestClient(create_app(settings, stages=stages))
+    return TestClient(create_app(settings, stages=stages), headers=ROBOT_HEADERS)
 
 
 def _post(tmp_path, mode: str, body: dict | None = None, faults=None):
@@ -81,7 +82,7 @@ def test_a_stage_answer_of_the_wrong_shape_escalates(tmp_path):
             frames = hop.response["frames"]
             frames["shape"] = [frames["shape"][0] + 1, *frames["shape"][1:]]  # claims one plan too many
     settings = Settings(record_dir=tmp_path)
-    with TestClient(create_app(settings, stages=HttpStages(settings, replay_transports(hops)))) as client:
+    with TestClient(create_app(settings, stages=HttpStages(settings, replay_transports(hops))), headers=ROBOT_HEADERS) as client:
         answer = client.post("/v1/select", json=load_select("reoi")["request"]).json()
     assert answer["decision"] == "escalate" and answer["plans"][0]["reason"].startswith("stage world_model failed")
 

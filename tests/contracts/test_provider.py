@@ -11,6 +11,7 @@ from fastapi.testclient import TestClient
 
 from shared.contracts import DepthResponse, DistractorResponse, InpaintResponse, RolloutResponse, SegmentResponse, VerifyResponse
 from shared.settings import Settings
+from tests.auth_fixtures import SERVICE_HEADERS
 from tests.contracts.hops import MODES, RECORDINGS, load_hops
 from tests.contracts.services import service_app
 
@@ -42,7 +43,8 @@ _apps: dict = {}
 def _client(service: str) -> TestClient:
     if service not in _apps:
         try:
-            _apps[service] = TestClient(service_app(service, Settings(record_dir=RECORDINGS / "unused")))
+            _apps[service] = TestClient(service_app(service, Settings(record_dir=RECORDINGS / "unused")),
+                                        headers=SERVICE_HEADERS)
         except FileNotFoundError as exc:  # no trained checkpoint on this machine
             _apps[service] = exc
     if isinstance(_apps[service], Exception):

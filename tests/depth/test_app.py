@@ -9,6 +9,7 @@ from services.depth.backends import load_backend
 from services.depth.backends.base import DepthBackend
 from shared.settings import Settings
 from shared.tensors import encode_array
+from tests.auth_fixtures import SERVICE_HEADERS
 
 
 class RowDepth(DepthBackend):
@@ -31,7 +32,7 @@ class RowDepth(DepthBackend):
 def client():
     app = create_app(Settings())
     app.state.backend = RowDepth()
-    with TestClient(app) as c:
+    with TestClient(app, headers=SERVICE_HEADERS) as c:
         yield c
 
 
@@ -76,12 +77,12 @@ def test_bad_input_is_422_naming_the_field(client, payload, field):
 def test_readiness():
     app = create_app(Settings())
     app.state.backend = RowDepth()
-    with TestClient(app) as c:
+    with TestClient(app, headers=SERVICE_HEADERS) as c:
         assert c.get("/readyz").json() == {"service": "depth", "ready": True, "backend": "fake", "model": "rows", "error": None}
 
 
 def test_not_ready_before_the_backend_loads():
-    with TestClient(create_app(Settings(depth_backend="missing"))) as c:
+    with TestClient(create_app(Settings(depth_backend="missing")), headers=SERVICE_HEADERS) as c:
         assert c.post("/v1/depth", json={"images": _images(1)}).status_code == 503
         # the load thread fails with the unknown name; /readyz stays 503 and says why
         assert c.get("/readyz").status_code == 503

@@ -12,7 +12,8 @@ pytestmark = pytest.mark.e2e
 
 
 def _select(stack, body: dict) -> httpx.Response:
-    return httpx.post(stack.urls["gateway"] + "/v1/select", json=body, timeout=120, trust_env=False)
+    return httpx.post(stack.urls["gateway"] + "/v1/select", json=body, headers=stack.robot_headers, timeout=120,
+                      trust_env=False)
 
 
 def test_select_over_http_answers_the_contract(stack):
@@ -24,7 +25,7 @@ def test_select_over_http_answers_the_contract(stack):
     assert not any(p.reason.startswith("stage ") for p in answer.plans), "every stage answered"
     assert {"rollout_safety", "distractors", "rollout_plans", "verify", "total"} <= set(answer.timings_ms)
     assert answer.decision == "escalate" or answer.plans[answer.selected].status == "safe"
-    stages = httpx.get(stack.urls["gateway"] + "/v1/stages", timeout=10, trust_env=False).json()
+    stages = httpx.get(stack.urls["gateway"] + "/v1/stages", headers=stack.robot_headers, timeout=10, trust_env=False).json()
     assert all(s["ready"] for s in stages.values())
     (record,) = (stack.out_dir / "decisions").glob("decisions-*.jsonl")
     assert answer.request_id in record.read_text()

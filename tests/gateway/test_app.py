@@ -10,6 +10,7 @@ from fastapi.testclient import TestClient
 from gateway.app import create_app
 from shared.settings import Settings
 from shared.tensors import encode_png
+from tests.auth_fixtures import ROBOT_HEADERS
 from tests.gateway.fakes import FakeStages, observation_png
 
 PLANS = [[[0.0, 0.0, 0.3, 0.0]] * 6] * 2
@@ -18,7 +19,7 @@ PLANS = [[[0.0, 0.0, 0.3, 0.0]] * 6] * 2
 @pytest.fixture
 def client(tmp_path):
     app = create_app(Settings(record_dir=tmp_path / "records", max_body_mb=1.0), stages=FakeStages())
-    with TestClient(app) as c:
+    with TestClient(app, headers=ROBOT_HEADERS) as c:
         yield c
 
 
@@ -41,7 +42,7 @@ def test_select_answers_and_records(client, tmp_path):
 
 def test_select_escalates_when_a_stage_fails(tmp_path):
     app = create_app(Settings(record_dir=tmp_path), stages=FakeStages(fail="depth"))
-    with TestClient(app) as c:
+    with TestClient(app, headers=ROBOT_HEADERS) as c:
         answer = c.post("/v1/select", json=_body()).json()
     assert answer["decision"] == "escalate" and answer["selected"] is None
     assert answer["plans"][0]["reason"].startswith("stage depth failed")
@@ -89,7 +90,7 @@ def test_reimagine_returns_composited_frames(client):
 
 
 def test_reimagine_stage_failure_is_502(tmp_path):
-    with TestClient(create_app(Settings(record_dir=tmp_path), stages=FakeStages(fail="world_model"))) as c:
+    with TestClient(create_app(Settings(record_dir=tmp_path), stages=FakeStages(fail="world_model")), headers=ROBOT_HEADERS) as c:
         response = c.post("/v1/reimagine", json={"observation": observation_png(), "plans": PLANS})
     assert response.status_code == 502 and response.json()["detail"][0]["field"] == "world_model"
 

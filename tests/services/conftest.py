@@ -14,6 +14,7 @@ from fastapi.testclient import TestClient
 from shared.constants import IMAGE_SIZE
 from shared.settings import Settings
 from shared.tensors import encode_array
+from tests.auth_fixtures import SERVICE_HEADERS
 
 
 def tensor_json(array: np.ndarray) -> dict:
@@ -41,7 +42,7 @@ def client_with_backend(create_app: Callable, backend: object, **settings) -> It
     """A TestClient over create_app(Settings(**settings)) with `backend` preset (nothing loads)."""
     app = create_app(Settings(**settings))
     app.state.backend = backend
-    with TestClient(app) as client:
+    with TestClient(app, headers=SERVICE_HEADERS) as client:
         yield client
 
 
@@ -53,7 +54,7 @@ def check_readiness_waits_for_backend(create_app: Callable, service: str, backen
         release.wait(30)
         return backend
 
-    with TestClient(create_app(Settings(), loader=loader)) as client:
+    with TestClient(create_app(Settings(), loader=loader), headers=SERVICE_HEADERS) as client:
         assert client.get("/healthz").json() == {"service": service, "alive": True}
         not_ready = client.get("/readyz")
         assert not_ready.status_code == 503 and not_ready.json()["ready"] is False

@@ -46,7 +46,7 @@ def test_stack_children_get_every_url():
 def test_stack_runs_two_services_and_stops_them(tmp_path):
     ports = {"segmentation": free_port(), "inpainting": free_port()}
     with Stack(["segmentation", "inpainting"], ports=ports, log_dir=tmp_path, ready_timeout_s=60) as stack:
-        with httpx.Client(trust_env=False, timeout=10) as client:
+        with httpx.Client(trust_env=False, timeout=10, headers=stack.service_headers) as client:
             assert client.get(stack.urls["inpainting"] + "/readyz").json()["ready"] is True
             response = client.post(stack.urls["segmentation"] + "/v1/segment", json={"images": tensor_json(frames(2))})
         assert response.status_code == 200, response.text

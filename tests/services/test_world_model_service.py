@@ -134,9 +134,10 @@ def test_embedded_backend_through_the_app_loader(tiny_checkpoint):
     from fastapi.testclient import TestClient
 
     from shared.settings import Settings
+    from tests.auth_fixtures import SERVICE_HEADERS
 
     settings = Settings(world_model_checkpoint=tiny_checkpoint)
-    with TestClient(create_app(settings)) as client:
+    with TestClient(create_app(settings), headers=SERVICE_HEADERS) as client:
         join_loader("world_model")
         response = client.post("/v1/rollout", json=body(plan_batch=plans(2, 3)))
     assert response.status_code == 200, response.text
@@ -162,7 +163,7 @@ def test_world_model_process_serves_a_checkpoint(tiny_checkpoint, tmp_path):
 
     stack = Stack(["world_model"], ports={"world_model": free_port()}, log_dir=tmp_path, ready_timeout_s=120,
                   env={"REOI_WORLD_MODEL_CHECKPOINT": str(tiny_checkpoint)})
-    with stack, httpx.Client(trust_env=False, timeout=60) as client:
+    with stack, httpx.Client(trust_env=False, timeout=60, headers=stack.service_headers) as client:
         response = client.post(stack.urls["world_model"] + "/v1/rollout", json=body(plan_batch=plans(4, 6)))
         ready = client.get(stack.urls["world_model"] + "/readyz").json()
     assert response.status_code == 200, response.text

@@ -11,6 +11,7 @@ from services.verifier.backends import load_backend
 from services.verifier.backends.geometric import GeometricBackend
 from shared.settings import Settings
 from shared.tensors import encode_array
+from tests.auth_fixtures import SERVICE_HEADERS
 from tests.verifier.layers import pick_and_place, plans, static_layer
 
 BOX = (24, 36, 26, 38)
@@ -20,7 +21,7 @@ BOX = (24, 36, 26, 38)
 def client():
     app = create_app(Settings())
     app.state.backend = GeometricBackend()
-    with TestClient(app) as c:
+    with TestClient(app, headers=SERVICE_HEADERS) as c:
         yield c
 
 
