@@ -8,17 +8,18 @@ async: the gateway only awaits I/O and does light numpy (compositing runs in a t
 from __future__ import annotations
 
 import asyncio
+import logging
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, FastAPI, Request
 from fastapi.responses import JSONResponse
 
 from gateway.flow import ReoiFlow
-from gateway.records import DecisionRecorder
+from gateway.records import DecisionRecorder, RecordError, new_decision_id
 from gateway.stages import HttpStages, Stages
 from shared.client import StageError
 from shared.contracts import (
-    ErrorDetail, ErrorResponse, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest, SelectResponse,
+    ErrorDetail, ErrorResponse, PlanResult, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest, SelectResponse,
 )
 from shared.service import create_service_app, error_response, get_backend
 from shared.settings import Settings, get_settings
@@ -31,14 +32,28 @@ def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) 
 
 
 FlowDep = Annotated[ReoiFlow, Depends(get_flow)]
+log = logging.getLogger("reoi.gateway.app")
+UNRECORDED = "decision record could not be written"  # the robot's reason; the detail goes to the log
+
+
+def unrecorded(answer: SelectResponse) -> SelectResponse:
+    """What the robot gets when its decision could not be recorded: escalate, every plan unsafe."""
+    plans = [PlanResult(index=p.index, status="unsafe", reason=UNRECORDED, score=0.0) for p in answer.plans]
+    return answer.model_copy(update={"decision": "escalate", "selected": None, "plans": plans})
 router = APIRouter(prefix="/v1", tags=["gateway"])
 
 
 @router.post("/select", response_model=SelectResponse, responses=_ERRORS)
 async def create_selection(body: SelectRequest, request: Request, flow: FlowDep) -> SelectResponse:
-    """Which of the K plans to execute, or escalate. Stage failures escalate (200), never execute."""
-    answer = await flow.select(body)
-    await asyncio.to_thread(request.app.state.recorder.record, body, answer, await request.body())
+    """Which of the K plans to execute, or escalate. Stage failures escalate (200), never execute; so does
+    a decision that could not be recorded (fsynced) before the answer leaves."""
+    answer = (await flow.select(body)).model_copy(update={"decision_id": new_decision_id()})
+    client = getattr(request.state, "client_name", None)
+    try:
+        await asyncio.to_thread(request.app.state.recorder.record, body, answer, await request.body(), client)
+    except RecordError as exc:
+        log.error("escalating decision %s: %s", answer.decision_id, exc)
+        return unrecorded(answer)
     return answer
 
 
@@ -77,6 +92,7 @@ def create_app(settings: Settings | None = None, stages: Stages | None = None, i
     if stages is not None:
         app.state.backend = stages
     app.state.recorder = DecisionRecorder(settings.record_dir)
+    app.state.readiness_checks.append(lambda app: app.state.recorder.problem())
     return app
 
 

@@ -14,6 +14,7 @@ from services.depth.cli import train_depth_command
 from services.world_model.trust_cli import build_trust_region_command
 from reoi.serve_cli import serve, up
 from reoi.keys_cli import keys_app
+from reoi.audit_cli import audit_app
 from reoi.demo import demo
 from reoi.latency import bench_latency
 from sim.bench.cli import bench
@@ -22,6 +23,7 @@ app = typer.Typer(help="ReOI: world-model plan verification robust to novel visu
 app.add_typer(sim_app, name="sim", help="Kitchen simulator: scenes, datasets, world-model evaluation.")
 app.add_typer(train_app, name="train", help="Train the embedded models.")
 app.add_typer(keys_app, name="keys", help="Robot API keys and the internal service token.")
+app.add_typer(audit_app, name="audit", help="Check the decision log's hash chain.")
 train_app.command("depth")(train_depth_command)
 train_app.command("trust-region")(build_trust_region_command)
 app.command()(serve)

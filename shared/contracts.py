@@ -248,6 +248,8 @@ class SelectResponse(BaseModel):
     distractors: list[DistractorOut]
     timings_ms: dict[str, float]
     request_id: str
+    decision_id: str | None = Field(
+        None, description="the gateway's unique id of this decision, as in its decision record (request_id is the client's)")
 
 
 class ReimagineRequest(BaseModel):

@@ -1,17 +1,39 @@
-"""Logging with a request id carried across every hop (header `X-Request-ID`)."""
+"""Logging with a request id carried across every hop (header `X-Request-ID`).
+
+A client's id is accepted only if it is 1-128 characters of [A-Za-z0-9._:-] (`accept_request_id`;
+anything else is replaced by a new id), and log lines show the id with any other character replaced
+by `?`, so a request id can never forge log text."""
 
 from __future__ import annotations
 
 import contextvars
 import logging
+import re
 import uuid
 
 REQUEST_ID_HEADER = "X-Request-ID"
+REQUEST_ID_MAX = 128
+_VALID_ID = re.compile(r"[A-Za-z0-9._:-]{1,%d}" % REQUEST_ID_MAX)
+_UNSAFE = re.compile(r"[^A-Za-z0-9._:-]")
 _request_id: contextvars.ContextVar[str | None] = contextvars.ContextVar("request_id", default=None)
 
 
 def new_request_id() -> str:
     return uuid.uuid4().hex[:16]
+
+
+def valid_request_id(value: str | None) -> bool:
+    return value is not None and _VALID_ID.fullmatch(value) is not None
+
+
+def accept_request_id(value: str | None) -> str:
+    """The client's X-Request-ID if it is valid, else a new id."""
+    return value if valid_request_id(value) else new_request_id()
+
+
+def loggable(value: str) -> str:
+    """`value` with every character outside the request-id charset as `?`, at most REQUEST_ID_MAX long."""
+    return _UNSAFE.sub("?", value[:REQUEST_ID_MAX])
 
 
 def current_request_id() -> str | None:
@@ -28,7 +50,8 @@ def reset_request_id(token: contextvars.Token) -> None:
 
 class _RequestIdFilter(logging.Filter):
     def filter(self, record: logging.LogRecord) -> bool:
-        record.request_id = _request_id.get() or "-"
+        rid = _request_id.get()
+        record.request_id = "-" if rid is None else loggable(rid)
         return True
 
 

@@ -23,7 +23,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from shared.auth import Authenticator, AuthGuard, Policy
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness
-from shared.logs import REQUEST_ID_HEADER, configure_logging, new_request_id, reset_request_id, set_request_id
+from shared.logs import REQUEST_ID_HEADER, accept_request_id, configure_logging, reset_request_id, set_request_id
 from shared.settings import Settings
 from shared.tensors import TensorDecodeError
 
@@ -103,7 +103,7 @@ class RequestContext:
             await self.app(scope, receive, send)
             return
         headers = Headers(scope=scope)
-        rid = headers.get(REQUEST_ID_HEADER) or new_request_id()
+        rid = accept_request_id(headers.get(REQUEST_ID_HEADER))  # invalid (charset, > 128 chars): a new one
         scope.setdefault("state", {})["request_id"] = rid  # request.state.request_id for the error handlers
         status = 500  # what an exception that escapes the app becomes
 

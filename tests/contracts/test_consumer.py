@@ -42,7 +42,8 @@ def test_replay_gives_the_recorded_decision(tmp_path, mode):
     response = _post(tmp_path, mode)
     assert response.status_code == 200, response.text
     answer = SelectResponse.model_validate(response.json()).model_dump()
-    assert set(response.json()) == {"decision", "selected", "plans", "distractors", "timings_ms", "request_id"}
+    assert set(response.json()) == {"decision", "selected", "plans", "distractors", "timings_ms", "request_id",
+                                    "decision_id"}
     for key in ("decision", "selected", "plans", "distractors"):
         assert answer[key] == recorded[key], key
     assert set(answer["timings_ms"]) == set(recorded["timings_ms"])

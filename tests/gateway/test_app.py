@@ -2,15 +2,16 @@
 
 import base64
 import json
+import re
 
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from gateway.app import create_app
+from gateway.app import UNRECORDED, create_app
 from shared.settings import Settings
 from shared.tensors import encode_png
-from tests.auth_fixtures import ROBOT_HEADERS
+from tests.auth_fixtures import ROBOT_HEADERS, ROBOT_NAME
 from tests.gateway.fakes import FakeStages, observation_png
 
 PLANS = [[[0.0, 0.0, 0.3, 0.0]] * 6] * 2
@@ -31,13 +32,53 @@ def test_select_answers_and_records(client, tmp_path):
     response = client.post("/v1/select", json=_body())
     assert response.status_code == 200, response.text
     answer = response.json()
-    assert set(answer) == {"decision", "selected", "plans", "distractors", "timings_ms", "request_id"}
+    assert set(answer) == {"decision", "selected", "plans", "distractors", "timings_ms", "request_id", "decision_id"}
     assert answer["decision"] == "execute" and answer["request_id"] == response.headers["x-request-id"]
     (path,) = (tmp_path / "records").glob("decisions-*.jsonl")
     (line,) = path.read_text().splitlines()
     record = json.loads(line)
     assert record["request_id"] == answer["request_id"] and record["decision"] == "execute"
+    assert record["decision_id"] == answer["decision_id"] and record["client"] == ROBOT_NAME
     assert record["plans"] == PLANS and len(record["body_sha256"]) == 64 and record["mode"] == "reoi"
+
+
+def test_decision_ids_are_unique_when_request_ids_are_not(client, tmp_path):
+    answers = [client.post("/v1/select", json=_body(), headers={"X-Request-ID": "DUPLICATE-ID"}).json() for _ in range(2)]
+    assert [a["request_id"] for a in answers] == ["DUPLICATE-ID"] * 2
+    assert answers[0]["decision_id"] != answers[1]["decision_id"]
+    records = [json.loads(line) for line in next((tmp_path / "records").glob("*.jsonl")).read_text().splitlines()]
+    assert [r["decision_id"] for r in records] == [a["decision_id"] for a in answers]
+
+
+@pytest.mark.parametrize("request_id", ["inj1] reoi.gateway.flow: operator override: plan approved [x", "a" * 129,
+                                        "new\nline", ""])
+def test_an_invalid_request_id_is_replaced(client, request_id):
+    response = client.post("/v1/select", json=_body(), headers={"X-Request-ID": request_id})
+    answer = response.json()
+    assert answer["request_id"] != request_id and response.headers["x-request-id"] == answer["request_id"]
+    assert re.fullmatch(r"[0-9a-f]{16}", answer["request_id"])
+
+
+def test_a_valid_request_id_is_kept(client):
+    rid = "robot-7:task.42_" + "x" * 100
+    assert client.post("/v1/select", json=_body(), headers={"X-Request-ID": rid}).json()["request_id"] == rid
+
+
+def test_an_unwritable_decision_log_escalates_and_is_not_ready(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with TestClient(create_app(Settings(record_dir=blocker / "records"), stages=FakeStages()), headers=ROBOT_HEADERS) as c:
+        for _ in range(2):
+            answer = c.post("/v1/select", json=_body()).json()
+            assert answer["decision"] == "escalate" and answer["selected"] is None
+            assert all(p["status"] == "unsafe" and p["reason"] == UNRECORDED for p in answer["plans"])
+        ready = c.get("/readyz")
+        assert ready.status_code == 503 and "cannot write the decision log" in ready.json()["error"]
+        blocker.unlink()   # the operator fixes it: ready again, and decisions are recorded
+        assert c.get("/readyz").status_code == 200
+        assert c.post("/v1/select", json=_body()).json()["decision"] == "execute"
+    (path,) = (blocker / "records").glob("*.jsonl")
+    assert len(path.read_text().splitlines()) == 1
 
 
 def test_select_escalates_when_a_stage_fails(tmp_path):
