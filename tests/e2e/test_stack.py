@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import json
+import os
+import signal
+import threading
+import time
+
 import httpx
 import pytest
 
 from reoi.demo import make_scene
+from reoi.stack import STACK_KEY_NAME
 from shared.contracts import SelectResponse
 
 pytestmark = pytest.mark.e2e
@@ -31,12 +38,56 @@ def test_select_over_http_answers_the_contract(stack):
     assert answer.request_id in record.read_text()
 
 
-def test_a_killed_stage_makes_the_gateway_escalate(stack):
-    depth = stack.services["depth"].process
-    depth.terminate()
-    depth.wait(timeout=30)
-    response = _select(stack, make_scene(plans=2, steps=5).select_body(mode="direct"))
-    assert response.status_code == 200
-    answer = response.json()
+def test_requests_without_credentials_get_401_at_the_gateway_and_at_a_stage(stack):
+    body = make_scene(plans=2, steps=5).select_body(mode="direct")
+    for headers in ({}, stack.service_headers):
+        response = httpx.post(stack.urls["gateway"] + "/v1/select", json=body, headers=headers, timeout=30, trust_env=False)
+        assert response.status_code == 401 and response.headers["www-authenticate"].startswith("Bearer")
+    for headers in ({}, stack.robot_headers):   # the bypass: a verdict straight from the verifier
+        response = httpx.post(stack.urls["verifier"] + "/v1/verify", json={}, headers=headers, timeout=30, trust_env=False)
+        assert response.status_code == 401
+
+
+def test_the_decision_log_verifies_and_names_the_client(stack):
+    from gateway.audit import verify
+
+    report = verify([stack.out_dir / "decisions"])
+    assert report.ok, report.problems
+    (path,) = (stack.out_dir / "decisions").glob("decisions-*.jsonl")
+    assert all(json.loads(line)["client"] == STACK_KEY_NAME for line in path.read_text().splitlines())
+
+
+def _wait_for(condition, timeout_s: float, what: str) -> None:
+    deadline, pause = time.monotonic() + timeout_s, threading.Event()
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        pause.wait(0.05)
+
+
+def test_a_stage_killed_with_sigkill_escalates_until_the_supervisor_restarts_it(stack):
+    depth = stack.services["depth"]
+    others = {name: svc.process.pid for name, svc in stack.services.items() if name != "depth"}
+    stack.restart_backoff_s = 3600.0     # hold the restart until the escalation is seen
+    stack.start_supervisor()
+    old_pid = depth.process.pid
+    os.kill(old_pid, signal.SIGKILL)
+    _wait_for(lambda: depth.restart_at is not None, 30, "the supervisor to notice the exit")
+    body = make_scene(plans=2, steps=5).select_body(mode="direct")
+    answer = _select(stack, body).json()
     assert answer["decision"] == "escalate" and answer["selected"] is None
     assert all(p["status"] == "unsafe" and p["reason"].startswith("stage depth failed") for p in answer["plans"])
+    depth.restart_at = time.monotonic()  # release the held restart
+    _wait_for(lambda: depth.restarts == 1, 30, "the restart")
+
+    def ready() -> bool:
+        try:
+            return httpx.get(depth.url + "/readyz", timeout=5, trust_env=False).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    _wait_for(ready, 180, "the restarted depth's /readyz")
+    assert depth.process.pid != old_pid
+    assert {name: svc.process.pid for name, svc in stack.services.items() if name != "depth"} == others
+    answer = _select(stack, body).json()
+    assert not any(p["reason"].startswith("stage ") for p in answer["plans"]), "every stage answers again"
