@@ -4,6 +4,15 @@
 #   docker compose up --scale segmentation=2
 # GPU backends: uncomment a `deploy.resources.reservations.devices` block and select the backend
 # and model folder through REOI_* settings (see docs/BACKENDS.md).
+# Credentials (docker secrets, from files on the host): create them first and let the image's user read them:
+#   reoi keys init && reoi keys add robot-1 && sudo chown 10001 out/secrets/*
+# The gateway gets the robot keys (hashes) and the service token; each stage only the service token.
+secrets:
+  api_keys: {file: ./out/secrets/api_keys}
+  service_token: {file: ./out/secrets/service_token}
+
+x-stage-secrets: &stage-secrets
+  REOI_SERVICE_TOKEN_FILE: /run/secrets/service_token
 x-healthcheck: &readyz
   interval: 5s
   timeout: 3s
@@ -25,8 +34,11 @@ services:
     <<: *light
     command: ["reoi", "serve", "gateway"]
     ports: ["8000:8000"]
+    secrets: [api_keys, service_token]
     environment:
       REOI_PORT: "8000"
+      REOI_API_KEYS_FILE: /run/secrets/api_keys
+      REOI_SERVICE_TOKEN_FILE: /run/secrets/service_token
       REOI_WORLD_MODEL_URL: http://world-model:8001
       REOI_SEGMENTATION_URL: http://segmentation:8002
       REOI_INPAINTING_URL: http://inpainting:8003
@@ -47,7 +59,9 @@ services:
     <<: *torch
     command: ["reoi", "serve", "world_model"]
     expose: ["8001"]
+    secrets: [service_token]
     environment:
+      <<: *stage-secrets
       REOI_PORT: "8001"
       REOI_WORLD_MODEL_BACKEND: embedded
       REOI_TORCH_THREADS: "2"
@@ -74,7 +88,9 @@ services:
     <<: *light
     command: ["reoi", "serve", "segmentation"]
     expose: ["8002"]
+    secrets: [service_token]
     environment:
+      <<: *stage-secrets
       REOI_PORT: "8002"
       REOI_SEGMENTATION_BACKEND: opencv
       # Grounded-SAM2 instead (image: reoi:torch with '.[sam2]', docs/BACKENDS.md):
@@ -93,7 +109,9 @@ services:
     <<: *light
     command: ["reoi", "serve", "inpainting"]
     expose: ["8003"]
+    secrets: [service_token]
     environment:
+      <<: *stage-secrets
       REOI_PORT: "8003"
       REOI_INPAINTING_BACKEND: opencv
       # LaMa (a TorchScript file) or a diffusers pipeline folder instead (image: reoi:torch with '.[inpaint]'):
@@ -110,7 +128,9 @@ services:
     <<: *torch
     command: ["reoi", "serve", "depth"]
     expose: ["8004"]
+    secrets: [service_token]
     environment:
+      <<: *stage-secrets
       REOI_PORT: "8004"
       REOI_DEPTH_BACKEND: embedded
       # Depth Anything V2 instead (image with '.[depth_anything]'):
@@ -127,7 +147,9 @@ services:
     <<: *light
     command: ["reoi", "serve", "verifier"]
     expose: ["8005"]
+    secrets: [service_token]
     environment:
+      <<: *stage-secrets
       REOI_PORT: "8005"
       REOI_VERIFIER_BACKEND: geometric
     healthcheck:

@@ -1,6 +1,7 @@
 """`reoi demo`: the whole stack on this machine, one decision, and an HTML report.
 
-Starts the six processes (reoi.stack.Stack, embedded backends, free loopback ports), waits for
+Starts the six processes (reoi.stack.Stack, embedded backends, free loopback ports, a robot key and
+service token of its own that live only as long as the stack), waits for
 /readyz, builds a simulator scene with novel distractors (sim/distractors/default.json) and K=8
 plans of T=8 steps from the plan sampler, sends one POST /v1/select (return_frames=true) and
 writes, under out/demo/:

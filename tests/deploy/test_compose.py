@@ -67,3 +67,15 @@ def test_dockerfile_has_both_targets_and_pins_torch():
     assert installs, "the torch target installs torch"
     for line in installs:
         assert "torch==2.13.0" in line
+
+
+def test_credentials_come_from_docker_secrets_and_only_the_gateway_holds_robot_keys():
+    secrets = yaml.safe_load((ROOT / "compose.yaml").read_text())["secrets"]
+    defaults = {name: Settings.model_fields[f"{name}_file"].default for name in ("api_keys", "service_token")}
+    assert {name: ROOT / s["file"] for name, s in secrets.items()} == defaults, "where `reoi keys init` writes them"
+    for name in SERVICES:
+        svc = COMPOSE[compose_name(name)]
+        assert svc["environment"]["REOI_SERVICE_TOKEN_FILE"] == "/run/secrets/service_token"
+        robot = name == "gateway"
+        assert set(svc["secrets"]) == ({"api_keys", "service_token"} if robot else {"service_token"})
+        assert ("REOI_API_KEYS_FILE" in svc["environment"]) is robot
