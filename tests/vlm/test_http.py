@@ -20,6 +20,7 @@ from shared.client import ServiceClient, StageError
 from shared.contracts import DistractorResponse
 from shared.logs import set_request_id
 from shared.settings import Settings
+from tests.auth_fixtures import SERVICE_HEADERS, SERVICE_TOKEN
 from tests.vlm.conftest import API_KEY, MODEL, vlm_settings
 from tests.vlm.scene import distractor_request
 
@@ -103,7 +104,7 @@ def _loaded(client: TestClient) -> dict:
 
 
 def test_readyz_names_the_backend_and_model_not_the_key(replay):
-    with TestClient(create_app(vlm_settings(replay))) as client:
+    with TestClient(create_app(vlm_settings(replay)), headers=SERVICE_HEADERS) as client:
         ready = _loaded(client)
         assert (ready["ready"], ready["backend"], ready["model"]) == (True, "openai", MODEL)
         assert KEY_TAIL not in client.get("/readyz").text
@@ -127,7 +128,7 @@ def test_a_failed_vlm_call_is_a_stage_error_for_the_gateway(replay):
     transport = httpx.ASGITransport(app=app, raise_app_exceptions=False)
 
     async def call() -> DistractorResponse:
-        client = ServiceClient("verifier", "http://verifier", timeout_s=5.0, transport=transport)
+        client = ServiceClient("verifier", "http://verifier", timeout_s=5.0, transport=transport, token=SERVICE_TOKEN)
         return await client.post("/v1/distractors", distractor_request(), DistractorResponse)
 
     with pytest.raises(StageError) as failed:
@@ -137,7 +138,7 @@ def test_a_failed_vlm_call_is_a_stage_error_for_the_gateway(replay):
 
 
 def test_an_exhausted_retry_budget_answers_502_naming_the_vlm(replay):
-    with TestClient(create_app(vlm_settings(replay, vlm_max_retries=1))) as client:
+    with TestClient(create_app(vlm_settings(replay, vlm_max_retries=1)), headers=SERVICE_HEADERS) as client:
         _loaded(client)
         replay.queue("server_unavailable", "server_unavailable")
         r = client.post("/v1/distractors", json=distractor_request().model_dump())
