@@ -52,6 +52,7 @@ def up(
     from rich.table import Table
 
     from reoi.stack import Stack, StackError, new_log_dir
+    from shared.auth import parse_keys
 
     try:
         names = parse_names(only)
@@ -77,7 +78,9 @@ def up(
             table.add_row(name, svc.url, str(svc.log_path))
         console.print(table)
         keys, _ = stack.credential_files
-        console.print(f"robot keys: {keys} (add one: reoi keys add NAME). Ctrl-C stops them.")
+        if "gateway" in names and not parse_keys(keys.read_text()):
+            console.print(f"[yellow]{keys} holds no robot key yet: every /v1/* call gets 401 until `reoi keys add NAME`")
+        console.print(f"robot keys: {keys}. Ctrl-C stops them.")
         idle = threading.Event()
         while not idle.wait(0.2):
             stack.supervise()

@@ -27,6 +27,8 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
+from fastapi import Security
+from fastapi.security import HTTPBearer
 from starlette.datastructures import Headers
 from starlette.types import ASGIApp, Receive, Scope, Send
 
@@ -40,6 +42,8 @@ SERVICE_CLIENT = "gateway"  # request.state.client_name of a caller holding the 
 KEY_PREFIX = "reoi_"
 _NAME = re.compile(r"^[A-Za-z0-9._-]{1,64}$")
 _HEX = re.compile(r"^[0-9a-f]{64}$")
+# OpenAPI only: routes declare the bearer scheme (for /docs and schemathesis); AuthGuard does the checking
+BEARER_DOC = Security(HTTPBearer(auto_error=False, description="a robot API key (gateway) or the service token (stages)"))
 
 
 def sha256_hex(value: str) -> str:
@@ -190,7 +194,7 @@ class AuthGuard:
         if allowed:
             await self.app(scope, receive, send)
             return
-        log.warning("401 %s %s: %s", scope.get("method"), scope["path"], reason)
+        log.warning("401 %s %r: %s", scope.get("method"), scope["path"][:200], reason)  # %r: a path cannot forge lines
         await unauthorized(reason, state.get("request_id"))(scope, receive, send)
 
 

@@ -21,7 +21,7 @@ from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, H
 from starlette.datastructures import Headers, MutableHeaders
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from shared.auth import Authenticator, AuthGuard, Policy
+from shared.auth import BEARER_DOC, Authenticator, AuthGuard, Policy
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness
 from shared.logs import REQUEST_ID_HEADER, accept_request_id, configure_logging, reset_request_id, set_request_id
 from shared.settings import Settings
@@ -203,6 +203,6 @@ def create_service_app(
     def read_metrics() -> Response:
         return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
 
-    app.include_router(router)
+    app.include_router(router, dependencies=[BEARER_DOC])  # documents the bearer scheme; AuthGuard enforces it
     logging.getLogger("uvicorn.access").setLevel(logging.WARNING)
     return app

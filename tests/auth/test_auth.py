@@ -160,3 +160,11 @@ async def _send_the_token():
     await stages.readiness()
     await stages.aclose()
     assert seen == [f"Bearer {SERVICE_TOKEN}"] * 6
+
+
+def test_openapi_documents_the_bearer_scheme_on_routes_not_probes(stage):
+    spec = stage.get("/openapi.json", headers=SERVICE_HEADERS).json()
+    assert spec["components"]["securitySchemes"]["HTTPBearer"]["scheme"] == "bearer"
+    assert spec["paths"]["/v1/inpaint"]["post"]["security"] == [{"HTTPBearer": []}]
+    assert "401" in spec["paths"]["/v1/inpaint"]["post"]["responses"]
+    assert "security" not in spec["paths"]["/readyz"]["get"]
