@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import threading
 import time
 
 import httpx
@@ -14,6 +13,7 @@ import pytest
 from reoi.demo import make_scene
 from reoi.stack import STACK_KEY_NAME
 from shared.contracts import SelectResponse
+from tests.polling import wait_for
 
 pytestmark = pytest.mark.e2e
 
@@ -57,14 +57,6 @@ def test_the_decision_log_verifies_and_names_the_client(stack):
     assert all(json.loads(line)["client"] == STACK_KEY_NAME for line in path.read_text().splitlines())
 
 
-def _wait_for(condition, timeout_s: float, what: str) -> None:
-    deadline, pause = time.monotonic() + timeout_s, threading.Event()
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        pause.wait(0.05)
-
-
 def test_a_stage_killed_with_sigkill_escalates_until_the_supervisor_restarts_it(stack):
     depth = stack.services["depth"]
     others = {name: svc.process.pid for name, svc in stack.services.items() if name != "depth"}
@@ -72,13 +64,13 @@ def test_a_stage_killed_with_sigkill_escalates_until_the_supervisor_restarts_it(
     stack.start_supervisor()
     old_pid = depth.process.pid
     os.kill(old_pid, signal.SIGKILL)
-    _wait_for(lambda: depth.restart_at is not None, 30, "the supervisor to notice the exit")
+    wait_for(lambda: depth.restart_at is not None, 30, "the supervisor to notice the exit")
     body = make_scene(plans=2, steps=5).select_body(mode="direct")
     answer = _select(stack, body).json()
     assert answer["decision"] == "escalate" and answer["selected"] is None
     assert all(p["status"] == "unsafe" and p["reason"].startswith("stage depth failed") for p in answer["plans"])
     depth.restart_at = time.monotonic()  # release the held restart
-    _wait_for(lambda: depth.restarts == 1, 30, "the restart")
+    wait_for(lambda: depth.restarts == 1, 30, "the restart")
 
     def ready() -> bool:
         try:
@@ -86,7 +78,7 @@ def test_a_stage_killed_with_sigkill_escalates_until_the_supervisor_restarts_it(
         except httpx.HTTPError:
             return False
 
-    _wait_for(ready, 180, "the restarted depth's /readyz")
+    wait_for(ready, 180, "the restarted depth's /readyz")
     assert depth.process.pid != old_pid
     assert {name: svc.process.pid for name, svc in stack.services.items() if name != "depth"} == others
     answer = _select(stack, body).json()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import signal
-import threading
 import time
 
 import httpx
@@ -17,6 +16,7 @@ from reoi.stack import DEFAULT_LOG_DIR, Stack, StackError, free_port
 from shared.constants import DEFAULT_PORTS, IMAGE_SIZE
 from shared.contracts import SegmentResponse
 
+from tests.polling import wait_for
 from tests.services.conftest import frames, tensor_json
 
 
@@ -71,14 +71,6 @@ def test_stack_reports_a_process_that_exits(tmp_path):
     assert all(svc.process.poll() is not None for svc in stack.services.values())
 
 
-def _wait_for(condition, timeout_s: float, what: str) -> None:
-    deadline, pause = time.monotonic() + timeout_s, threading.Event()
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        pause.wait(0.05)
-
-
 class _Exited:
     returncode, pid = -9, 0
 
@@ -128,7 +120,7 @@ def test_a_service_killed_with_sigkill_is_restarted_and_the_rest_keep_running(tm
         segmentation, inpainting = stack.services["segmentation"], stack.services["inpainting"]
         seg_pid, old_pid = segmentation.process.pid, inpainting.process.pid
         os.kill(old_pid, signal.SIGKILL)
-        _wait_for(lambda: inpainting.restarts == 1, 30, "the restart")
+        wait_for(lambda: inpainting.restarts == 1, 30, "the restart")
         with httpx.Client(trust_env=False, timeout=5, headers=stack.service_headers) as client:
             def ready() -> bool:
                 try:
@@ -136,7 +128,7 @@ def test_a_service_killed_with_sigkill_is_restarted_and_the_rest_keep_running(tm
                 except httpx.HTTPError:
                     return False
 
-            _wait_for(ready, 60, "the restarted inpainting's /readyz")
+            wait_for(ready, 60, "the restarted inpainting's /readyz")
             assert client.post(stack.urls["segmentation"] + "/v1/segment",
                                json={"images": tensor_json(frames(1))}).status_code == 200
         assert inpainting.process.pid != old_pid and segmentation.process.pid == seg_pid
