@@ -19,12 +19,14 @@ from gateway.records import DecisionRecorder, RecordError, new_decision_id
 from gateway.stages import HttpStages, Stages
 from shared.client import StageError
 from shared.contracts import (
-    ErrorDetail, ErrorResponse, PlanResult, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest, SelectResponse,
+    ErrorDetail, ErrorResponse, PlanResult, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest,
+    SelectResponse,
 )
 from shared.service import create_service_app, error_response, get_backend
 from shared.settings import Settings, get_settings
 
-_ERRORS = {401: {"model": ErrorResponse}, 413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "gateway starting"}}
+_ERRORS = {401: {"model": ErrorResponse}, 413: {"model": ErrorResponse}, 422: {"model": ErrorResponse},
+           503: {"description": "gateway starting"}}
 
 
 def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) -> ReoiFlow:
@@ -40,6 +42,8 @@ def unrecorded(answer: SelectResponse) -> SelectResponse:
     """What the robot gets when its decision could not be recorded: escalate, every plan unsafe."""
     plans = [PlanResult(index=p.index, status="unsafe", reason=UNRECORDED, score=0.0) for p in answer.plans]
     return answer.model_copy(update={"decision": "escalate", "selected": None, "plans": plans})
+
+
 router = APIRouter(prefix="/v1", tags=["gateway"])
 
 

@@ -21,6 +21,8 @@ def verify_log(
     for problem in report.problems:
         typer.echo(problem, err=True)
     if not report.ok:
-        typer.echo(f"FAILED: {len(report.problems)} problem(s) in {report.records} records, {len(report.files)} file(s)")
+        typer.echo(f"FAILED: {len(report.problems)} problem(s) in {report.records} records, "
+                   f"{len(report.files)} file(s)")
         raise typer.Exit(1)
-    typer.echo(f"ok: {report.records} records in {len(report.files)} file(s), chain intact; last sha256 {report.last_sha256}")
+    typer.echo(f"ok: {report.records} records in {len(report.files)} file(s), chain intact; "
+               f"last sha256 {report.last_sha256}")

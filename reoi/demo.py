@@ -100,7 +100,8 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
     ports = {name: free_port() for name in SERVICES}
     print(f"starting {', '.join(SERVICES)} (logs in {out_dir / 'logs'}) ...", flush=True)
     with Stack(SERVICES, ports=ports, log_dir=out_dir / "logs", env=env, ready_timeout_s=ready_timeout_s) as stack:
-        with httpx.Client(base_url=stack.urls["gateway"], timeout=600, trust_env=False, headers=stack.robot_headers) as client:
+        with httpx.Client(base_url=stack.urls["gateway"], timeout=600, trust_env=False,
+                          headers=stack.robot_headers) as client:
             body = scene.select_body(mode="reoi", return_frames=True)
             (out_dir / "request.json").write_text(json.dumps(body))
             decision = _post(client, "/v1/select", body)

@@ -32,5 +32,6 @@ def add_key(name: Annotated[str, typer.Argument(help="the robot's name, recorded
         key = append_key(settings.api_keys_file, name)
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="NAME") from None
-    typer.echo(f"added {name!r} to {settings.api_keys_file}; its key (shown once, send it as `Authorization: Bearer <key>`):")
+    typer.echo(f"added {name!r} to {settings.api_keys_file}; its key (shown once, "
+               "send it as `Authorization: Bearer <key>`):")
     typer.echo(key)

@@ -60,7 +60,8 @@ def bench_http(body: dict, repeats: int, out: Path) -> tuple[dict, dict[str, int
     times, timings = [], []
     with Stack(SERVICES, ports={n: free_port() for n in SERVICES}, log_dir=out / "logs", env=env,
                ready_timeout_s=300) as stack:
-        with httpx.Client(base_url=stack.urls["gateway"], timeout=300, trust_env=False, headers=stack.robot_headers) as client:
+        with httpx.Client(base_url=stack.urls["gateway"], timeout=300, trust_env=False,
+                          headers=stack.robot_headers) as client:
             for n in range(repeats + 1):
                 start = time.perf_counter()
                 response = client.post("/v1/select", json=body)

@@ -40,7 +40,8 @@ def up(
     only: Annotated[Optional[str], typer.Option(help="comma-separated subset, e.g. segmentation,inpainting")] = None,
     wait: Annotated[bool, typer.Option("--wait/--no-wait", help="wait for every /readyz before printing the table")] = True,
     timeout: Annotated[float, typer.Option(help="seconds to wait for readiness")] = 180.0,
-    log_dir: Annotated[Optional[Path], typer.Option(help="this stack's log folder (default: out/logs/<time>-<pid>)")] = None,
+    log_dir: Annotated[Optional[Path], typer.Option(
+        help="this stack's log folder (default: out/logs/<UTC time>-<pid>)")] = None,
 ) -> None:
     """Start the services as subprocesses, wait until ready, run until Ctrl-C, then stop them.
 
@@ -79,7 +80,8 @@ def up(
         console.print(table)
         keys, _ = stack.credential_files
         if "gateway" in names and not parse_keys(keys.read_text()):
-            console.print(f"[yellow]{keys} holds no robot key yet: every /v1/* call gets 401 until `reoi keys add NAME`")
+            console.print(f"[yellow]{keys} holds no robot key yet: "
+                          "every /v1/* call gets 401 until `reoi keys add NAME`")
         console.print(f"robot keys: {keys}. Ctrl-C stops them.")
         idle = threading.Event()
         while not idle.wait(0.2):

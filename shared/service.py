@@ -30,7 +30,8 @@ from shared.tensors import TensorDecodeError
 
 # The error answers every stage route documents in its OpenAPI (`responses=` of its route).
 ERROR_RESPONSES: dict[int | str, dict] = {
-    401: {"model": ErrorResponse}, 413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend not loaded yet"},
+    401: {"model": ErrorResponse}, 413: {"model": ErrorResponse}, 422: {"model": ErrorResponse},
+    503: {"description": "backend not loaded yet"},
 }
 
 
