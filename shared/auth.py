@@ -185,7 +185,10 @@ class AuthGuard:
         return False, None, "invalid credential"
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
+        if scope["type"] == "websocket":   # no route speaks it; refuse rather than let it past the check
+            await send({"type": "websocket.close", "code": 1008})
+            return
+        if scope["type"] != "http":        # lifespan
             await self.app(scope, receive, send)
             return
         allowed, name, reason = self._client(scope["path"], bearer(Headers(scope=scope)))
