@@ -168,3 +168,26 @@ def test_openapi_documents_the_bearer_scheme_on_routes_not_probes(stage):
     assert spec["paths"]["/v1/inpaint"]["post"]["security"] == [{"HTTPBearer": []}]
     assert "401" in spec["paths"]["/v1/inpaint"]["post"]["responses"]
     assert "security" not in spec["paths"]["/readyz"]["get"]
+
+
+def test_the_bench_client_sends_the_robot_key_to_the_gateway_and_the_token_to_stages():
+    from sim.bench.client import HttpSystem
+
+    seen = {}
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        seen[request.url.host] = request.headers.get("authorization")
+        return httpx.Response(500)
+
+    async def run() -> None:
+        system = HttpSystem("http://gateway", "http://world-model", "http://verifier", api_key=ROBOT_KEY,
+                            service_token=SERVICE_TOKEN)
+        await system.http.aclose()
+        system.http = httpx.AsyncClient(transport=httpx.MockTransport(handler))
+        for call in (system.select({}), system._post("world_model", "/v1/rollout", {})):
+            with pytest.raises(RuntimeError):
+                await call
+        await system.aclose()
+
+    asyncio.run(run())
+    assert seen == {"gateway": f"Bearer {ROBOT_KEY}", "world-model": f"Bearer {SERVICE_TOKEN}"}
