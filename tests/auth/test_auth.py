@@ -191,3 +191,11 @@ def test_the_bench_client_sends_the_robot_key_to_the_gateway_and_the_token_to_st
 
     asyncio.run(run())
     assert seen == {"gateway": f"Bearer {ROBOT_KEY}", "world-model": f"Bearer {SERVICE_TOKEN}"}
+
+
+def test_presented_keys_are_never_logged(gateway, caplog):
+    caplog.set_level("DEBUG")
+    wrong = "reoi_this-is-a-wrong-key-that-must-not-be-logged"
+    gateway.post("/v1/select", json=SELECT, headers={"Authorization": f"Bearer {wrong}"})
+    gateway.post("/v1/select", json=SELECT, headers=ROBOT_HEADERS)
+    assert "401" in caplog.text and wrong not in caplog.text and ROBOT_KEY not in caplog.text
