@@ -16,6 +16,7 @@ from reoi.serve_cli import serve, up
 from reoi.demo import demo
 from reoi.latency import bench_latency
 from sim.bench.cli import bench
+from reoi.settings_table import settings_command
 
 app = typer.Typer(help="ReOI: world-model plan verification robust to novel visual distractors.", no_args_is_help=True)
 app.add_typer(sim_app, name="sim", help="Kitchen simulator: scenes, datasets, world-model evaluation.")
@@ -27,6 +28,7 @@ app.command()(up)
 app.command()(demo)
 app.command("bench-latency")(bench_latency)
 app.command()(bench)
+app.command("settings")(settings_command)
 
 if __name__ == "__main__":  # pragma: no cover
     app()

@@ -26,38 +26,43 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="REOI_", env_file=".env", extra="ignore")
 
     host: str = Field("127.0.0.1", description="interface a service binds to")
-    port: int | None = Field(None, description="port a service binds to; default: its DEFAULT_PORTS entry")
-    log_level: str = "info"
+    port: int | None = Field(None, description="port a service binds to; default: the port of its REOI_<SERVICE>_URL (8000-8005)")
+    log_level: str = Field(
+        "info", description="log level of every process: debug, info, warning, error; `debug` also makes the `reoi` "
+        "CLI print tracebacks")
 
-    gateway_url: str = _url("gateway")
-    world_model_url: str = _url("world_model")
-    segmentation_url: str = _url("segmentation")
-    inpainting_url: str = _url("inpainting")
-    depth_url: str = _url("depth")
-    verifier_url: str = _url("verifier")
+    gateway_url: str = Field(_url("gateway"), description="where clients (`reoi bench --gateway`, tests) find the gateway")
+    world_model_url: str = Field(_url("world_model"), description="gateway: the world_model service (one URL may front replicas)")
+    segmentation_url: str = Field(_url("segmentation"), description="gateway: the segmentation service")
+    inpainting_url: str = Field(_url("inpainting"), description="gateway: the inpainting service")
+    depth_url: str = Field(_url("depth"), description="gateway: the depth service")
+    verifier_url: str = Field(_url("verifier"), description="gateway: the verifier service")
 
-    world_model_backend: str = "embedded"
-    world_model_checkpoint: Path = REPO_ROOT / "checkpoints" / "world_model"
+    world_model_backend: str = Field("embedded", description="world_model backend: embedded or dino_wm (docs/BACKENDS.md)")
+    world_model_checkpoint: Path = Field(
+        REPO_ROOT / "checkpoints" / "world_model", description="embedded world model: checkpoint folder (config.json, "
+        "model.safetensors, optional trust_region.*)")
     world_model_substep_m: float = Field(
         0.12, ge=0, description="embedded: split plan moves longer than this (metres) into sub-steps the model "
         "predicts in turn (services/world_model/model/substeps.py); 0: one model step per plan step")
-    segmentation_backend: str = "opencv"
-    inpainting_backend: str = "opencv"
-    depth_backend: str = "embedded"
-    depth_checkpoint: Path = REPO_ROOT / "checkpoints" / "depth"
-    verifier_backend: str = "geometric"
+    segmentation_backend: str = Field("opencv", description="segmentation backend: opencv or sam2")
+    inpainting_backend: str = Field("opencv", description="inpainting backend: opencv (Telea) or learned (LaMa / diffusers)")
+    depth_backend: str = Field("embedded", description="depth backend: embedded or depth_anything")
+    depth_checkpoint: Path = Field(REPO_ROOT / "checkpoints" / "depth", description="embedded depth network: checkpoint folder")
+    verifier_backend: str = Field("geometric", description="verifier backend: geometric or openai (an OpenAI-compatible VLM)")
     # learned backends (docs/BACKENDS.md): model files come from local paths only, never a hub
-    torch_device: str = Field("cpu", description="torch device of the learned backends: cpu, cuda, cuda:1, ...")
+    torch_device: str = Field("cpu", description="torch device of the learned backends (dino_wm, sam2, learned inpainting, "
+                              "depth_anything): cpu, cuda, cuda:1, ...; the embedded models run on the CPU")
     world_model_trust_pickle: Path | None = Field(
         None, description="dino_wm: the checkpoint folder whose pickled modules may be unpickled (must equal it)")
     world_model_dino_wm_src: Path | None = Field(None, description="dino_wm: local dino_wm checkout put on sys.path")
-    world_model_dino_wm_epoch: int | None = Field(None, description="dino_wm: checkpoints/model_<epoch>.pth; default latest")
+    world_model_dino_wm_epoch: int | None = Field(None, description="dino_wm: `checkpoints/model_<epoch>.pth`; default latest")
     world_model_dino_wm_stats: Path | None = Field(
-        None, description="dino_wm: action/proprio stats JSON; default <checkpoint>/norm_stats.json")
+        None, description="dino_wm: action/proprio stats JSON; default `<checkpoint>/norm_stats.json`")
     world_model_dinov2_path: Path | None = Field(
         None, description="dino_wm: local dinov2 checkout (hubconf.py) or torch-hub cache dir for the frozen encoder")
     world_model_dinov2_weights: Path | None = Field(
-        None, description="dino_wm: DINOv2 state dict; default <hub>/checkpoints/<name>_pretrain.pth")
+        None, description="dino_wm: DINOv2 state dict; default `<hub>/checkpoints/<name>_pretrain.pth`")
     segmentation_sam2_checkpoint: Path | None = Field(None, description="sam2: the .pt checkpoint")
     segmentation_sam2_config: str = Field(
         "configs/sam2.1/sam2.1_hiera_t.yaml", description="sam2: config name in the sam2 package, or a .yaml path")
@@ -85,15 +90,15 @@ class Settings(BaseSettings):
 
     torch_threads: int = Field(1, ge=1, description="intra-op threads per torch service process")
     world_model_torch_threads: int | None = Field(
-        None, ge=1, description="intra-op threads of the world-model process (default: torch_threads); its "
+        None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
-    stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage")
+    stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage (raise it above a VLM's worst case)")
     max_body_mb: float = Field(64.0, gt=0, description="requests larger than this get 413")
     distractor_frame_k: int = Field(5, ge=1, description="safety-check frame compared with frame 0 (paper: 5th)")
     reoi_observed_obstacles: bool = Field(
         True, description="reoi: the observation's unflagged `object` instances also go to the verifier as static "
         "obstacles (a missed distractor fades in the predictions)")
-    record_dir: Path = Field(REPO_ROOT / "out" / "decisions", description="gateway: JSONL record of every answer")
+    record_dir: Path = Field(REPO_ROOT / "out" / "decisions", description="gateway: folder of the record of every answer, one `decisions-YYYY-MM-DD.jsonl` per UTC day")
 
     @field_validator("gateway_url", "world_model_url", "segmentation_url", "inpainting_url", "depth_url", "verifier_url")
     @classmethod
