@@ -6,8 +6,11 @@ and `reoi serve segmentation` stay cheap.
 
 from __future__ import annotations
 
+from typing import Optional
+
 import typer
 
+from reoi.errors import ReoiGroup, state
 from sim.cli import app as sim_app
 from services.world_model.cli import train_app
 from services.depth.cli import train_depth_command
@@ -18,7 +21,31 @@ from reoi.latency import bench_latency
 from sim.bench.cli import bench
 from reoi.settings_table import settings_command
 
-app = typer.Typer(help="ReOI: world-model plan verification robust to novel visual distractors.", no_args_is_help=True)
+app = typer.Typer(help="ReOI: world-model plan verification robust to novel visual distractors.", no_args_is_help=True,
+                  cls=ReoiGroup)
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            typer.echo(f"reoi {version('reoi')}")
+        except PackageNotFoundError:
+            typer.echo("reoi (not installed: no package metadata)")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(
+    version: Optional[bool] = typer.Option(None, "--version", callback=_print_version, is_eager=True,
+                                           help="print the installed version and exit"),
+    debug: bool = typer.Option(False, "--debug", help="on an error, show the full traceback (also: REOI_LOG_LEVEL=debug)"),
+) -> None:
+    """ReOI: world-model plan verification robust to novel visual distractors."""
+    state.debug = debug
+
+
 app.add_typer(sim_app, name="sim", help="Kitchen simulator: scenes, datasets, world-model evaluation.")
 app.add_typer(train_app, name="train", help="Train the embedded models.")
 train_app.command("depth")(train_depth_command)

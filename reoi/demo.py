@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import typer
 
 from shared.settings import REPO_ROOT
 
@@ -117,8 +118,8 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
 
 
 def demo(
-    seed: int = DEMO_SEED,
-    out: Path = OUT_DIR,
+    seed: int = typer.Option(DEMO_SEED, help="simulator scene seed (the default scene's distractor is detected)"),
+    out: Path = typer.Option(OUT_DIR, help="folder for request.json, decision.json, report.html, images/ and logs/"),
 ) -> None:
     """Run the six services locally, send one /v1/select for a sim scene with novel distractors, write an HTML report."""
     run_demo(seed=seed, out_dir=out)

@@ -19,7 +19,8 @@ def serve(
     """Run one service with uvicorn."""
     import uvicorn
 
-    from reoi.stack import configured_port
+    from reoi.errors import CliError
+    from reoi.stack import configured_port, port_in_use
     from shared.settings import get_settings
 
     try:
@@ -28,7 +29,11 @@ def serve(
         raise typer.BadParameter(str(exc), param_hint="NAME") from None
     settings = get_settings()
     port = port or settings.port or configured_port(settings, spec.name)
-    uvicorn.run(spec.factory, factory=True, host=host or settings.host, port=port, log_level=settings.log_level)
+    host = host or settings.host
+    if port_in_use(host, port):
+        raise CliError(f"port {port} on {host} is already in use: stop what holds it (another `reoi serve` or "
+                       f"`reoi up`?) or choose another with --port")
+    uvicorn.run(spec.factory, factory=True, host=host, port=port, log_level=settings.log_level)
 
 
 def _interrupt(signum: int, frame: object) -> None:

@@ -43,6 +43,17 @@ def free_port(host: str = "127.0.0.1") -> int:
         return sock.getsockname()[1]
 
 
+def port_in_use(host: str, port: int) -> bool:
+    """Whether something already listens on host:port (binds the way uvicorn does, with SO_REUSEADDR)."""
+    with socket.socket() as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError:
+            return True
+    return False
+
+
 def configured_port(settings: Settings, name: str) -> int:
     """Where `name` listens by default: the port of settings' `<name>_url`, else the registry default."""
     return urlparse(settings.url_of(name)).port or get_spec(name).default_port
@@ -102,6 +113,10 @@ class Stack:
     def start(self) -> "Stack":
         Path(self.log_dir).mkdir(parents=True, exist_ok=True)
         env = self.child_env()
+        taken = [f"{svc.spec.name} {svc.port}" for svc in self.services.values() if port_in_use(svc.host, svc.port)]
+        if taken:
+            raise StackError(f"port already in use ({', '.join(taken)}): stop what holds it (another `reoi up`?) or "
+                             f"set REOI_<SERVICE>_URL to other ports")
         for svc in self.services.values():
             command = [
                 sys.executable, "-m", "uvicorn", "--factory", svc.spec.factory,

@@ -16,7 +16,8 @@ DEFAULT_CONFIG = Path(__file__).parent / "train_default.json"
 def train_world_model(
     data: list[Path] = typer.Option([Path("data/train")], help="training dataset folder (shard_*.npz, see sim/README.md); "
                                     "repeat to train on several, concatenated"),
-    out: Path = typer.Option(Path("runs/wm"), help="run folder: state/, checkpoint/, samples/, log.jsonl"),
+    out: Optional[Path] = typer.Option(None, help="run folder: state/, checkpoint/, samples/, log.jsonl (default: a new "
+                                                  "out/train/world-model-<timestamp>/; --resume needs the run's --out)"),
     config: Optional[Path] = typer.Option(None, help="JSON/YAML with `model` and `train` sections "
                                                       "(default: the shipped services/world_model/train_default.json)"),
     val: Optional[Path] = typer.Option(Path("data/val"), help="held-out dataset for the per-epoch rollout SSIM (skipped if absent)"),
@@ -27,14 +28,20 @@ def train_world_model(
                                                         "config and normalisation; no autoencoder phase)"),
     seed: Optional[int] = typer.Option(None, help="random seed (overrides the config)"),
     threads: Optional[int] = typer.Option(None, help="torch intra-op threads (overrides the config)"),
-    export: Optional[Path] = typer.Option(None, help="also write the final checkpoint here (e.g. checkpoints/world_model)"),
+    export: Optional[Path] = typer.Option(None, help="also write the final checkpoint here; give checkpoints/world_model "
+                                                     "only on purpose: it replaces the shipped one"),
 ) -> None:
     """Train the embedded DINO-WM-style world model; the run folder's checkpoint/ is the result."""
     import shutil
 
     from services.world_model.train import CHECKPOINT_DIR, train
     from services.world_model.train_config import RunConfig
+    from shared.checkpoints import default_train_dir
 
+    if out is None:
+        if resume:
+            raise typer.BadParameter("--resume continues a run: give that run's folder with --out", param_hint="--out")
+        out = default_train_dir("world-model")
     rc = RunConfig.load(config or DEFAULT_CONFIG)
     t = rc.train
     if minutes is not None or epochs is not None:

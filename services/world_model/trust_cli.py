@@ -6,17 +6,23 @@ gateway sends the world model), the plan a_s..a_{s+T-1}, and the true frames s+1
 point is the L2 norm of (predicted latents - encoder latents of the true frames) over T,P,D. The
 threshold is the `percentile`-th percentile of the training errors. See
 services/world_model/trust_region.py for the embedding and the growth rule. Writes
-`<checkpoint>/trust_region.safetensors` + `trust_region.json`.
+`<out>/trust_region.safetensors` + `trust_region.json`, beside a copy of the checkpoint's files, so `<out>`
+is a whole checkpoint folder (REOI_WORLD_MODEL_CHECKPOINT=<out>). `--out` defaults to a new
+`out/train/trust-region-<timestamp>/`; `--out checkpoints/world_model` (= --checkpoint) stores the region
+in the shipped checkpoint, on purpose only.
 """
 
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import typer
 
+from shared.checkpoints import default_train_dir
 from shared.settings import REPO_ROOT
 
 DEFAULT_DATA = REPO_ROOT / "data" / "train"
@@ -83,18 +89,21 @@ def build_trust_region(checkpoint: Path, data_dir: Path, horizon: int = HORIZON,
 
 
 def build_trust_region_command(
-    checkpoint: Path = typer.Option(DEFAULT_CHECKPOINT, help="world-model checkpoint folder (the region is stored in it)"),
+    checkpoint: Path = typer.Option(DEFAULT_CHECKPOINT, help="world-model checkpoint folder whose region is built"),
+    out: Optional[Path] = typer.Option(None, help="folder for the checkpoint's files + the region (default: a new "
+                                                  "out/train/trust-region-<timestamp>/; give the --checkpoint folder "
+                                                  "on purpose to store the region in it)"),
     data: Path = typer.Option(DEFAULT_DATA, help="training set (reoi-trajectories/1)"),
     horizon: int = typer.Option(HORIZON, help="plan steps T of a window"),
     windows: int = typer.Option(WINDOWS_PER_EPISODE, help="windows per training episode"),
     percentile: float = typer.Option(THRESHOLD_PERCENTILE, help="error threshold = this percentile of training errors"),
-    seed: int = 0,
+    seed: int = typer.Option(0, help="seed of the training windows drawn per episode"),
     threads: int = typer.Option(2, help="torch intra-op threads"),
     check_scenes: int = typer.Option(20, help="then check in-region rates on this many scenes with/without distractors"),
     distractors: Path = typer.Option(REPO_ROOT / "sim" / "distractors" / "default.json", help="for the check"),
-    progress: bool = True,
+    progress: bool = typer.Option(True, help="show a progress bar"),
 ) -> None:
-    """Build the world model's trust region (Knuth et al. 2021) and store it beside the checkpoint."""
+    """Build the world model's trust region (Knuth et al. 2021) and store it beside (a copy of) the checkpoint."""
     from rich.console import Console
     from rich.table import Table
 
@@ -102,7 +111,13 @@ def build_trust_region_command(
 
     start = time.perf_counter()
     region = build_trust_region(checkpoint, data, horizon, windows, percentile, seed, threads, progress)
-    paths = save_trust_region(region, checkpoint)
+    out = out if out is not None else default_train_dir("trust-region")
+    if out.resolve() != checkpoint.resolve():
+        out.mkdir(parents=True, exist_ok=True)
+        for f in checkpoint.iterdir():
+            if f.is_file() and not f.name.startswith("trust_region."):
+                shutil.copy2(f, out / f.name)
+    paths = save_trust_region(region, out)
     table = Table(title=f"trust region ({time.perf_counter() - start:.0f} s, {len(region.points)} kept points)")
     for col in ("radius r", "Lipschitz L", "pairs"):
         table.add_column(col, justify="right")

@@ -70,15 +70,16 @@ async def run_benchmark(system, trials: int, seed: int, distractors: Path, plans
 
 def bench(
     trials: int = typer.Option(50, help="random task configurations"),
-    seed: int = 0,
-    distractors: Path = typer.Option(DEFAULT_FILE, help="distractor file (sim/distractors/*.json)"),
+    seed: int = typer.Option(0, help="master seed: the trials' scene seeds are drawn from it"),
+    distractors: Path = typer.Option(DEFAULT_FILE, exists=True, dir_okay=False,
+                                     help="distractor file (sim/distractors/*.json)"),
     plans: int = typer.Option(8, help="K candidate plans per trial"),
     horizon: int = typer.Option(8, help="T steps per plan"),
     json_out: Path = typer.Option(None, "--json", help="write the summary JSON here"),
     report: Path = typer.Option(DEFAULT_REPORT, help="folder for report.html"),
     gateway: str = typer.Option(None, help="URL of a running gateway (default: start the stack)"),
     in_process: bool = typer.Option(False, "--in-process", help="ReoiFlow on LocalStages, no HTTP"),
-    progress: bool = True,
+    progress: bool = typer.Option(True, help="show a progress bar"),
 ) -> None:
     """Reproduce the paper's Table 1 (prediction quality) and Table 2 (planning) in simulation."""
     from sim.bench.report import print_tables, write_html
