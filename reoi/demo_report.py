@@ -8,12 +8,43 @@ from __future__ import annotations
 
 import base64
 import html
+import re
 from pathlib import Path
 
 import numpy as np
 
 ANNOTATED_PX = 256  # side of the annotated distractor image
 THUMB_PX = 112     # shown width of one frame
+STATUS_COLOURS = {"safe": "#1a7f37", "unsafe": "#c62828", "fails_task": "#b26a00"}
+_CLEARANCE = re.compile(r"clearance (\d+(?:\.\d+)?)")
+
+
+def _geometry():
+    """The geometric verifier's scoring constants and the camera's metres per pixel at the table's centre."""
+    import numpy as np
+
+    from services.verifier.config import GeometryConfig
+    from sim.camera import CameraParams
+
+    cam = CameraParams()
+    distance = float(np.linalg.norm(np.subtract(cam.position, cam.look_at)))
+    return GeometryConfig(), 2 * distance * np.tan(np.radians(cam.fov_deg) / 2) / cam.image_size
+
+
+def clearance_m(plan: dict) -> float | None:
+    """The verifier's clearance (0..1, in its reason) in metres: 1 is a 0.15 m depth gap or 8 px in the image
+    (about 0.14 m at the table), so the figure is approximate and caps at 0.15 m; None without one."""
+    found = _CLEARANCE.search(plan.get("reason") or "")
+    return None if found is None else float(found.group(1)) * _geometry()[0].clearance_depth_m
+
+
+def score_sentence() -> str:
+    cfg, px_m = _geometry()
+    return (f"Score (geometric verifier; 0 for unsafe and failing plans): {cfg.w_clearance:g} &times; clearance + "
+            f"{1 - cfg.w_clearance:g} &times; how centred the target ends in the goal (fit), where clearance is the "
+            f"smallest robot-obstacle gap over the plan's frames, full (1.0) at a {cfg.clearance_depth_m:g} m depth gap "
+            f"or {cfg.clearance_px:g} px (about {cfg.clearance_px * px_m:.2f} m) in the image; the safe plan with the "
+            f"highest score is executed.")
 
 
 def _png(rgb: np.ndarray) -> str:
@@ -54,11 +85,57 @@ def _frames_of(tensor: dict) -> np.ndarray:
     return Tensor.model_validate(tensor).to_numpy()
 
 
+def _status(plan: dict) -> str:
+    return f'<b style="color:{STATUS_COLOURS.get(plan["status"], "#333")}">{html.escape(plan["status"])}</b>'
+
+
+def _reason(plan: dict) -> str:
+    """The verifier's reason, its clearance also in metres."""
+    metres = clearance_m(plan)
+    text = html.escape(plan["reason"])
+    return text if metres is None else _CLEARANCE.sub(lambda m: f"{m.group(0)} &asymp; {metres:.2f} m", text, count=1)
+
+
 def _verdict(plan: dict) -> str:
-    colour = {"safe": "#1a7f37", "unsafe": "#c62828", "fails_task": "#b26a00"}.get(plan["status"], "#333")
     step = f", unsafe at step {plan['unsafe_step']}" if plan.get("unsafe_step") else ""
-    return (f'<b style="color:{colour}">{plan["status"]}</b> (score {plan["score"]:.2f}{step}): '
-            f"{html.escape(plan['reason'])}")
+    return f"{_status(plan)} (score {plan['score']:.2f}{step}): {_reason(plan)}"
+
+
+def _outcome(record) -> str:
+    return ("success" if record.success else "task not done") + (
+        f", COLLISION with {', '.join(record.collided_with)}" if record.collision else ", no collision")
+
+
+def _clearance_cell(plan: dict, metres: float | None) -> str:
+    if metres is not None:
+        return f"{metres:.2f} m"
+    return f"0 m (contact, step {plan['unsafe_step']})" if plan["status"] == "unsafe" and plan.get("unsafe_step") else "—"
+
+
+def summary_table(decision: dict, baseline: dict, outcomes: list[str], modes: list[str]) -> str:
+    """One row per plan: ReOI's status, score, clearance and reason, the baseline's verdict, the true outcome."""
+    rows = []
+    for plan, base, outcome, mode in zip(decision["plans"], baseline["plans"], outcomes, modes):
+        k, metres = plan["index"], clearance_m(plan)
+        chosen = k == decision["selected"]
+        rows.append(
+            f"<tr{' class=selected' if chosen else ''}><td>{k}{' &larr; executed' if chosen else ''}</td>"
+            f"<td>{html.escape(mode)}</td><td>{_status(plan)}</td><td>{plan['score']:.2f}</td>"
+            f"<td>{_clearance_cell(plan, metres)}</td><td>{_reason(plan)}</td>"
+            f"<td>{_status(base)} ({base['score']:.2f})</td><td>{html.escape(outcome)}</td></tr>")
+    head = "".join(f"<th>{c}</th>" for c in ("plan", "sampler mode", "ReOI status", "score", "clearance", "reason",
+                                              "DINO-WM baseline", "true outcome"))
+    return f"<table class=summary><tr>{head}</tr>{''.join(rows)}</table>"
+
+
+def _why(decision: dict) -> str:
+    safe = sorted((p for p in decision["plans"] if p["status"] == "safe"), key=lambda p: -p["score"])
+    if decision["selected"] is None or not safe:
+        return "No plan was judged safe, so the gateway escalates to a human."
+    if len(safe) == 1:
+        return f"Plan {decision['selected']} is the only safe plan (score {safe[0]['score']:.2f})."
+    return (f"Plan {decision['selected']} has the highest score of the {len(safe)} safe plans "
+            f"({safe[0]['score']:.2f}, against plan {safe[1]['index']}'s {safe[1]['score']:.2f}).")
 
 
 def write_report(out_dir: Path, scene, decision: dict, baseline: dict, direct: dict, reimagined: dict,
@@ -80,10 +157,13 @@ def write_report(out_dir: Path, scene, decision: dict, baseline: dict, direct: d
         (images / f"{name}.png").write_bytes(base64.b64decode(b64))
 
     chosen = decision["selected"]
+    outcomes = [_outcome(record) for _, record in futures]
     head = (f"<h1>ReOI decision: {html.escape(decision['decision'])}"
             f"{'' if chosen is None else f' plan {chosen}'}</h1>"
             f"<p>request {decision['request_id']} &middot; DINO-WM baseline (mode=direct): {baseline['decision']}"
-            f"{'' if baseline['selected'] is None else ' plan ' + str(baseline['selected'])}</p>")
+            f"{'' if baseline['selected'] is None else ' plan ' + str(baseline['selected'])}</p>"
+            f"{summary_table(decision, baseline, outcomes, scene.modes)}"
+            f"<p class=why>{_why(decision)} {score_sentence()}</p>")
     timings = "".join(f"<tr><td>{html.escape(k)}</td><td>{v:.1f}</td></tr>" for k, v in decision["timings_ms"].items())
     found = ", ".join(f"#{d['mask_id']} {d['label']} (score {d['score']:.2f})" for d in decision["distractors"]) or "none"
     truth_names = ", ".join(d.name for d in scene.sim.scene.distractors) or "none"
@@ -95,11 +175,9 @@ def write_report(out_dir: Path, scene, decision: dict, baseline: dict, direct: d
         f"<p>distractors found: {html.escape(found)} &middot; placed by the simulator: {html.escape(truth_names)}</p>",
         f"<details><summary>timings (ms)</summary><table>{timings}</table></details>",
     ]
-    for plan, base_plan, (true_rgb, record), mode, direct_k in zip(
-            decision["plans"], baseline["plans"], futures, scene.modes, direct_frames):
+    for plan, base_plan, (true_rgb, _), outcome, mode, direct_k in zip(
+            decision["plans"], baseline["plans"], futures, outcomes, scene.modes, direct_frames):
         k = plan["index"]
-        outcome = ("success" if record.success else "task not done") + (
-            f", COLLISION with {', '.join(record.collided_with)}" if record.collision else ", no collision")
         pick = " &larr; selected" if k == chosen else ""
         rows = [
             _strip([_png(f) for f in true_rgb], "simulator (truth)"),
@@ -115,7 +193,10 @@ def write_report(out_dir: Path, scene, decision: dict, baseline: dict, direct: d
             f"true outcome: <b>{html.escape(outcome)}</b></p><table>{''.join(rows)}</table>")
     page = ("<!doctype html><meta charset=utf-8><title>reoi demo</title>"
             "<style>body{font:14px sans-serif;margin:20px}td,th{padding:2px;text-align:left;vertical-align:middle}"
-            "h2{margin-top:24px}</style>" + "".join(sections))
+            "h2{margin-top:24px}.summary{border-collapse:collapse;margin:8px 0}"
+            ".summary td,.summary th{border:1px solid #ccc;padding:3px 6px}.summary tr.selected{background:#e8f5e9}"
+            ".summary td:first-child,.summary td:nth-child(5){white-space:nowrap}"
+            ".why{max-width:1100px}</style>" + "".join(sections))
     path = out_dir / "report.html"
     path.write_text(page, encoding="utf-8")
     return path

@@ -14,6 +14,14 @@ from sim.bench.metrics import TRUE_LABELS, VERDICT_STATUSES
 from sim.bench.runner import PREDICTORS
 
 STRIP_STEPS = 8   # predicted/true frames shown per strip
+EMPTY = "—"       # a figure of an empty category (no trial, no pixel, ...)
+
+
+def _f(value, fmt: str = ".2f") -> str:
+    """value formatted, or EMPTY for None / NaN (a rate over no trials)."""
+    if value is None or (isinstance(value, float) and np.isnan(value)):
+        return EMPTY
+    return format(value, fmt)
 
 
 def markdown_tables(s: dict) -> str:
@@ -22,25 +30,29 @@ def markdown_tables(s: dict) -> str:
     lines = [f"**{head}**", "", "Table 1: predicted frames vs the simulator's true frames", "",
              "| | SSIM full | PSNR full | SSIM in-dist. | PSNR in-dist. | target end error px | target lost |",
              "|---|---|---|---|---|---|---|"]
-    lines += [f"| {m} | {q[m]['ssim_full']:.3f} | {q[m]['psnr_full']:.2f} | {q[m]['ssim_id']:.3f} | {q[m]['psnr_id']:.2f} | "
-              f"{q[m]['target_end_error_px']:.1f} | {q[m]['target_lost_rate']:.2f} |" for m in PREDICTORS]
+    lines += [f"| {m} | {_f(q[m]['ssim_full'], '.3f')} | {_f(q[m]['psnr_full'])} | {_f(q[m]['ssim_id'], '.3f')} | "
+              f"{_f(q[m]['psnr_id'])} | {_f(q[m]['target_end_error_px'], '.1f')} | {_f(q[m]['target_lost_rate'])} |"
+              for m in PREDICTORS]
     lines += ["", "Table 2: planning (the selected plan executed in the simulator)", "",
               "| | success | collision | escalation | verification acc. | selection acc. |", "|---|---|---|---|---|---|"]
-    lines += [f"| {m} | {p[m]['success_rate']:.2f} | {p[m]['collision_rate']:.2f} | {p[m]['escalation_rate']:.2f} | "
-              f"{v[m]['verification_accuracy']:.2f} | {v[m]['selection_accuracy']:.2f} |" for m in p]
+    lines += [f"| {m} | {_f(p[m]['success_rate'])} | {_f(p[m]['collision_rate'])} | {_f(p[m]['escalation_rate'])} | "
+              f"{_f(v[m]['verification_accuracy'])} | {_f(v[m]['selection_accuracy'])} |" for m in p]
     kinds = s.get("planning_by_trial_kind", {})
     if kinds:
         lines += ["", "Success (collision) by trial kind: does some sampled plan run into a distractor?", "",
                   "| trials | n | " + " | ".join(p) + " |", "|---|---|" + "---|" * len(p)]
         lines += [f"| {kind.replace('_', ' ')} | {k['trials']} | " + " | ".join(
-            f"{k[m]['success_rate']:.2f} ({k[m]['collision_rate']:.2f})" for m in p) + " |" for kind, k in kinds.items()]
+            f"{_f(k[m]['success_rate'])} ({_f(k[m]['collision_rate'])})" if k["trials"] else EMPTY for m in p) + " |"
+            for kind, k in kinds.items()]
     det, inp, comp = d["detection"], d["inpainting"], d["compositing"]
     lines += ["", "Per-stage diagnostics (reoi)", "", "| stage | figure |", "|---|---|",
-              f"| distractor detection | recall {det['recall']:.2f}, precision {det['precision']:.2f} "
+              f"| distractor detection | recall {_f(det['recall'])}, precision {_f(det['precision'])} "
               f"({det['tp']}/{det['truth']} true, {det['detected']} flagged) |",
-              f"| inpainting | MAE on distractor pixels {inp['mae_distractor_region']:.1f} (raw observation: {inp['raw_mae_distractor_region']:.1f}) |",
-              f"| compositing | pixel accuracy {comp['accuracy']:.3f}, occluded pixels {comp['occluded_accuracy']:.3f} |",
-              f"| trials with a good plan | {d['trials_with_a_good_plan']:.2f} |", ""]
+              f"| inpainting | MAE on distractor pixels {_f(inp['mae_distractor_region'], '.1f')} "
+              f"(raw observation: {_f(inp['raw_mae_distractor_region'], '.1f')}) |",
+              f"| compositing | pixel accuracy {_f(comp['accuracy'], '.3f')}, occluded pixels "
+              f"{_f(comp['occluded_accuracy'], '.3f')} |",
+              f"| trials with a good plan | {_f(d['trials_with_a_good_plan'])} |", ""]
     for m in ("reoi", "oracle"):
         lines += [f"Verifier confusion ({m}; rows: simulator, columns: verdict)", "",
                   "| | " + " | ".join(VERDICT_STATUSES) + " |", "|---|" + "---|" * len(VERDICT_STATUSES)]
@@ -101,26 +113,26 @@ def _strip(frames: np.ndarray) -> np.ndarray:
 
 def _trial_html(o) -> str:
     t, row = o.trial, o.row
+    views = [("observation", t.observation), *((("inpainted", o.inpainted),) if o.inpainted is not None else ()),
+             ("without distractors (truth)", t.clean_observation)]
     parts = [f"<h3>trial {row['index']} (seed {row['seed']}, {row['distractors']} distractors)</h3>",
-             f"<p>observation <img src='{_png(t.observation)}' width=128>"]
-    if o.inpainted is not None:
-        parts.append(f" inpainted <img src='{_png(o.inpainted)}' width=128>")
-    parts.append(f" without distractors (truth) <img src='{_png(t.clean_observation)}' width=128></p><table>")
+             "<table class='views'><tr>" + "".join(f"<th>{name}</th>" for name, _ in views) + "</tr><tr>"
+             + "".join(f"<td><img src='{_png(image)}' width=128></td>" for _, image in views) + "</tr></table><table>"]
     for m in row["methods"]:
         r = row["methods"][m]
         k = r["selected"]
         why = "escalated" if k is None else html.escape(r["reasons"][k])
         outcome = "success" if r["success"] else ("collision" if r["collision"] else ("escalated" if r["escalated"] else "failed"))
-        parts.append(f"<tr><td><b>{m}</b></td><td>plan {k} ({t.modes[k] if k is not None else '-'}): {outcome}"
-                     f"<br><small>{why}</small></td></tr>")
+        chose = "no plan" if k is None else f"plan {k} ({html.escape(t.modes[k])})"
+        parts.append(f"<tr><td><b>{m}</b></td><td>{chose}: {outcome}<br><small>{why}</small></td></tr>")
     parts.append("</table>")
     shown = sorted({r["selected"] for r in row["methods"].values() if r["selected"] is not None}) or [0]
-    for k in shown:
-        parts.append(f"<p>plan {k} ({t.modes[k]}, simulator: {row['labels'][k]})<br>true "
-                     f"<img src='{_png(_strip(t.true_rgb[k]))}' height=96>")
-        for mode, frames in o.frames.items():
-            parts.append(f"<br>{mode} <img src='{_png(_strip(frames[k]))}' height=96>")
-        parts.append("</p>")
+    for k in shown:   # one table per plan: labels in their own column, so every strip starts at the same x
+        strips = [("true", t.true_rgb[k]), *((mode, frames[k]) for mode, frames in o.frames.items())]
+        parts.append(f"<p>plan {k} ({html.escape(t.modes[k])}, simulator: {html.escape(row['labels'][k])})</p>"
+                     "<table class='strips'>" + "".join(
+                         f"<tr><th>{html.escape(name)}</th><td><img src='{_png(_strip(frames))}' height=96></td></tr>"
+                         for name, frames in strips) + "</table>")
     return "".join(parts)
 
 
@@ -147,9 +159,12 @@ def write_html(folder: Path, summary: dict, outputs: list) -> Path:
     trials = "".join(_trial_html(o) for o in outputs if o.trial is not None)
     page = (f"<!doctype html><html><head><meta charset='utf-8'><title>reoi bench</title><style>"
             f"body{{font-family:sans-serif;max-width:1100px;margin:auto}} table{{border-collapse:collapse}}"
-            f"td,th{{border:1px solid #ccc;padding:3px 6px}} img{{image-rendering:pixelated}}</style></head><body>"
+            f"td,th{{border:1px solid #ccc;padding:3px 6px}} img{{image-rendering:pixelated}}"
+            f".strips img{{display:block}} .strips td,.strips th{{border:none;padding:1px 6px}} .strips th{{text-align:right;font-weight:normal}}"
+            f".views td,.views th{{border:none;padding:1px 6px;font-weight:normal;text-align:left}}"
+            f"</style></head><body>"
             f"<h1>reoi bench</h1><p>{summary['system']}, {summary['wall_s']} s, trust region: "
             f"{html.escape(summary['trust_region_mode'])}</p>{tables}{plots}<h2>trials</h2>{trials}</body></html>")
     path = Path(folder) / "report.html"
-    path.write_text(page)
+    path.write_text(page, encoding="utf-8")
     return path
