@@ -74,7 +74,10 @@ def make_scene(seed: int = DEMO_SEED, plans: int = DEMO_PLANS, steps: int = DEMO
 def _post(client, path: str, body: dict) -> dict:
     response = client.post(path, json=body)
     if response.status_code != 200:
-        raise RuntimeError(f"{path} answered {response.status_code}: {response.text[:500]}")
+        from reoi.errors import CliError
+
+        raise CliError(f"{path} answered {response.status_code}: {response.text[:300]} (each service's log is in "
+                       f"the demo's logs/ folder)")
     return response.json()
 
 

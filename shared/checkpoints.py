@@ -7,6 +7,8 @@ Training never writes into the shipped `checkpoints/` unless told to: by default
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -15,6 +17,18 @@ TRAIN_ROOT = Path(__file__).resolve().parent.parent / "out" / "train"
 
 class CheckpointMismatch(ValueError):
     """A checkpoint folder whose config.json or model.safetensors does not fit the model that loads it."""
+
+
+@contextmanager
+def loading(folder: Path, model: str) -> Iterator[None]:
+    """Around building a model from `folder`: a config of another model, tensors of other shapes or a broken
+    file become CheckpointMismatch naming the folder and `model`; a missing file stays an OSError."""
+    try:
+        yield
+    except OSError:
+        raise
+    except Exception as exc:
+        raise CheckpointMismatch(f"{folder} does not fit the {model}: {' '.join(str(exc).split())[:240]}") from exc
 
 
 def default_train_dir(name: str, root: Path | None = None) -> Path:

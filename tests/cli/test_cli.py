@@ -128,3 +128,20 @@ def test_explain_names_what_to_do():
         "depth exited with code 1; log d.log; its log ends: ValueError: bad")
     assert explain(CliError("port 1 is already in use: choose another")) == "port 1 is already in use: choose another"
     assert "\n" not in explain(RuntimeError("two\nlines")) and "--debug" in explain(RuntimeError("two\nlines"))
+
+
+@pytest.mark.skipif(not (REPO_ROOT / "checkpoints" / "depth" / "config.json").is_file(), reason="no shipped depth checkpoint")
+def test_a_checkpoint_that_does_not_fit_is_one_line(tmp_path):
+    result = CliRunner().invoke(app, ["train", "trust-region", "--checkpoint", str(REPO_ROOT / "checkpoints" / "depth"),
+                                      "--data", str(tmp_path), "--out", str(tmp_path / "out"), "--no-progress"])
+    line = _one_error_line(result)
+    assert "does not fit the world model" in line and "reoi train" in line
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_depth_loader_names_a_world_model_folder():
+    from services.depth.model.checkpoint import load_checkpoint
+    from shared.checkpoints import CheckpointMismatch
+
+    with pytest.raises(CheckpointMismatch, match="does not fit the depth network"):
+        load_checkpoint(REPO_ROOT / "checkpoints" / "world_model")

@@ -11,7 +11,7 @@ from pathlib import Path
 import torch
 from safetensors.torch import load_file, save_file
 
-from shared.checkpoints import CheckpointMismatch
+from shared.checkpoints import loading
 
 from services.depth.model.config import DepthNetConfig
 from services.depth.model.network import DepthUNet
@@ -42,15 +42,11 @@ def load_checkpoint(folder: Path, device: str | torch.device = "cpu") -> DepthUN
     folder = Path(folder)
     if not (folder / WEIGHTS_FILE).is_file():
         raise FileNotFoundError(f"no depth checkpoint at {folder} (train one: reoi train depth)")
-    try:
+    with loading(folder, "depth network"):
         model = DepthUNet(DepthNetConfig.load(folder / CONFIG_FILE))
         state = load_file(str(folder / WEIGHTS_FILE), device=str(device))
         state = {k: v.float() if v.is_floating_point() else v for k, v in state.items()}
         model.load_state_dict(state, strict=True)
-    except OSError:
-        raise
-    except Exception as exc:  # a config of another model, other shapes, a broken file
-        raise CheckpointMismatch(f"{folder} does not fit the depth network: {' '.join(str(exc).split())[:240]}") from exc
     return model.to(device).eval()
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import torch
 from safetensors.torch import load_file, save_file
 
-from shared.checkpoints import CheckpointMismatch
+from shared.checkpoints import loading
 
 from services.world_model.model.config import WorldModelConfig
 from services.world_model.model.world_model import WorldModel
@@ -39,13 +39,9 @@ def save_checkpoint(model: WorldModel, folder: Path, dtype: torch.dtype = torch.
 def load_checkpoint(folder: Path, device: str | torch.device = "cpu") -> WorldModel:
     """Builds a WorldModel from `folder`'s config and loads its weights as float32 (eval mode)."""
     folder = Path(folder)
-    try:
+    with loading(folder, "world model"):
         model = WorldModel(WorldModelConfig.load(folder / CONFIG_FILE))
         state = load_file(str(folder / WEIGHTS_FILE), device=str(device))
         state = {k: v.float() if v.is_floating_point() else v for k, v in state.items()}
         model.load_state_dict(state, strict=True)
-    except OSError:
-        raise
-    except Exception as exc:  # a config of another model, other shapes, a broken file
-        raise CheckpointMismatch(f"{folder} does not fit the world model: {' '.join(str(exc).split())[:240]}") from exc
     return model.to(device).eval()
