@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import typer
 
 from shared.settings import REPO_ROOT
 
@@ -74,7 +75,10 @@ def make_scene(seed: int = DEMO_SEED, plans: int = DEMO_PLANS, steps: int = DEMO
 def _post(client, path: str, body: dict) -> dict:
     response = client.post(path, json=body)
     if response.status_code != 200:
-        raise RuntimeError(f"{path} answered {response.status_code}: {response.text[:500]}")
+        from reoi.errors import CliError
+
+        raise CliError(f"{path} answered {response.status_code}: {response.text[:300]} (each service's log is in "
+                       f"the demo's logs/ folder)")
     return response.json()
 
 
@@ -120,8 +124,8 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
 
 
 def demo(
-    seed: int = DEMO_SEED,
-    out: Path = OUT_DIR,
+    seed: int = typer.Option(DEMO_SEED, help="simulator scene seed (the default scene's distractor is detected)"),
+    out: Path = typer.Option(OUT_DIR, help="folder for request.json, decision.json, report.html, images/ and logs/"),
 ) -> None:
     """Run the six services locally, send one /v1/select for a sim scene with novel distractors, write an HTML report."""
     run_demo(seed=seed, out_dir=out)
