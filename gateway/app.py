@@ -8,21 +8,25 @@ async: the gateway only awaits I/O and does light numpy (compositing runs in a t
 from __future__ import annotations
 
 import asyncio
+import logging
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, FastAPI, Request
 from fastapi.responses import JSONResponse
 
-from gateway.flow import ReoiFlow
+from gateway.breakers import BreakerCollector
+from gateway.flow import ReoiFlow, robot_reason
 from gateway.records import DecisionRecorder
 from gateway.stages import HttpStages, Stages
 from shared.client import StageError
 from shared.contracts import (
     ErrorDetail, ErrorResponse, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest, SelectResponse,
+    StageHealth,
 )
 from shared.service import create_service_app, error_response, get_backend
 from shared.settings import Settings, get_settings
 
+log = logging.getLogger("reoi.gateway.app")
 _ERRORS = {413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "gateway starting"}}
 
 
@@ -48,7 +52,23 @@ async def create_reimagination(body: ReimagineRequest, request: Request, flow: F
     try:
         return await flow.reimagine(body)
     except StageError as exc:
-        return error_response(502, f"stage {exc.stage} failed", [ErrorDetail(field=exc.stage, message=exc.message)], request)
+        log.warning("reimagine failed (%s): stage %s: %s", exc.code, exc.stage, exc.message)
+        return error_response(502, robot_reason(exc), [ErrorDetail(field=exc.stage, message=exc.code)], request)
+
+
+async def read_gateway_readiness(request: Request) -> Readiness:
+    """Ready only while every stage answers its /readyz 200 (cached: settings.readiness_cache_s) and no
+    breaker is open. A half-open breaker counts as ready: its probe is how the stage gets back in."""
+    stages = request.app.state.backend
+    if callable(health := getattr(stages, "health", None)):
+        states = await health()
+    else:  # in-process or test stages: no breakers
+        states = {name: StageHealth(ready=r.ready, error=r.error) for name, r in (await stages.readiness()).items()}
+    down = [name for name, h in states.items() if not h.ready or h.breaker == "open"]
+    return Readiness(
+        service="gateway", ready=not down, backend=stages.name, model=stages.model, stages=states,
+        error=None if not down else "stages not ready or breaker open: " + ", ".join(down),
+    )
 
 
 @router.get("/stages", response_model=dict[str, Readiness])
@@ -72,10 +92,11 @@ def create_app(settings: Settings | None = None, stages: Stages | None = None, i
     settings = settings or get_settings()
     app = create_service_app(
         "gateway", settings, _load_local if in_process else _load_http, router,
-        description="ReOI plan selection robust to novel visual distractors.",
+        description="ReOI plan selection robust to novel visual distractors.", readiness=read_gateway_readiness,
     )
     if stages is not None:
         app.state.backend = stages
+    app.state.metrics.registry.register(BreakerCollector(lambda: getattr(app.state.backend, "breakers", {})))
     app.state.recorder = DecisionRecorder(settings.record_dir)
     return app
 

@@ -1,20 +1,55 @@
-"""Checks that a stage's answer fits the request it was given.
+"""Checks that a stage's answer fits the request it was given, and the world.
 
 A well-formed answer of the wrong shape (3 frames for 4 plans, a mask id the segmentation never
-produced, a NaN depth) is as unusable as a 500, so it raises `StageError` and the gateway escalates.
+produced, a NaN depth) is as unusable as a 500; so is a finite but impossible one (depth of -5 m or
+1e30 m, an instance whose area is not its pixels, a blank predicted frame, a verdict that contradicts
+the request). Each raises `Implausible` (reason code "implausible", naming the stage) and the gateway
+escalates. The bounds are settings (depth_min_m, depth_max_m, min_frame_std).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from shared.client import StageError
-from shared.contracts import Instance, VerifyResponse
+from shared.contracts import DistractorScore, Instance, VerifyResponse
 from shared.tensors import Tensor, TensorDecodeError, expect_shape
 
 
+class Implausible(StageError):
+    """A stage's answer fits the contract but not the request or the world."""
+
+    code = "implausible"
+
+
 def inconsistent(stage: str, message: str) -> StageError:
+    """A shape, dtype or count that does not fit the request (reason code stage_failed)."""
     return StageError(stage, f"answer inconsistent with the request: {message}")
+
+
+def implausible(stage: str, message: str) -> Implausible:
+    """Values that fit the shapes but not the world or the request (reason code implausible)."""
+    return Implausible(stage, f"implausible answer: {message}")
+
+
+def depth_range(stage: str, depth: np.ndarray, low: float, high: float) -> np.ndarray:
+    """depth: N,H,W float32 metres, every value within [low, high]."""
+    if depth.size and not (low <= float(depth.min()) and float(depth.max()) <= high):
+        raise implausible(stage, f"depth spans {float(depth.min()):.3g}..{float(depth.max()):.3g} m, outside the "
+                                  f"plausible {low:g}..{high:g} m")
+    return depth
+
+
+def frame_statistics(stage: str, frames: np.ndarray, field: str, min_std: float) -> np.ndarray:
+    """frames: ...,H,W,3 uint8; no frame may be blank (pixel standard deviation below `min_std`)."""
+    flat = frames.reshape(-1, frames.shape[-3] * frames.shape[-2] * frames.shape[-1])
+    if len(flat):
+        stds = flat.std(axis=1)
+        if (blank := np.flatnonzero(stds < min_std)).size:
+            raise implausible(stage, f"{field}: {blank.size} of {len(flat)} frames are blank (std {stds[blank[0]]:.2f})")
+    return frames
 
 
 def decode(stage: str, tensor: Tensor | None, field: str, shape: tuple, dtype: str) -> np.ndarray:
@@ -26,7 +61,7 @@ def decode(stage: str, tensor: Tensor | None, field: str, shape: tuple, dtype: s
     except TensorDecodeError as exc:
         raise inconsistent(stage, str(exc)) from None
     if array.dtype.kind == "f" and not np.isfinite(array).all():
-        raise inconsistent(stage, f"{field} has non-finite values")
+        raise implausible(stage, f"{field} has non-finite values")
     return array
 
 
@@ -38,13 +73,28 @@ def instance_lists(stage: str, instances: list[list[Instance]], count: int, id_m
         ids = [inst.id for inst in listed]
         if len(set(ids)) != len(ids):
             raise inconsistent(stage, f"instances[{n}] repeats an id: {ids}")
-        unlisted = set(np.unique(id_map).tolist()) - set(ids) - {0}
-        if unlisted:
+        counts = np.bincount(id_map.ravel().clip(0), minlength=max(ids, default=0) + 1)
+        unlisted = set(np.flatnonzero(counts).tolist()) - set(ids) - {0}
+        if unlisted or id_map.min(initial=0) < 0:
             raise inconsistent(stage, f"id_maps[{n}] has ids {sorted(unlisted)} that instances[{n}] does not list")
+        height, width = id_map.shape
+        for inst in listed:
+            x0, y0, x1, y1 = inst.bbox
+            if inst.area != counts[inst.id]:
+                raise implausible(stage, f"instances[{n}] id {inst.id}: area {inst.area} but {counts[inst.id]} pixels")
+            if not (0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height) and inst.area:
+                raise implausible(stage, f"instances[{n}] id {inst.id}: bbox {inst.bbox} outside the {width}x{height} frame")
 
 
-def distractor_ids(stage: str, ids: list[int], instances: list[Instance]) -> list[int]:
+def distractor_ids(stage: str, ids: list[int], instances: list[Instance],
+                   scores: list[DistractorScore] | None = None) -> list[int]:
+    """The flagged ids, each a segment of the observation; every score finite, flags agreeing with the ids."""
     known = {inst.id for inst in instances}
+    for score in scores or []:
+        if not math.isfinite(score.score) or score.id not in known:
+            raise implausible(stage, f"distractor score {score.score} for id {score.id} of segments {sorted(known)}")
+        if score.flagged and score.id not in ids:
+            raise implausible(stage, f"id {score.id} is flagged but not among the distractor ids {ids}")
     unknown = sorted(set(ids) - known)
     if unknown:
         raise inconsistent(stage, f"distractor ids {unknown} are not segments of the observation ({sorted(known)})")
@@ -58,10 +108,14 @@ def verdicts(stage: str, answer: VerifyResponse, plans: int, steps: int) -> Veri
         raise inconsistent(stage, f"verdict indices {indices} for {plans} plans")
     for v in answer.verdicts:
         if v.unsafe_step is not None and not 1 <= v.unsafe_step <= steps:
-            raise inconsistent(stage, f"plan {v.index}: unsafe_step {v.unsafe_step} outside 1..{steps}")
+            raise implausible(stage, f"plan {v.index}: unsafe_step {v.unsafe_step} outside 1..{steps}")
+        if v.unsafe_step is not None and v.status == "safe":
+            raise implausible(stage, f"plan {v.index}: judged safe with an unsafe step {v.unsafe_step}")
+        if not math.isfinite(v.score):
+            raise implausible(stage, f"plan {v.index}: score {v.score} is not finite")
     if answer.decision == "execute":
         chosen = next((v for v in answer.verdicts if v.index == answer.selected), None)
         if chosen is None or chosen.status != "safe":
-            raise inconsistent(stage, f"execute of plan {answer.selected}, which is not a plan judged safe")
+            raise implausible(stage, f"execute of plan {answer.selected}, which is not a plan judged safe")
     selected = answer.selected if answer.decision == "execute" else None
     return answer.model_copy(update={"selected": selected, "verdicts": sorted(answer.verdicts, key=lambda v: v.index)})

@@ -2,10 +2,13 @@
 
 `select` (POST /v1/select): imagine every plan (`gateway.imagine`), ask the verifier to judge the
 frames, answer the decision. It fails closed: any StageError (a stage unreachable, timing out,
-answering non-2xx, garbage, or a well-formed answer that does not fit the request) and any bug of
-the gateway's own becomes HTTP 200 `decision: "escalate"`, `selected: null`, every plan unsafe with
-the reason "stage X failed: ..." -- never `execute`. Bad robot input (an observation that is not
-an IMAGE_SIZE-square PNG/JPEG) raises TensorDecodeError before any stage is called: a 422.
+answering non-2xx, garbage, or a well-formed answer that does not fit the request or the world), the
+request's deadline passing, and any bug of the gateway's own becomes HTTP 200 `decision: "escalate"`,
+`selected: null`, every plan unsafe -- never `execute`. The robot gets a stable `reason_code` and a short
+reason ("stage depth failed", "stage verifier unavailable", ...); a stage's own error text goes only to
+the log, under the request id. Bad robot input (an observation that is not an IMAGE_SIZE-square PNG/JPEG,
+or whose header declares more than settings.max_image_pixels) raises TensorDecodeError before any stage
+is called: a 422. The observation is decoded in a worker thread, never on the event loop.
 
 `reimagine` (POST /v1/reimagine): the frames the verifier would judge, for inspection; a failed
 stage raises StageError (the route answers 502).
@@ -23,6 +26,7 @@ from gateway.imagine import Imagination, Imaginer, Run
 from gateway import checks
 from gateway.stages import Stages
 from gateway.trust_region import apply_trust_region
+from shared import deadlines
 from shared.client import StageError
 from shared.constants import IMAGE_SIZE
 from shared.contracts import (
@@ -35,20 +39,29 @@ from shared.tensors import TensorDecodeError, decode_image, encode_array, encode
 log = logging.getLogger("reoi.gateway.flow")
 
 
-def read_observation(data: str) -> np.ndarray:
+def read_observation(data: str, max_pixels: int | None = None) -> np.ndarray:
     """The robot's base64 PNG/JPEG -> H,W,3 uint8; anything else is a TensorDecodeError naming `observation`."""
-    image = decode_image(data, field="observation")
+    image = decode_image(data, field="observation", max_pixels=max_pixels)
     if image.shape[:2] != (IMAGE_SIZE, IMAGE_SIZE):
         raise TensorDecodeError(
             "observation", f"image is {image.shape[1]}x{image.shape[0]} pixels, expected {IMAGE_SIZE}x{IMAGE_SIZE}")
     return image
 
 
-def escalation(plans: int, reason: str, run: Run, start: float, request_id: str) -> SelectResponse:
+def robot_reason(exc: StageError) -> str:
+    """The short, stable text the robot sees for a failed stage (never the stage's own message)."""
+    return {
+        "stage_unavailable": f"stage {exc.stage} unavailable",
+        "deadline": f"deadline passed before stage {exc.stage} answered",
+        "implausible": f"stage {exc.stage} answered implausibly",
+    }.get(exc.code, f"stage {exc.stage} failed")
+
+
+def escalation(plans: int, reason: str, code: str, run: Run, start: float, request_id: str) -> SelectResponse:
     run.timings_ms["total"] = round((time.perf_counter() - start) * 1e3, 3)
     return SelectResponse(
-        decision="escalate", selected=None,
-        plans=[PlanResult(index=i, status="unsafe", reason=reason, score=0.0) for i in range(plans)],
+        decision="escalate", selected=None, reason_code=code,
+        plans=[PlanResult(index=i, status="unsafe", reason=reason, reason_code=code, score=0.0) for i in range(plans)],
         distractors=run.distractors, timings_ms=run.timings_ms, request_id=request_id,
     )
 
@@ -67,13 +80,15 @@ class ReoiFlow:
     async def select(self, request: SelectRequest) -> SelectResponse:
         start = time.perf_counter()
         request_id = current_request_id() or new_request_id()
-        observation = read_observation(request.observation)
+        deadlines.tighten(request.deadline_ms)
+        observation = await asyncio.to_thread(read_observation, request.observation, self.settings.max_image_pixels)
         plans = np.asarray(request.plans, dtype=np.float32)
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)
         run = Run()
         try:
             imagined = await self.imaginer.imagine(observation, plans, request.proprio, safety, request.mode, run)
-            answer = await run.timed("verify", self.stages.verify(self._verify_request(request.instruction, imagined)))
+            verify = await asyncio.to_thread(self._verify_request, request.instruction, imagined)
+            answer = await run.timed("verify", self.stages.verify(verify))
             answer = checks.verdicts("verifier", answer, plans=plans.shape[0], steps=plans.shape[1])
             if imagined.trust is not None:  # the TrustRegion baseline: untrusted plans are rejected
                 decision, selected, reason, verdicts = apply_trust_region(answer.verdicts, imagined.trust)
@@ -81,11 +96,11 @@ class ReoiFlow:
                                                    "verdicts": verdicts})
             frames = await asyncio.to_thread(_png_frames, imagined.frames) if request.return_frames else None
         except StageError as exc:
-            log.warning("escalating: stage %s failed: %s", exc.stage, exc.message)
-            return escalation(len(plans), f"stage {exc.stage} failed: {exc.message}", run, start, request_id)
-        except Exception as exc:  # noqa: BLE001 - a gateway bug must not become an approval either
-            log.exception("escalating: the gateway failed")
-            return escalation(len(plans), f"stage gateway failed: {type(exc).__name__}: {exc}", run, start, request_id)
+            log.warning("escalating (%s): stage %s: %s", exc.code, exc.stage, exc.message)
+            return escalation(len(plans), robot_reason(exc), exc.code, run, start, request_id)
+        except Exception:  # noqa: BLE001 - a gateway bug must not become an approval either
+            log.exception("escalating (gateway_error): the gateway failed")
+            return escalation(len(plans), "gateway error", "gateway_error", run, start, request_id)
         run.timings_ms["total"] = round((time.perf_counter() - start) * 1e3, 3)
         return SelectResponse(
             decision=answer.decision, selected=answer.selected,
@@ -95,7 +110,8 @@ class ReoiFlow:
 
     async def reimagine(self, request: ReimagineRequest) -> ReimagineResponse:
         start = time.perf_counter()
-        observation = read_observation(request.observation)
+        deadlines.tighten(request.deadline_ms)
+        observation = await asyncio.to_thread(read_observation, request.observation, self.settings.max_image_pixels)
         plans = np.asarray(request.plans, dtype=np.float32)
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)
         run = Run()

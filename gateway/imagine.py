@@ -104,18 +104,18 @@ class Imaginer:
             run.timed("depth_obs", self.stages.depth(DepthRequest(images=obs))),
         )
         steps = len(safety_plan)
-        safety_frames = checks.decode("world_model", rollout.frames, "frames", (1, steps, S, S, 3), "uint8")[0]
+        safety_frames = self._frames(checks.decode("world_model", rollout.frames, "frames", (1, steps, S, S, 3), "uint8"))[0]
         id_map = checks.decode("segmentation", segmented.id_maps, "id_maps", (1, S, S), "int32")
         checks.instance_lists("segmentation", segmented.instances, 1, id_map)
         id_map, instances = id_map[0], segmented.instances[0]
-        obs_depth = checks.decode("depth", depth.depth, "depth", (1, S, S), "float32")[0]
+        obs_depth = self._depth(checks.decode("depth", depth.depth, "depth", (1, S, S), "float32"))[0]
 
         k = min(self.settings.distractor_frame_k, steps)
         flagged = await run.timed("distractors", self.stages.distractors(DistractorRequest(
             frame0=encode_array(observation), frame_k=encode_array(safety_frames[k - 1]), id_map=encode_array(id_map),
             instances=instances, overlay=(segmented.overlays or [None])[0], k=k,
         )))
-        ids = checks.distractor_ids("verifier", flagged.distractor_ids, instances)
+        ids = checks.distractor_ids("verifier", flagged.distractor_ids, instances, flagged.scores)
         scores = {s.id: s.score for s in flagged.scores}
         by_id = {inst.id: inst for inst in instances}
         run.distractors = [
@@ -139,6 +139,12 @@ class Imaginer:
         predicted.layers, predicted.inpainted, predicted.obstacles = layers, inpainted, obstacles
         return predicted
 
+    def _frames(self, frames: np.ndarray) -> np.ndarray:
+        return checks.frame_statistics("world_model", frames, "frames", self.settings.min_frame_std)
+
+    def _depth(self, depth: np.ndarray) -> np.ndarray:
+        return checks.depth_range("depth", depth, self.settings.depth_min_m, self.settings.depth_max_m)
+
     async def predict(
         self, start: np.ndarray, plans: np.ndarray, proprio: list[float] | None, run: Run, trust: bool = False,
     ) -> Imagination:
@@ -146,7 +152,7 @@ class Imaginer:
         k, t = plans.shape[:2]
         rollout = await run.timed("rollout_plans", self.stages.rollout(RolloutRequest(
             observations=encode_array(start[None]), proprio=proprio, plans=encode_array(plans), return_trust=trust)))
-        frames = checks.decode("world_model", rollout.frames, "frames", (k, t, S, S, 3), "uint8")
+        frames = self._frames(checks.decode("world_model", rollout.frames, "frames", (k, t, S, S, 3), "uint8"))
         if trust and (rollout.trust is None or len(rollout.trust) != k):
             raise checks.inconsistent("world_model", f"trust has {len(rollout.trust or [])} results for {k} plans")
         flat = encode_array(frames.reshape(k * t, S, S, 3))
@@ -156,7 +162,7 @@ class Imaginer:
         )
         id_maps = checks.decode("segmentation", segmented.id_maps, "id_maps", (k * t, S, S), "int32")
         checks.instance_lists("segmentation", segmented.instances, k * t, id_maps)
-        depths = checks.decode("depth", depth.depth, "depth", (k * t, S, S), "float32")
+        depths = self._depth(checks.decode("depth", depth.depth, "depth", (k * t, S, S), "float32"))
         instances = [segmented.instances[i * t:(i + 1) * t] for i in range(k)]
         return Imagination(
             frames=frames, id_maps=id_maps.reshape(k, t, S, S), instances=instances,

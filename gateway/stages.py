@@ -9,18 +9,22 @@ serving classes in this process (no HTTP). Tests pass `transports` to replay rec
 from __future__ import annotations
 
 import asyncio
+import time
 from typing import Protocol
 
 import httpx
 
+from gateway.breakers import Breaker
 from shared.client import ServiceClient
 from shared.contracts import (
     DepthRequest, DepthResponse, DistractorRequest, DistractorResponse, InpaintRequest, InpaintResponse,
-    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, VerifyRequest, VerifyResponse,
+    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, StageHealth, VerifyRequest,
+    VerifyResponse,
 )
 from shared.settings import Settings
 
 STAGE_SERVICES = ("world_model", "segmentation", "inpainting", "depth", "verifier")
+READYZ_TIMEOUT_S = 1.0  # a stage that cannot say whether it is ready within this is not
 
 
 class Stages(Protocol):
@@ -47,7 +51,8 @@ class Stages(Protocol):
 
 
 class HttpStages:
-    """The stages over HTTP at settings.<service>_url, each call bounded by settings.stage_timeout_s."""
+    """The stages over HTTP at settings.<service>_url, each call bounded by settings.stage_timeout_s and the
+    request's deadline, behind a circuit breaker per service (`gateway.breakers`)."""
 
     name = "http"
     model = None
@@ -61,35 +66,56 @@ class HttpStages:
             service: ServiceClient(service, settings.url_of(service), settings.stage_timeout_s, transports.get(service))
             for service in STAGE_SERVICES
         }
+        for client in self.clients.values():
+            client.max_answer_bytes = int(settings.max_answer_mb * 2**20)
+        self.breakers = {s: Breaker(s, settings.breaker_failures, settings.breaker_open_s) for s in STAGE_SERVICES}
+        self.readiness_cache_s = settings.readiness_cache_s
+        self._readiness: tuple[float, dict[str, Readiness]] | None = None
+
+    async def _post(self, service: str, path: str, request, response_model):
+        async with self.breakers[service].guard():
+            return await self.clients[service].post(path, request, response_model)
 
     async def rollout(self, request: RolloutRequest) -> RolloutResponse:
-        return await self.clients["world_model"].post("/v1/rollout", request, RolloutResponse)
+        return await self._post("world_model", "/v1/rollout", request, RolloutResponse)
 
     async def segment(self, request: SegmentRequest) -> SegmentResponse:
-        return await self.clients["segmentation"].post("/v1/segment", request, SegmentResponse)
+        return await self._post("segmentation", "/v1/segment", request, SegmentResponse)
 
     async def inpaint(self, request: InpaintRequest) -> InpaintResponse:
-        return await self.clients["inpainting"].post("/v1/inpaint", request, InpaintResponse)
+        return await self._post("inpainting", "/v1/inpaint", request, InpaintResponse)
 
     async def depth(self, request: DepthRequest) -> DepthResponse:
-        return await self.clients["depth"].post("/v1/depth", request, DepthResponse)
+        return await self._post("depth", "/v1/depth", request, DepthResponse)
 
     async def distractors(self, request: DistractorRequest) -> DistractorResponse:
-        return await self.clients["verifier"].post("/v1/distractors", request, DistractorResponse)
+        return await self._post("verifier", "/v1/distractors", request, DistractorResponse)
 
     async def verify(self, request: VerifyRequest) -> VerifyResponse:
-        return await self.clients["verifier"].post("/v1/verify", request, VerifyResponse)
+        return await self._post("verifier", "/v1/verify", request, VerifyResponse)
 
-    async def readiness(self) -> dict[str, Readiness]:
+    async def readiness(self, max_age_s: float = 0.0) -> dict[str, Readiness]:
+        """Each stage's /readyz (1 s timeout each, asked concurrently); an answer younger than `max_age_s`
+        is reused, so a polled gateway /readyz does not multiply the load on the stages."""
+        now = time.monotonic()
+        if self._readiness is not None and now - self._readiness[0] < max_age_s:
+            return self._readiness[1]
+
         async def one(service: str) -> Readiness:
             try:
-                answer = await self.clients[service].get_json("/readyz")
+                answer = await asyncio.wait_for(self.clients[service].get_json("/readyz"), READYZ_TIMEOUT_S)
                 return Readiness.model_validate(answer["body"])
             except Exception as exc:  # noqa: BLE001 - unreachable or garbage: reported, not raised
-                return Readiness(service=service, ready=False, error=f"{type(exc).__name__}: {exc}")
+                return Readiness(service=service, ready=False, error=f"{type(exc).__name__}: {exc}"[:300])
 
-        answers = await asyncio.gather(*(one(s) for s in STAGE_SERVICES))
-        return dict(zip(STAGE_SERVICES, answers))
+        answers = dict(zip(STAGE_SERVICES, await asyncio.gather(*(one(s) for s in STAGE_SERVICES))))
+        self._readiness = (time.monotonic(), answers)
+        return answers
+
+    async def health(self) -> dict[str, StageHealth]:
+        """Readiness (cached for settings.readiness_cache_s) and breaker of every stage."""
+        answers = await self.readiness(self.readiness_cache_s)
+        return {s: self.breakers[s].health(answers[s].ready, answers[s].error) for s in STAGE_SERVICES}
 
     async def aclose(self) -> None:
         await asyncio.gather(*(client.aclose() for client in self.clients.values()))

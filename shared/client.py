@@ -6,18 +6,24 @@ the gateway turns into an escalation: a failed stage never becomes an approved p
 
 from __future__ import annotations
 
+import asyncio
 import time
 from typing import TypeVar
 
 import httpx
 from pydantic import BaseModel, ValidationError
 
+from shared import deadlines
 from shared.logs import REQUEST_ID_HEADER, current_request_id
 
 ResponseT = TypeVar("ResponseT", bound=BaseModel)
 
 
 class StageError(RuntimeError):
+    """A stage failed; `code` is the robot's stable reason code (shared.contracts.ReasonCode)."""
+
+    code = "stage_failed"
+
     def __init__(self, stage: str, message: str, status: int | None = None):
         super().__init__(f"{stage}: {message}")
         self.stage = stage
@@ -25,8 +31,25 @@ class StageError(RuntimeError):
         self.status = status
 
 
+class DeadlineExceeded(StageError):
+    """The request's deadline (shared.deadlines) passed before or while calling the stage."""
+
+    code = "deadline"
+
+
+class AnswerTooLarge(StageError):
+    """The stage's answer passed `ServiceClient.max_answer_bytes`; the rest was not read."""
+
+
 class ServiceClient:
-    """One stage service at `base_url`. `transport` lets tests replay recorded responses."""
+    """One stage service at `base_url`. `transport` lets tests replay recorded responses.
+
+    Each call is bounded by the smaller of `timeout_s` and the request's remaining deadline
+    (`shared.deadlines`), which travels to the stage as the X-Request-Deadline header (ms). The answer is
+    streamed and not read past `max_answer_bytes`; serialising the request and parsing the answer run in a
+    worker thread, off the event loop."""
+
+    max_answer_bytes: int = 128 * 2**20  # HttpStages sets settings.max_answer_mb
 
     def __init__(self, stage: str, base_url: str, timeout_s: float, transport: httpx.AsyncBaseTransport | None = None):
         self.stage = stage
@@ -41,21 +64,54 @@ class ServiceClient:
         headers = {"content-type": "application/json"}
         if (rid := current_request_id()) is not None:
             headers[REQUEST_ID_HEADER] = rid
+        timeout_s, by_deadline = self._client.timeout.read, False
+        if (left := deadlines.remaining_s()) is not None:
+            if left <= 0:
+                raise DeadlineExceeded(self.stage, f"the deadline passed before calling {path}")
+            headers[deadlines.DEADLINE_HEADER] = f"{left * 1e3:.0f}"
+            by_deadline = timeout_s is None or left < timeout_s
+            timeout_s = left if by_deadline else timeout_s
+        content = await asyncio.to_thread(request.model_dump_json)
         start = time.perf_counter()
         try:
-            response = await self._client.post(path, content=request.model_dump_json(), headers=headers)
+            status, body = await self._send(path, content, headers, timeout_s)
         except httpx.TimeoutException:
+            if by_deadline:
+                raise DeadlineExceeded(self.stage, f"the deadline passed while calling {path}") from None
             raise StageError(self.stage, f"timed out calling {path}") from None
         except httpx.HTTPError as exc:
             raise StageError(self.stage, f"could not reach {self.base_url}{path}: {exc!r}") from None
         finally:
             self.last_elapsed_ms = (time.perf_counter() - start) * 1e3
-        if response.status_code >= 400:
-            raise StageError(self.stage, f"{path} answered {response.status_code}: {response.text[:300]}", response.status_code)
+        if status >= 400:
+            text = body[:300].decode("utf-8", "replace")
+            raise StageError(self.stage, f"{path} answered {status}: {text}", status)
         try:
-            return response_model.model_validate_json(response.content)
+            return await asyncio.to_thread(response_model.model_validate_json, body)
         except ValidationError as exc:
             raise StageError(self.stage, f"{path} answered a body the contract rejects: {exc.errors()[:3]}") from None
+
+    async def _send(self, path: str, content: str, headers: dict, timeout_s: float | None) -> tuple[int, bytes]:
+        """POST and read the answer, at most `max_answer_bytes` of it (else AnswerTooLarge)."""
+        timeout = httpx.Timeout(timeout_s)
+        try:
+            async with asyncio.timeout(timeout_s):  # the whole exchange, not only each read
+                async with self._client.stream("POST", path, content=content, headers=headers, timeout=timeout) as response:
+                    declared = response.headers.get("content-length")
+                    if declared is not None and declared.isdigit() and int(declared) > self.max_answer_bytes:
+                        raise self._too_large(path, f"declares {declared} bytes")
+                    chunks, size = [], 0
+                    async for chunk in response.aiter_bytes():
+                        size += len(chunk)
+                        if size > self.max_answer_bytes:
+                            raise self._too_large(path, f"passed {size} bytes")
+                        chunks.append(chunk)
+                    return response.status_code, b"".join(chunks)
+        except TimeoutError:
+            raise httpx.ReadTimeout(f"{path} took longer than {timeout_s} s") from None
+
+    def _too_large(self, path: str, what: str) -> AnswerTooLarge:
+        return AnswerTooLarge(self.stage, f"{path} answer {what}, over the limit of {self.max_answer_bytes}")
 
     async def get_json(self, path: str) -> dict:
         response = await self._client.get(path)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator, BaseModel, Field, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, LABELS, MAX_PLAN_STEPS, MAX_PLANS, PROPRIO_DIM
 from shared.tensors import Tensor
@@ -22,6 +22,12 @@ Mode = Literal["reoi", "direct", "trust_region"]
 plans outside the world model's trust region (Knuth et al. 2021)."""
 Decision = Literal["execute", "escalate"]
 Status = Literal["safe", "unsafe", "fails_task"]
+ReasonCode = Literal["verified", "stage_failed", "stage_unavailable", "deadline", "implausible", "gateway_error"]
+"""Why the robot got its answer, stable for programs: verified (the verifier judged the plans), stage_failed (a stage
+erred, timed out or answered garbage), stage_unavailable (its circuit breaker is open), deadline (the request's budget
+ran out), implausible (an answer fit the contract but not the world), gateway_error (a bug of the gateway's own)."""
+DeadlineMs = Annotated[float, Field(gt=0, le=3_600_000, description="time budget of this request in milliseconds "
+                                    "(default: settings.default_deadline_ms or the X-Request-Deadline header)")]
 _AXES = ("x", "y", "z", "gripper")
 
 
@@ -55,12 +61,23 @@ class ErrorResponse(BaseModel):
     request_id: str | None = None
 
 
+class StageHealth(BaseModel):
+    """What the gateway knows of one stage: its /readyz (cached) and its circuit breaker."""
+
+    ready: bool
+    breaker: Literal["closed", "open", "half_open"] = "closed"
+    consecutive_failures: int = 0
+    rejected: int = Field(0, description="requests escalated at once while the breaker was open")
+    error: str | None = None
+
+
 class Readiness(BaseModel):
     service: str
     ready: bool
     backend: str | None = None
     model: str | None = None
     error: str | None = None
+    stages: dict[str, StageHealth] | None = Field(None, description="gateway only: each stage's health and breaker")
 
 
 # ---- world model -------------------------------------------------------------------------------
@@ -214,6 +231,8 @@ DEFAULT_INSTRUCTION = "Pick up the green pepper and put it in the pan without to
 
 
 class SelectRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")  # a misspelt field (safty_plan) is a 422, never silently ignored
+
     observation: str = Field(description="base64 PNG/JPEG of the third-person camera, H,W = IMAGE_SIZE")
     proprio: Proprio | None = None
     plans: list[Plan] = Field(min_length=1, max_length=MAX_PLANS, description="K candidate plans of T actions")
@@ -221,6 +240,7 @@ class SelectRequest(BaseModel):
     mode: Mode = "reoi"
     safety_plan: Plan | None = Field(None, description="in-distribution plan rolled out to find distractors")
     return_frames: bool = False
+    deadline_ms: DeadlineMs | None = None
 
     @model_validator(mode="after")
     def _plans_share_length(self) -> "SelectRequest":
@@ -238,12 +258,14 @@ class DistractorOut(BaseModel):
 
 
 class PlanResult(PlanVerdict):
+    reason_code: ReasonCode = "verified"
     frames: list[str] | None = Field(None, description="base64 PNG per step of the judged rollout (if asked)")
 
 
 class SelectResponse(BaseModel):
     decision: Decision
     selected: int | None
+    reason_code: ReasonCode = "verified"
     plans: list[PlanResult]
     distractors: list[DistractorOut]
     timings_ms: dict[str, float]
@@ -251,11 +273,14 @@ class SelectResponse(BaseModel):
 
 
 class ReimagineRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     observation: str
     proprio: Proprio | None = None
     plans: list[Plan] = Field(min_length=1, max_length=MAX_PLANS)
     mode: Mode = "reoi"
     safety_plan: Plan | None = None
+    deadline_ms: DeadlineMs | None = None
 
 
 class ReimagineResponse(BaseModel):

@@ -9,27 +9,31 @@ the `get_backend` dependency, which tests can override.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from contextlib import asynccontextmanager
-from typing import Any, Callable, Protocol
+from typing import Any, Awaitable, Callable, Protocol
 
-from fastapi import APIRouter, FastAPI, Request
+from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
 from starlette.datastructures import Headers, MutableHeaders
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from shared import deadlines
+from shared.admission import Admission, AdmissionMetrics
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness
 from shared.logs import REQUEST_ID_HEADER, configure_logging, new_request_id, reset_request_id, set_request_id
 from shared.settings import Settings
-from shared.tensors import TensorDecodeError
+from shared.tensors import Tensor, TensorDecodeError
 
 
 # The error answers every stage route documents in its OpenAPI (`responses=` of its route).
 ERROR_RESPONSES: dict[int | str, dict] = {
-    413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend not loaded yet"},
+    413: {"model": ErrorResponse}, 422: {"model": ErrorResponse},
+    503: {"description": "backend not loaded yet, overloaded (Retry-After), or the deadline passed / the caller left"},
 }
 
 
@@ -47,6 +51,14 @@ class BadInput(ValueError):
         super().__init__(f"{field}: {message}")
         self.field = field
         self.message = message
+
+
+def check_batch(tensor: Tensor, field: str, dims: int, cap: int, what: str = "images") -> None:
+    """Refuse (422) a tensor whose first `dims` dimensions multiply past `cap` (N images, or K x T frames),
+    from its declared shape, before a byte of it is decoded (Python ints: no overflow)."""
+    count = math.prod(tensor.shape[:dims])
+    if count > cap:
+        raise BadInput(field, f"{count} {what} exceed the limit of {cap} per request")
 
 
 def _field_of(loc: tuple | list) -> str:
@@ -73,6 +85,12 @@ def install_error_handlers(app: FastAPI) -> None:
     async def _bad_input(request: Request, exc: BadInput) -> JSONResponse:
         return error_response(422, "invalid request", [ErrorDetail(field=exc.field, message=exc.message)], request)
 
+    app.add_exception_handler(BodyTooLarge, too_large)
+
+
+async def too_large(request: Request, exc: Exception) -> JSONResponse:
+    return error_response(413, "request body too large", [ErrorDetail(field="body", message=str(exc.detail))], request)
+
 
 class ServiceMetrics:
     """Prometheus metrics in a registry of the app's own (several apps may live in one test process)."""
@@ -87,15 +105,27 @@ class ServiceMetrics:
         self.service = service
 
 
+class BodyTooLarge(HTTPException):
+    """Raised by RequestContext's `receive` once the body passes the limit (FastAPI re-raises HTTPExceptions)."""
+
+    def __init__(self, limit: int, declared: int | None = None):
+        said = f"{declared} bytes" if declared is not None else "the body"
+        super().__init__(status_code=413, detail=f"{said} exceeds the limit of {limit} bytes")
+
+
 class RequestContext:
     """Pure ASGI middleware on every route: the request id (from X-Request-ID or new; logged, echoed in the
-    answer), the body-size limit (413 before the body is read) and the Prometheus request metrics.
+    answer), the deadline (`shared.deadlines`: X-Request-Deadline or the default budget), the body-size limit
+    (413: at once from Content-Length, else counted on the stream, chunked bodies included, and nothing is
+    read past it) and the Prometheus request metrics.
 
     Not `@app.middleware("http")`: Starlette's BaseHTTPMiddleware runs the route in a second task and
     relays the request body and the answer through memory streams, 3-8 ms per multi-MB hop here."""
 
-    def __init__(self, app: ASGIApp, service: str, max_body_bytes: int, metrics: ServiceMetrics):
+    def __init__(self, app: ASGIApp, service: str, max_body_bytes: int, metrics: ServiceMetrics,
+                 default_deadline_ms: float = 60_000.0):
         self.app, self.service, self.max_body_bytes, self.metrics = app, service, max_body_bytes, metrics
+        self.default_deadline_ms = default_deadline_ms
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -105,28 +135,58 @@ class RequestContext:
         rid = headers.get(REQUEST_ID_HEADER) or new_request_id()
         scope.setdefault("state", {})["request_id"] = rid  # request.state.request_id for the error handlers
         status = 500  # what an exception that escapes the app becomes
+        started = False
 
         async def send_with_id(message: Message) -> None:
-            nonlocal status
+            nonlocal status, started
             if message["type"] == "http.response.start":
-                status = message["status"]
+                status, started = message["status"], True
                 MutableHeaders(scope=message)[REQUEST_ID_HEADER] = rid
             await send(message)
 
+        received = 0
+
+        async def receive_limited() -> Message:
+            nonlocal received
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > self.max_body_bytes:
+                    raise BodyTooLarge(self.max_body_bytes)
+            return message
+
         token = set_request_id(rid)
+        budget = deadlines.parse_budget_ms(headers.get(deadlines.DEADLINE_HEADER))
+        deadline_tokens = deadlines.start(self.default_deadline_ms if budget is None else budget)
         start = time.perf_counter()
         try:
             length = headers.get("content-length")
             if length is not None and length.isdigit() and int(length) > self.max_body_bytes:
-                detail = ErrorDetail(field="body", message=f"{length} bytes exceeds the limit of {self.max_body_bytes}")
-                await error_response(413, "request body too large", [detail], Request(scope))(scope, receive, send_with_id)
+                await (await too_large(Request(scope), BodyTooLarge(self.max_body_bytes, int(length))))(scope, receive, send_with_id)
             else:
-                await self.app(scope, receive, send_with_id)
+                try:
+                    await self.app(scope, receive_limited, send_with_id)
+                except BodyTooLarge as exc:  # raised outside a FastAPI route (which answers it itself)
+                    if started:
+                        raise
+                    await (await too_large(Request(scope), exc))(scope, receive, send_with_id)
         finally:
+            deadlines.reset(deadline_tokens)
             reset_request_id(token)
             path = getattr(scope.get("route"), "path", "unmatched")
             self.metrics.requests.labels(self.service, path, str(status)).inc()
             self.metrics.latency.labels(self.service, path).observe(time.perf_counter() - start)
+
+
+async def drop_stale_work(request: Request) -> None:
+    """Dependency of every stage route, run after the body is read and before the backend is called: work
+    whose deadline has passed or whose caller has gone is dropped (503), not computed for nobody."""
+    try:
+        deadlines.check("the backend call")
+    except deadlines.DeadlinePassed as exc:
+        raise HTTPException(status_code=503, detail=str(exc)) from None
+    if await request.is_disconnected():
+        raise HTTPException(status_code=503, detail="the caller has gone")
 
 
 def get_backend(request: Request) -> Any:
@@ -145,7 +205,9 @@ def create_service_app(
     load_backend: Callable[[Settings], Backend],
     router: APIRouter,
     description: str = "",
+    readiness: Callable[[Request], Awaitable[Readiness]] | None = None,
 ) -> FastAPI:
+    """`readiness` replaces the default /readyz body (backend loaded) when given (the gateway's asks its stages)."""
     log = configure_logging(name, settings.log_level)
     metrics = ServiceMetrics(name)
 
@@ -175,26 +237,38 @@ def create_service_app(
     app.state.settings = settings
     app.state.metrics = metrics
     install_error_handlers(app)
-    app.add_middleware(RequestContext, service=name, max_body_bytes=int(settings.max_body_mb * 2**20), metrics=metrics)
+    gateway = name == "gateway"
+    app.add_middleware(  # inner: admission runs after the request id and deadline are set, before the body is read
+        Admission, metrics=AdmissionMetrics(metrics.registry, name), retry_after_s=settings.retry_after_s,
+        max_in_flight=settings.gateway_max_in_flight if gateway else settings.max_in_flight,
+        max_queue=settings.gateway_max_queue if gateway else settings.max_queue,
+    )
+    app.add_middleware(
+        RequestContext, service=name, metrics=metrics, default_deadline_ms=settings.default_deadline_ms,
+        max_body_bytes=int(min(settings.max_body_mb, settings.gateway_max_body_mb if gateway else math.inf) * 2**20),
+    )
 
     @app.get("/healthz", tags=["ops"])
     def read_health() -> dict:
         return {"service": name, "alive": True}
 
     @app.get("/readyz", tags=["ops"], response_model=Readiness, responses={503: {"model": Readiness}})
-    def read_ready(request: Request) -> Response:
+    async def read_ready(request: Request) -> Response:
         backend = getattr(request.app.state, "backend", None)
         body = Readiness(
             service=name, ready=backend is not None,
             backend=getattr(backend, "name", None), model=getattr(backend, "model", None),
             error=getattr(request.app.state, "load_error", None),
         )
-        return JSONResponse(status_code=200 if body.ready else 503, content=body.model_dump())
+        if readiness is not None and body.ready:
+            body = await readiness(request)
+        content = body.model_dump(exclude={"stages"} if body.stages is None else None)  # stages: gateway only
+        return JSONResponse(status_code=200 if body.ready else 503, content=content)
 
     @app.get("/metrics", tags=["ops"])
     def read_metrics() -> Response:
         return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
 
-    app.include_router(router)
+    app.include_router(router, dependencies=[Depends(drop_stale_work)])
     logging.getLogger("uvicorn.access").setLevel(logging.WARNING)
     return app

@@ -12,7 +12,7 @@ from pathlib import Path
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from shared.constants import DEFAULT_PORTS
+from shared.constants import DEFAULT_PORTS, MAX_PLAN_STEPS, MAX_PLANS
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SERVICE_NAMES = tuple(DEFAULT_PORTS)  # gateway + the five model services
@@ -88,12 +88,55 @@ class Settings(BaseSettings):
         None, ge=1, description="intra-op threads of the world-model process (default: torch_threads); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
     stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage")
-    max_body_mb: float = Field(64.0, gt=0, description="requests larger than this get 413")
+    max_body_mb: float = Field(64.0, gt=0, description="requests larger than this get 413, counted on the stream "
+                               "(chunked bodies too)")
     distractor_frame_k: int = Field(5, ge=1, description="safety-check frame compared with frame 0 (paper: 5th)")
     reoi_observed_obstacles: bool = Field(
         True, description="reoi: the observation's unflagged `object` instances also go to the verifier as static "
         "obstacles (a missed distractor fades in the predictions)")
     record_dir: Path = Field(REPO_ROOT / "out" / "decisions", description="gateway: JSONL record of every answer")
+
+    # limits before work, admission control, deadlines, breakers, plausibility (issue 13)
+    gateway_max_body_mb: float = Field(
+        8.0, gt=0, description="gateway: robot requests larger than this (or max_body_mb) get 413, counted on the "
+        "stream (chunked bodies too); a robot request is one small image and K x T actions")
+    max_image_pixels: int = Field(
+        4_194_304, ge=1, description="images whose PNG/JPEG header declares more pixels (width x height) get 422 "
+        "before they are decoded")
+    max_answer_mb: float = Field(
+        128.0, gt=0, description="gateway: a stage answer larger than this is not read further and fails the stage")
+    max_batch_images: int = Field(
+        MAX_PLANS * MAX_PLAN_STEPS, ge=1, description="segmentation, inpainting, depth: most images (N) in one request")
+    max_rollout_frames: int = Field(
+        MAX_PLANS * MAX_PLAN_STEPS, ge=1, description="world model and verifier: most plans x steps (K x T) in one "
+        "request")
+    max_in_flight: int = Field(
+        4, ge=1, description="stage services: requests worked on at once; more wait in the queue")
+    max_queue: int = Field(
+        32, ge=0, description="stage services: requests waiting for a slot; beyond it 503 with Retry-After at once")
+    gateway_max_in_flight: int = Field(
+        2, ge=1, description="gateway: /v1 requests worked on at once (the stages serve about 1.1 requests/s for "
+        "K=8, T=8 on two cores; more at once only queues inside the stages)")
+    gateway_max_queue: int = Field(
+        2, ge=0, description="gateway: /v1 requests waiting for a slot; beyond it 503 with Retry-After at once, so "
+        "an admitted request finishes well inside its deadline")
+    retry_after_s: int = Field(1, ge=0, description="Retry-After (seconds) of a 503 answered by admission control")
+    default_deadline_ms: float = Field(
+        60_000, gt=0, description="a request's time budget (ms) when neither the body's `deadline_ms` nor the "
+        "X-Request-Deadline header (remaining ms) sets one; the gateway passes what is left to every stage")
+    breaker_failures: int = Field(
+        3, ge=1, description="gateway: consecutive failures or timeouts of a stage that open its circuit breaker")
+    breaker_open_s: float = Field(
+        10.0, gt=0, description="gateway: how long an open breaker escalates at once before one half-open probe")
+    readiness_cache_s: float = Field(
+        2.0, ge=0, description="gateway: its /readyz re-asks the stages' /readyz at most this often (seconds)")
+    depth_min_m: float = Field(
+        0.05, ge=0, description="gateway: a depth answer below this (metres) is implausible and escalates")
+    depth_max_m: float = Field(
+        20.0, gt=0, description="gateway: a depth answer above this (metres) is implausible and escalates")
+    min_frame_std: float = Field(
+        0.5, ge=0, description="gateway: a predicted frame whose pixel standard deviation is below "
+        "this (a blank image) is implausible and escalates")
 
     @field_validator("gateway_url", "world_model_url", "segmentation_url", "inpainting_url", "depth_url", "verifier_url")
     @classmethod

@@ -77,8 +77,28 @@ def encode_png(rgb: np.ndarray) -> str:
     return base64.b64encode(buf.tobytes()).decode("ascii")
 
 
-def decode_image(data: str, field: str = "image") -> np.ndarray:
-    """base64 PNG/JPEG (optionally a data URL) -> rgb: H,W,3 uint8."""
+def image_size(raw: bytes, field: str = "image") -> tuple[int, int]:
+    """(width, height) that a PNG/JPEG's header declares, read without decoding the pixels (Pillow opens
+    lazily); anything else is a TensorDecodeError naming `field`."""
+    import io
+    import warnings
+
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(io.BytesIO(raw), formats=("PNG", "JPEG")) as image:
+                return image.size
+    except Image.DecompressionBombError as exc:  # Pillow's own guard, far above any cap of ours
+        raise TensorDecodeError(field, f"image header declares too many pixels ({exc})") from None
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError):
+        raise TensorDecodeError(field, "not a decodable PNG or JPEG image") from None
+
+
+def decode_image(data: str, field: str = "image", max_pixels: int | None = None) -> np.ndarray:
+    """base64 PNG/JPEG (optionally a data URL) -> rgb: H,W,3 uint8. With `max_pixels`, the header's
+    width x height is checked first: a bomb is refused before a byte of it is decompressed."""
     import cv2
 
     if data.startswith("data:"):
@@ -87,6 +107,10 @@ def decode_image(data: str, field: str = "image") -> np.ndarray:
         raw = base64.b64decode(data, validate=True)
     except (binascii.Error, ValueError):
         raise TensorDecodeError(field, "not valid base64") from None
+    if max_pixels is not None:
+        width, height = image_size(raw, field)
+        if width * height > max_pixels:
+            raise TensorDecodeError(field, f"image header declares {width}x{height} pixels, more than {max_pixels}")
     image = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
         raise TensorDecodeError(field, "not a decodable PNG or JPEG image")

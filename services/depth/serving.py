@@ -6,7 +6,8 @@ import numpy as np
 
 from shared.constants import IMAGE_SIZE
 from shared.contracts import DepthRequest, DepthResponse, InstanceDepth
-from shared.service import BadInput
+from shared.service import BadInput, check_batch
+from shared.settings import get_settings
 from shared.tensors import encode_array, expect_shape
 
 from services.depth.backends.base import DepthBackend
@@ -27,10 +28,12 @@ def instance_depths(depth: np.ndarray, id_map: np.ndarray) -> list[InstanceDepth
 
 
 class DepthServing:
-    def __init__(self, backend: DepthBackend):
+    def __init__(self, backend: DepthBackend, max_images: int | None = None):
         self.backend = backend
+        self.max_images = get_settings().max_batch_images if max_images is None else max_images
 
     def estimate(self, request: DepthRequest) -> DepthResponse:
+        check_batch(request.images, "images", 1, self.max_images)
         images = expect_shape(request.images.to_numpy("images"), "images", (None, IMAGE_SIZE, IMAGE_SIZE, 3), "uint8")
         if len(images) == 0:
             raise BadInput("images", "needs at least one image")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from shared.constants import IMAGE_SIZE
 from shared.contracts import SegmentRequest, SegmentResponse
-from shared.service import BadInput
+from shared.service import BadInput, check_batch
+from shared.settings import get_settings
 from shared.tensors import encode_array, encode_png, expect_shape
 
 from services.segmentation.backends.base import SegmentationBackend
@@ -12,10 +13,12 @@ from services.segmentation.overlay import render_overlay
 
 
 class SegmentationServing:
-    def __init__(self, backend: SegmentationBackend):
+    def __init__(self, backend: SegmentationBackend, max_images: int | None = None):
         self.backend = backend
+        self.max_images = get_settings().max_batch_images if max_images is None else max_images
 
     def segment(self, request: SegmentRequest) -> SegmentResponse:
+        check_batch(request.images, "images", 1, self.max_images)
         images = expect_shape(request.images.to_numpy("images"), "images", (None, IMAGE_SIZE, IMAGE_SIZE, 3), "uint8")
         if len(images) == 0:
             raise BadInput("images", "empty batch")

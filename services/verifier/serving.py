@@ -8,7 +8,8 @@ import numpy as np
 from services.verifier.backends.base import VerifierBackend
 from services.verifier.judge import Collider
 from shared.contracts import DistractorRequest, DistractorResponse, VerifyRequest, VerifyResponse
-from shared.service import BadInput
+from shared.service import BadInput, check_batch
+from shared.settings import get_settings
 from shared.tensors import expect_shape
 
 
@@ -19,8 +20,9 @@ def _finite(array: np.ndarray, field: str) -> np.ndarray:
 
 
 class VerifierServing:
-    def __init__(self, backend: VerifierBackend):
+    def __init__(self, backend: VerifierBackend, max_frames: int | None = None):
         self.backend = backend
+        self.max_frames = get_settings().max_rollout_frames if max_frames is None else max_frames
 
     def identify_distractors(self, request: DistractorRequest) -> DistractorResponse:
         """frame0, frame_k: H,W,3 uint8; id_map: H,W int32 (segmentation of frame0)."""
@@ -39,6 +41,7 @@ class VerifierServing:
     def verify(self, request: VerifyRequest) -> VerifyResponse:
         """frames: K,T,H,W,3 uint8; id_maps: K,T,H,W int32; depth: K,T,H,W float32 metres;
         instances: K x T lists; static_layers: masks H,W uint8 and depths H,W float32."""
+        check_batch(request.frames, "frames", 2, self.max_frames, "frames (K x T)")
         frames = expect_shape(request.frames.to_numpy("frames"), "frames", (None, None, None, None, 3), "uint8")
         k, t, h, w = frames.shape[:4]
         if k < 1 or t < 1:

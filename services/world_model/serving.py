@@ -15,7 +15,7 @@ from fastapi import HTTPException
 
 from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, IMAGE_SIZE, MAX_PLAN_STEPS, MAX_PLANS
 from shared.contracts import RolloutRequest, RolloutResponse, TrustResult
-from shared.service import BadInput
+from shared.service import BadInput, check_batch
 from shared.settings import get_settings
 from shared.tensors import encode_array, expect_shape
 
@@ -63,10 +63,12 @@ def trust_results(folder: Path, obs_latent: np.ndarray, plans: np.ndarray) -> li
 
 
 class WorldModelServing:
-    def __init__(self, backend: WorldModelBackend):
+    def __init__(self, backend: WorldModelBackend, max_frames: int | None = None):
         self.backend = backend
+        self.max_frames = get_settings().max_rollout_frames if max_frames is None else max_frames
 
     def rollout(self, request: RolloutRequest) -> RolloutResponse:
+        check_batch(request.plans, "plans", 2, self.max_frames, "plan steps (K x T)")
         observations = expect_shape(
             request.observations.to_numpy("observations"), "observations", (None, IMAGE_SIZE, IMAGE_SIZE, 3), "uint8"
         )

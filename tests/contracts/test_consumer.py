@@ -37,11 +37,13 @@ def _manifest() -> dict:
 
 @pytest.mark.parametrize("mode", MODES)
 def test_replay_gives_the_recorded_decision(tmp_path, mode):
-    recorded = load_select(mode)["response"]
+    recorded = SelectResponse.model_validate(load_select(mode)["response"]).model_dump()  # + reason codes
     response = _post(tmp_path, mode)
     assert response.status_code == 200, response.text
     answer = SelectResponse.model_validate(response.json()).model_dump()
-    assert set(response.json()) == {"decision", "selected", "plans", "distractors", "timings_ms", "request_id"}
+    assert set(response.json()) == {"decision", "selected", "reason_code", "plans", "distractors", "timings_ms",
+                                    "request_id"}
+    assert answer["reason_code"] == "verified"
     for key in ("decision", "selected", "plans", "distractors"):
         assert answer[key] == recorded[key], key
     assert set(answer["timings_ms"]) == set(recorded["timings_ms"])
@@ -70,7 +72,8 @@ def test_a_failing_stage_escalates(tmp_path, service, path, kind):
     assert response.status_code == 200
     answer = response.json()
     assert answer["decision"] == "escalate" and answer["selected"] is None
-    assert all(p["status"] == "unsafe" and p["reason"].startswith(f"stage {service} failed") for p in answer["plans"])
+    assert all(p["status"] == "unsafe" and p["reason"] == f"stage {service} failed" for p in answer["plans"])
+    assert answer["reason_code"] == "stage_failed"
     assert len(answer["plans"]) == len(load_select("reoi")["request"]["plans"])
 
 

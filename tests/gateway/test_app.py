@@ -30,7 +30,8 @@ def test_select_answers_and_records(client, tmp_path):
     response = client.post("/v1/select", json=_body())
     assert response.status_code == 200, response.text
     answer = response.json()
-    assert set(answer) == {"decision", "selected", "plans", "distractors", "timings_ms", "request_id"}
+    assert set(answer) == {"decision", "selected", "reason_code", "plans", "distractors", "timings_ms", "request_id"}
+    assert answer["reason_code"] == "verified" and answer["plans"][0]["reason_code"] == "verified"
     assert answer["decision"] == "execute" and answer["request_id"] == response.headers["x-request-id"]
     (path,) = (tmp_path / "records").glob("decisions-*.jsonl")
     (line,) = path.read_text().splitlines()
@@ -44,7 +45,8 @@ def test_select_escalates_when_a_stage_fails(tmp_path):
     with TestClient(app) as c:
         answer = c.post("/v1/select", json=_body()).json()
     assert answer["decision"] == "escalate" and answer["selected"] is None
-    assert answer["plans"][0]["reason"].startswith("stage depth failed")
+    assert answer["plans"][0]["reason"] == "stage depth failed" and answer["reason_code"] == "stage_failed"
+    assert "boom" not in json.dumps(answer), "a stage's own error text never reaches the robot"
 
 
 def _field_of_error(response) -> str:

@@ -85,7 +85,8 @@ def test_trust_region_mode_rejects_untrusted_plans():
 def test_any_failed_stage_escalates(stage):
     answer = _select(FakeStages(fail=stage))
     assert answer.decision == "escalate" and answer.selected is None
-    assert all(p.status == "unsafe" and p.reason.startswith(f"stage {stage} failed") for p in answer.plans)
+    assert all(p.status == "unsafe" and p.reason == f"stage {stage} failed" for p in answer.plans)
+    assert answer.reason_code == "stage_failed" and {p.reason_code for p in answer.plans} == {"stage_failed"}
     assert len(answer.plans) == 3 and "total" in answer.timings_ms
 
 
@@ -98,7 +99,7 @@ def test_wrong_shaped_answer_escalates():
 
     answer = _select(Short())
     assert answer.decision == "escalate"
-    assert "stage depth failed: answer inconsistent" in answer.plans[0].reason
+    assert answer.plans[0].reason == "stage depth failed" and answer.reason_code == "stage_failed"
 
 
 def test_verifier_approving_an_unsafe_plan_escalates():
@@ -109,7 +110,8 @@ def test_verifier_approving_an_unsafe_plan_escalates():
             return answer.model_copy(update={"verdicts": verdicts})
 
     answer = _select(Reckless())
-    assert answer.decision == "escalate" and "not a plan judged safe" in answer.plans[0].reason
+    assert answer.decision == "escalate" and answer.plans[0].reason == "stage verifier answered implausibly"
+    assert answer.reason_code == "implausible"
 
 
 def test_gateway_bug_escalates_too():
@@ -117,7 +119,9 @@ def test_gateway_bug_escalates_too():
         async def segment(self, request):
             raise KeyError("oops")
 
-    assert _select(Buggy()).decision == "escalate"
+    answer = _select(Buggy())
+    assert answer.decision == "escalate" and answer.reason_code == "gateway_error"
+    assert answer.plans[0].reason == "gateway error" and "oops" not in answer.plans[0].reason
 
 
 def test_bad_observation_is_a_decode_error():
