@@ -91,7 +91,7 @@ def image_size(raw: bytes, field: str = "image") -> tuple[int, int]:
             with Image.open(io.BytesIO(raw), formats=("PNG", "JPEG")) as image:
                 return image.size
     except Image.DecompressionBombError as exc:  # Pillow's own guard, far above any cap of ours
-        raise TensorDecodeError(field, f"image header declares too many pixels ({exc})") from None
+        raise TensorDecodeError(field, f"image header declares too many pixels: {str(exc).split(' exceeds')[0]}") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError):
         raise TensorDecodeError(field, "not a decodable PNG or JPEG image") from None
 

@@ -126,3 +126,35 @@ class FakeStages:
 
     def requests(self, stage: str) -> list:
         return [r for s, r in self.calls if s == stage]
+
+
+def fake_transports(fake: FakeStages, hook=None) -> dict:
+    """httpx transports that serve `fake` over (mock) HTTP, for HttpStages: the real client, deadlines and
+    breakers in front of the fake stages. `hook(service, request)` may answer first (an httpx.Response) or
+    return None; every stage's /readyz answers ready."""
+    import httpx
+
+    from shared.contracts import DepthRequest, DistractorRequest, InpaintRequest, RolloutRequest, SegmentRequest, VerifyRequest
+
+    routes = {
+        "/v1/rollout": (RolloutRequest, fake.rollout), "/v1/segment": (SegmentRequest, fake.segment),
+        "/v1/inpaint": (InpaintRequest, fake.inpaint), "/v1/depth": (DepthRequest, fake.depth),
+        "/v1/distractors": (DistractorRequest, fake.distractors), "/v1/verify": (VerifyRequest, fake.verify),
+    }
+
+    def transport(service: str) -> httpx.MockTransport:
+        async def handle(request: httpx.Request) -> httpx.Response:
+            if hook is not None and (answer := await hook(service, request)) is not None:
+                return answer
+            if request.url.path == "/readyz":
+                return httpx.Response(200, json={"service": service, "ready": True, "backend": "fake"})
+            model, method = routes[request.url.path]
+            try:
+                result = await method(model.model_validate_json(request.content))
+            except StageError as exc:
+                return httpx.Response(500, text=f"Traceback: {exc.message}")
+            return httpx.Response(200, content=result.model_dump_json(), headers={"content-type": "application/json"})
+
+        return httpx.MockTransport(handle)
+
+    return {s: transport(s) for s in ("world_model", "segmentation", "inpainting", "depth", "verifier")}
