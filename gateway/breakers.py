@@ -48,6 +48,13 @@ class Breaker:
             return "closed"
         return "half_open" if self.clock() - self._opened_at >= self.open_s else "open"
 
+    def refuse_if_open(self) -> None:
+        """Raise StageUnavailable while open (not half-open: that waits for its probe in `guard`)."""
+        if self.state == "open":
+            self.rejected += 1
+            raise StageUnavailable(self.stage, f"circuit breaker open after {self.consecutive_failures} "
+                                               "consecutive failures")
+
     @asynccontextmanager
     async def guard(self) -> AsyncIterator[None]:
         """Wrap one call to the stage: refuses it while open, counts how it ended."""

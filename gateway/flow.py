@@ -37,6 +37,7 @@ from shared.settings import Settings
 from shared.tensors import TensorDecodeError, decode_image, encode_array, encode_png
 
 log = logging.getLogger("reoi.gateway.flow")
+ALWAYS_NEEDED = ("world_model", "segmentation", "depth", "verifier")  # inpainting: only when a distractor is found
 
 
 def read_observation(data: str, max_pixels: int | None = None) -> np.ndarray:
@@ -86,6 +87,8 @@ class ReoiFlow:
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)
         run = Run()
         try:
+            if callable(check := getattr(self.stages, "check_available", None)):
+                check(ALWAYS_NEEDED)  # an open breaker escalates before any stage is called
             imagined = await self.imaginer.imagine(observation, plans, request.proprio, safety, request.mode, run)
             verify = await asyncio.to_thread(self._verify_request, request.instruction, imagined)
             answer = await run.timed("verify", self.stages.verify(verify))

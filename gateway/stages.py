@@ -72,6 +72,12 @@ class HttpStages:
         self.readiness_cache_s = settings.readiness_cache_s
         self._readiness: tuple[float, dict[str, Readiness]] | None = None
 
+    def check_available(self, services: tuple[str, ...]) -> None:
+        """StageUnavailable at once if any of `services` has its breaker open: a request that needs it
+        escalates before calling anything."""
+        for service in services:
+            self.breakers[service].refuse_if_open()
+
     async def _post(self, service: str, path: str, request, response_model):
         async with self.breakers[service].guard():
             return await self.clients[service].post(path, request, response_model)

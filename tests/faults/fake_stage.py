@@ -1,0 +1,74 @@
+"""A fake stage process for the fault suite: every stage endpoint, answered by tests.gateway.fakes.FakeStages
+(no models), with a switchable misbehaviour. Run one per stage:
+
+    python -m uvicorn --factory tests.faults.fake_stage:create_app --port 9104
+
+POST /fake/mode {"mode": ..., "delay_s": ..., "depth_m": ...} switches what it does:
+  ok       answer as FakeStages does;
+  slow     wait `delay_s` first (asynchronously: /fake/* still answer);
+  garbage  200 with a body no contract accepts;
+  depth    answer, with every depth value set to `depth_m` (finite but implausible: -5, 1e30).
+GET /fake/calls counts the stage calls per path (on arrival), so a test can tell a call never came.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+
+import numpy as np
+from fastapi import FastAPI, Request, Response
+
+from shared.contracts import (
+    DepthRequest, DistractorRequest, InpaintRequest, RolloutRequest, SegmentRequest, VerifyRequest,
+)
+from shared.tensors import encode_array
+from tests.gateway.fakes import FakeStages
+
+
+def create_app() -> FastAPI:
+    fake = FakeStages()
+    routes = {
+        "/v1/rollout": (RolloutRequest, fake.rollout), "/v1/segment": (SegmentRequest, fake.segment),
+        "/v1/inpaint": (InpaintRequest, fake.inpaint), "/v1/depth": (DepthRequest, fake.depth),
+        "/v1/distractors": (DistractorRequest, fake.distractors), "/v1/verify": (VerifyRequest, fake.verify),
+    }
+    state = {"mode": "ok", "delay_s": 0.0, "depth_m": 1.0}
+    calls: collections.Counter = collections.Counter()
+    app = FastAPI(title="reoi fake stage")
+
+    @app.get("/healthz")
+    def read_health() -> dict:
+        return {"service": "fake", "alive": True}
+
+    @app.get("/readyz")
+    def read_ready() -> dict:
+        return {"service": "fake", "ready": True, "backend": "fake"}
+
+    @app.post("/fake/mode")
+    def set_mode(body: dict) -> dict:
+        state.update(body)
+        return state
+
+    @app.get("/fake/calls")
+    def read_calls() -> dict:
+        return dict(calls)
+
+    def route(path: str, model, method):
+        async def handle(request: Request) -> Response:
+            calls[path] += 1
+            if state["mode"] == "slow":
+                await asyncio.sleep(float(state["delay_s"]))
+            if state["mode"] == "garbage":
+                return Response(b'{"frames": {"dtype": "uint8", "shape": [1], "data": "!!"}, "oops"', media_type="application/json")
+            answer = await method(model.model_validate_json(await request.body()))
+            if state["mode"] == "depth" and path == "/v1/depth":
+                depth = np.full(answer.depth.shape, float(state["depth_m"]), np.float32)
+                answer = answer.model_copy(update={"depth": encode_array(depth)})
+            return Response(answer.model_dump_json(), media_type="application/json")
+
+        app.add_api_route(path, handle, methods=["POST"])
+
+    for path, (model, method) in routes.items():
+        route(path, model, method)
+    return app
