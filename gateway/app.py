@@ -65,10 +65,8 @@ async def read_gateway_readiness(request: Request) -> Readiness:
     else:  # in-process or test stages: no breakers
         states = {name: StageHealth(ready=r.ready, error=r.error) for name, r in (await stages.readiness()).items()}
     down = [name for name, h in states.items() if not h.ready or h.breaker == "open"]
-    return Readiness(
-        service="gateway", ready=not down, backend=stages.name, model=stages.model, stages=states,
-        error=None if not down else "stages not ready or breaker open: " + ", ".join(down),
-    )
+    # `error` stays None: it means "this process failed to load" (reoi.stack gives up on it); `stages` says why
+    return Readiness(service="gateway", ready=not down, backend=stages.name, model=stages.model, stages=states)
 
 
 @router.get("/stages", response_model=dict[str, Readiness])

@@ -12,7 +12,8 @@ from reoi.stack import Stack, StackError, free_port
 def stack(tmp_path_factory):
     out = tmp_path_factory.mktemp("e2e")
     running = Stack(SERVICES, ports={name: free_port() for name in SERVICES}, log_dir=out / "logs",
-                    env={"REOI_RECORD_DIR": str(out / "decisions"), "REOI_STAGE_TIMEOUT_S": "60"}, ready_timeout_s=300)
+                    env={"REOI_RECORD_DIR": str(out / "decisions"), "REOI_STAGE_TIMEOUT_S": "60",
+                         "REOI_DEFAULT_DEADLINE_MS": "300000"}, ready_timeout_s=300)
     try:
         running.__enter__()   # starts the six processes and waits on every /readyz
     except StackError as exc:

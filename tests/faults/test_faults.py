@@ -161,4 +161,4 @@ def test_a_killed_stage_never_executes_and_the_gateway_is_not_ready(stack):
     assert codes[:BREAKER_FAILURES] == ["stage_failed"] * BREAKER_FAILURES and codes[-1] == "stage_unavailable"
     print(f"\nkilled depth: {_timings(answers)}")
     ready = httpx.get(stack.urls["gateway"] + "/readyz", timeout=10, trust_env=False).json()
-    assert ready["ready"] is False and ready["stages"]["depth"]["ready"] is False and "depth" in ready["error"]
+    assert ready["ready"] is False and ready["stages"]["depth"]["ready"] is False and ready["stages"]["depth"]["error"]

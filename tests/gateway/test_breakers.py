@@ -111,7 +111,7 @@ def test_the_gateway_escalates_at_once_without_calling_an_open_stage(tmp_path):
         assert calls["depth"] == 2, "an open breaker does not call the stage"
         ready = client.get("/readyz")
         assert ready.status_code == 503 and ready.json()["stages"]["depth"]["breaker"] == "open"
-        assert "depth" in ready.json()["error"] and ready.json()["stages"]["verifier"]["breaker"] == "closed"
+        assert ready.json()["stages"]["verifier"]["breaker"] == "closed"
         assert client.get("/healthz").status_code == 200
         metrics = client.get("/metrics").text
     assert 'reoi_breaker_state{stage="depth"} 2.0' in metrics and 'reoi_in_flight{service="gateway"}' in metrics
