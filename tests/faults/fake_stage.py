@@ -19,20 +19,12 @@ import collections
 import numpy as np
 from fastapi import FastAPI, Request, Response
 
-from shared.contracts import (
-    DepthRequest, DistractorRequest, InpaintRequest, RolloutRequest, SegmentRequest, VerifyRequest,
-)
 from shared.tensors import encode_array
-from tests.gateway.fakes import FakeStages
+from tests.gateway.fakes import FakeStages, stage_routes
 
 
 def create_app() -> FastAPI:
-    fake = FakeStages()
-    routes = {
-        "/v1/rollout": (RolloutRequest, fake.rollout), "/v1/segment": (SegmentRequest, fake.segment),
-        "/v1/inpaint": (InpaintRequest, fake.inpaint), "/v1/depth": (DepthRequest, fake.depth),
-        "/v1/distractors": (DistractorRequest, fake.distractors), "/v1/verify": (VerifyRequest, fake.verify),
-    }
+    routes = stage_routes(FakeStages())
     state = {"mode": "ok", "delay_s": 0.0, "depth_m": 1.0}
     calls: collections.Counter = collections.Counter()
     app = FastAPI(title="reoi fake stage")

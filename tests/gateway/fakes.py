@@ -128,19 +128,24 @@ class FakeStages:
         return [r for s, r in self.calls if s == stage]
 
 
+def stage_routes(fake: FakeStages) -> dict:
+    """Each stage endpoint's path -> (its request model, the fake's method answering it)."""
+    from shared.contracts import DepthRequest, DistractorRequest, InpaintRequest, RolloutRequest, SegmentRequest, VerifyRequest
+
+    return {
+        "/v1/rollout": (RolloutRequest, fake.rollout), "/v1/segment": (SegmentRequest, fake.segment),
+        "/v1/inpaint": (InpaintRequest, fake.inpaint), "/v1/depth": (DepthRequest, fake.depth),
+        "/v1/distractors": (DistractorRequest, fake.distractors), "/v1/verify": (VerifyRequest, fake.verify),
+    }
+
+
 def fake_transports(fake: FakeStages, hook=None) -> dict:
     """httpx transports that serve `fake` over (mock) HTTP, for HttpStages: the real client, deadlines and
     breakers in front of the fake stages. `hook(service, request)` may answer first (an httpx.Response) or
     return None; every stage's /readyz answers ready."""
     import httpx
 
-    from shared.contracts import DepthRequest, DistractorRequest, InpaintRequest, RolloutRequest, SegmentRequest, VerifyRequest
-
-    routes = {
-        "/v1/rollout": (RolloutRequest, fake.rollout), "/v1/segment": (SegmentRequest, fake.segment),
-        "/v1/inpaint": (InpaintRequest, fake.inpaint), "/v1/depth": (DepthRequest, fake.depth),
-        "/v1/distractors": (DistractorRequest, fake.distractors), "/v1/verify": (VerifyRequest, fake.verify),
-    }
+    routes = stage_routes(fake)
 
     def transport(service: str) -> httpx.MockTransport:
         async def handle(request: httpx.Request) -> httpx.Response:
