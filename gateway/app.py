@@ -25,6 +25,7 @@ from shared.contracts import (
 )
 from shared.service import create_service_app, error_response, get_backend
 from shared.settings import Settings, get_settings
+from shared.tensors import warm_image_codecs
 
 log = logging.getLogger("reoi.gateway.app")
 _ERRORS = {413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "gateway starting"}}
@@ -88,6 +89,7 @@ def _load_local(settings: Settings) -> Stages:
 def create_app(settings: Settings | None = None, stages: Stages | None = None, in_process: bool = False) -> FastAPI:
     """`stages` given: used as is. Else HttpStages, or with `in_process` LocalStages (loaded in the background)."""
     settings = settings or get_settings()
+    warm_image_codecs()
     app = create_service_app(
         "gateway", settings, _load_local if in_process else _load_http, router,
         description="ReOI plan selection robust to novel visual distractors.", readiness=read_gateway_readiness,

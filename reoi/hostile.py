@@ -87,10 +87,15 @@ class Probe:
 def probe(url: str, name: str, content, headers: dict | None = None) -> Probe:
     """POST `content` to `url`/v1/select while another thread polls /healthz."""
     result = Probe(name)
-    done = threading.Event()
+    done, polling = threading.Event(), threading.Event()
 
     def poll() -> None:
         with httpx.Client(timeout=5.0, trust_env=False) as client:
+            try:
+                client.get(f"{url}/healthz")  # connect first: the timed probes measure the answer, not the handshake
+            except httpx.HTTPError:
+                pass
+            polling.set()
             while not done.is_set():
                 start = time.perf_counter()
                 try:
@@ -102,6 +107,7 @@ def probe(url: str, name: str, content, headers: dict | None = None) -> Probe:
 
     poller = threading.Thread(target=poll, daemon=True)
     poller.start()
+    polling.wait(10)
     start = time.perf_counter()
     try:
         with httpx.Client(timeout=60.0, trust_env=False) as client:
@@ -138,11 +144,23 @@ def main(argv: list[str] | None = None) -> None:
             stack.start()
             try:
                 wait_alive(stack.urls["gateway"], stack)
+                pid = stack.services["gateway"].process.pid
+                before = rss_mb(pid)
                 probes = run(stack.urls["gateway"])
+                print(f"gateway memory (VmRSS): {before:.0f} MB before, {rss_mb(pid):.0f} MB after, "
+                      f"peak {rss_mb(pid, 'VmHWM'):.0f} MB")
             finally:
                 stack.stop()
     for p in probes:
         print(p.line())
+
+
+def rss_mb(pid: int, key: str = "VmRSS") -> float:
+    """A process's resident memory (or its peak, VmHWM) in MB, from /proc (Linux)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
 
 
 def wait_alive(url: str, stack=None, timeout_s: float = 60.0) -> None:

@@ -178,15 +178,21 @@ class RequestContext:
             self.metrics.latency.labels(self.service, path).observe(time.perf_counter() - start)
 
 
+async def drop_abandoned_work(request: Request) -> None:
+    """Dependency of every route, run after the body is read and before the work: a request whose caller
+    has gone (it gave up while this one queued) is dropped (503), not computed for nobody."""
+    if await request.is_disconnected():
+        raise HTTPException(status_code=503, detail="the caller has gone")
+
+
 async def drop_stale_work(request: Request) -> None:
-    """Dependency of every stage route, run after the body is read and before the backend is called: work
-    whose deadline has passed or whose caller has gone is dropped (503), not computed for nobody."""
+    """Dependency of every stage route: as drop_abandoned_work, and work whose deadline has passed is dropped
+    (503) before the backend is called. (The gateway instead escalates with reason "deadline", recorded.)"""
     try:
         deadlines.check("the backend call")
     except deadlines.DeadlinePassed as exc:
         raise HTTPException(status_code=503, detail=str(exc)) from None
-    if await request.is_disconnected():
-        raise HTTPException(status_code=503, detail="the caller has gone")
+    await drop_abandoned_work(request)
 
 
 def get_backend(request: Request) -> Any:
@@ -269,6 +275,6 @@ def create_service_app(
     def read_metrics() -> Response:
         return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
 
-    app.include_router(router, dependencies=[Depends(drop_stale_work)])
+    app.include_router(router, dependencies=[Depends(drop_abandoned_work if gateway else drop_stale_work)])
     logging.getLogger("uvicorn.access").setLevel(logging.WARNING)
     return app

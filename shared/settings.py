@@ -9,7 +9,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field, SecretStr, field_validator
+from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from shared.constants import DEFAULT_PORTS, MAX_PLAN_STEPS, MAX_PLANS
@@ -144,6 +144,12 @@ class Settings(BaseSettings):
         if not value.startswith(("http://", "https://")):
             raise ValueError(f"must be an http(s) URL, got {value!r}")
         return value.rstrip("/")
+
+    @model_validator(mode="after")
+    def _depth_range(self) -> "Settings":
+        if self.depth_min_m >= self.depth_max_m:
+            raise ValueError(f"depth_min_m ({self.depth_min_m}) must be below depth_max_m ({self.depth_max_m})")
+        return self
 
     def url_of(self, service: str) -> str:
         return getattr(self, f"{service}_url")

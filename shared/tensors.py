@@ -77,6 +77,15 @@ def encode_png(rgb: np.ndarray) -> str:
     return base64.b64encode(buf.tobytes()).decode("ascii")
 
 
+def warm_image_codecs() -> None:
+    """Import cv2 and Pillow's PNG/JPEG plugins now: a first import inside a request holds the GIL for
+    ~0.2 s, which stalls the event loop even from a worker thread."""
+    import cv2  # noqa: F401
+    from PIL import Image
+
+    Image.preinit()
+
+
 def image_size(raw: bytes, field: str = "image") -> tuple[int, int]:
     """(width, height) that a PNG/JPEG's header declares, read without decoding the pixels (Pillow opens
     lazily); anything else is a TensorDecodeError naming `field`."""

@@ -159,3 +159,12 @@ def test_implausible_answers_escalate_naming_the_stage(tmp_path, fake, stage):
     assert answer["plans"][0]["reason"] == f"stage {stage} answered implausibly"
     (record,) = tmp_path.glob("decisions-*.jsonl")
     assert json.loads(record.read_text())["decision"] == "escalate"
+
+
+def test_a_request_arriving_past_its_deadline_escalates_and_is_recorded(tmp_path):
+    fake = FakeStages()
+    with _client(tmp_path, fake=fake) as client:
+        answer = _post(client, select_body(), headers={"X-Request-Deadline": "0"}).json()
+    assert answer["decision"] == "escalate" and answer["reason_code"] == "deadline" and fake.calls == []
+    (record,) = tmp_path.glob("decisions-*.jsonl")
+    assert json.loads(record.read_text())["decision"] == "escalate"
