@@ -51,18 +51,18 @@ class Breaker:
     def refuse_if_open(self) -> None:
         """Raise StageUnavailable while open (not half-open: that waits for its probe in `guard`)."""
         if self.state == "open":
-            self.rejected += 1
-            raise StageUnavailable(self.stage, f"circuit breaker open after {self.consecutive_failures} "
-                                               "consecutive failures")
+            raise self._refusal("open")
+
+    def _refusal(self, state: State) -> StageUnavailable:
+        self.rejected += 1
+        return StageUnavailable(self.stage, f"circuit breaker {state} after {self.consecutive_failures} consecutive failures")
 
     @asynccontextmanager
     async def guard(self) -> AsyncIterator[None]:
         """Wrap one call to the stage: refuses it while open, counts how it ended."""
         state = self.state
         if state == "open" or (state == "half_open" and self._probing):
-            self.rejected += 1
-            raise StageUnavailable(self.stage, f"circuit breaker {state} after {self.consecutive_failures} "
-                                               "consecutive failures")
+            raise self._refusal(state)
         probe = state == "half_open"
         self._probing = self._probing or probe
         try:
