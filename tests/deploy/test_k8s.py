@@ -227,6 +227,23 @@ def test_stages_autoscale_the_gateway_is_one_writer(rendered, overlay):
         assert pdb["spec"]["maxUnavailable"] == 1, "drains proceed one pod at a time"
 
 
+@pytest.mark.parametrize("overlay", OVERLAYS)
+def test_only_the_gateway_may_connect_to_the_stages(rendered, overlay):
+    (policy,) = objects(rendered[overlay], "NetworkPolicy").values()
+    spec = policy["spec"]
+
+    def selects(selector: dict, deployment: dict) -> bool:
+        return selector["matchLabels"].items() <= deployment["spec"]["template"]["metadata"]["labels"].items()
+
+    (rule,) = spec["ingress"]
+    (source,) = rule["from"]
+    assert spec["policyTypes"] == ["Ingress"] and rule["ports"] == [{"port": "http"}]
+    for name, deployment in objects(rendered[overlay], "Deployment").items():
+        is_gateway = name == "gateway"
+        assert selects(spec["podSelector"], deployment) is not is_gateway, name
+        assert selects(source["podSelector"], deployment) is is_gateway, name
+
+
 def test_gpu_overlay_gives_the_torch_stages_a_gpu_and_changes_nothing_else(rendered):
     cpu, gpu = (objects(rendered[o], "Deployment") for o in OVERLAYS)
     for name in SERVICES:

@@ -17,6 +17,7 @@ resources:
   - inpainting.yaml
   - depth.yaml
   - verifier.yaml
+  - network-policy.yaml
 patches:
   # what every pod shares: non-root security context, probes, writable /tmp, the service token's path
   - path: pod-defaults.yaml
