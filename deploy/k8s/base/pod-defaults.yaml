@@ -31,7 +31,8 @@ spec:
             capabilities:
               drop: [ALL]
           # /healthz answers as soon as uvicorn listens (the backend loads in a background thread);
-          # /readyz is 503 until the backend is loaded, and at the gateway while a stage is down.
+          # /readyz is 503 until the backend is loaded or while credentials are missing (at the gateway,
+          # also while its decision log cannot be written): the Service sends it nothing meanwhile.
           startupProbe:
             httpGet: {path: /healthz, port: http}
             periodSeconds: 2
