@@ -131,11 +131,14 @@ def test_gateway_reaches_every_stage_by_its_service_name(rendered, overlay):
 
 
 @pytest.mark.parametrize("overlay", OVERLAYS)
-def test_probes_on_healthz_and_readyz_and_resources(rendered, overlay):
+def test_probes_on_healthz_and_readyz_a_prestop_pause_and_resources(rendered, overlay):
     for name, deployment in objects(rendered[overlay], "Deployment").items():
         box = container(deployment)
         for probe, path in (("startupProbe", "/healthz"), ("livenessProbe", "/healthz"), ("readinessProbe", "/readyz")):
             assert box[probe]["httpGet"] == {"path": path, "port": "http"}, (name, probe)
+        assert box["lifecycle"]["preStop"]["exec"]["command"][0] == "sleep", "endpoints go before the process"
+        grace = deployment["spec"]["template"]["spec"].get("terminationGracePeriodSeconds", 30)
+        assert int(box["lifecycle"]["preStop"]["exec"]["command"][1]) < grace
         requests, limits = box["resources"]["requests"], box["resources"]["limits"]
         for resource in ("cpu", "memory"):
             assert 0 < quantity(requests[resource]) <= quantity(limits[resource]), (name, resource)

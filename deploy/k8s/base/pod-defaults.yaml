@@ -47,6 +47,10 @@ spec:
             periodSeconds: 5
             timeoutSeconds: 3
             failureThreshold: 2
+          lifecycle:  # stay up while the Service stops sending new connections here (scale-down, rollout)
+            preStop:
+              exec:
+                command: [sleep, "5"]
           volumeMounts:
             - name: tmp
               mountPath: /tmp
