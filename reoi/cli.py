@@ -18,6 +18,7 @@ from services.world_model.trust_cli import build_trust_region_command
 from reoi.serve_cli import serve, up
 from reoi.keys_cli import keys_app
 from reoi.audit_cli import audit_app
+from reoi.ray_cli import ray_app
 from reoi.demo import demo
 from reoi.latency import bench_latency
 from sim.bench.cli import bench
@@ -52,6 +53,7 @@ app.add_typer(sim_app, name="sim", help="Kitchen simulator: scenes, datasets, wo
 app.add_typer(train_app, name="train", help="Train the embedded models.")
 app.add_typer(keys_app, name="keys", help="Robot API keys and the internal service token.")
 app.add_typer(audit_app, name="audit", help="Check the decision log's hash chain.")
+app.add_typer(ray_app, name="ray", help="The services on Ray Serve: a local multi-node cluster (`up`), its `status`.")
 train_app.command("depth")(train_depth_command)
 train_app.command("trust-region")(build_trust_region_command)
 app.command()(serve)
