@@ -83,6 +83,7 @@ def ray_up(
     try:
         console.print(f"starting a {nodes}-node Ray cluster on 127.0.0.1 and deploying the services ...")
         stack.start()
+        signal.signal(signal.SIGTERM, _interrupt)  # again: ray.init installed a handler of its own
         stack.write_cluster_file()
         stack.wait_ready()
         _print_status(stack.status())

@@ -24,7 +24,7 @@ import pytest
 pytest.importorskip("ray.serve", reason="the `ray` extra is not installed (pip install '.[ray]')")
 
 from reoi.demo import make_scene  # noqa: E402
-from reoi.ray_stack import RayStack  # noqa: E402
+from reoi.ray_stack import RayStack, start_ray_stack  # noqa: E402
 from reoi.registry import SERVICES  # noqa: E402
 from reoi.stack import Stack, free_port  # noqa: E402
 from shared.settings import REPO_ROOT  # noqa: E402
@@ -63,9 +63,11 @@ def local_answer(tmp_path_factory, demo_body) -> dict:
 @pytest.fixture(scope="module")
 def ray_stack(tmp_path_factory):
     out = tmp_path_factory.mktemp("ray")
-    with RayStack(nodes=2, port=free_port(), env={**ENV, "REOI_RECORD_DIR": str(out / "decisions")},
-                  ready_timeout_s=300) as stack:
+    stack: RayStack = start_ray_stack(nodes=2, env={**ENV, "REOI_RECORD_DIR": str(out / "decisions")})
+    try:
         yield stack
+    finally:
+        stack.stop()
 
 
 def test_the_demo_request_gets_the_same_decision_as_local_processes(local_answer, ray_stack, demo_body):
