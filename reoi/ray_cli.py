@@ -70,7 +70,7 @@ def ray_up(
     from rich.console import Console
 
     from reoi.ray_config import SERVE_CONFIG, RayConfigError
-    from reoi.ray_stack import CLUSTER_FILE, RayStack
+    from reoi.ray_stack import RayStack
     from reoi.stack import StackError
 
     console = Console()
@@ -80,11 +80,12 @@ def ray_up(
                          ready_timeout_s=timeout, credentials="settings")
     except RayConfigError as exc:
         raise CliError(str(exc)) from None
+    wrote: Path | None = None
     try:
         console.print(f"starting a {nodes}-node Ray cluster on 127.0.0.1 and deploying the services ...")
         stack.start()
         signal.signal(signal.SIGTERM, _interrupt)  # again: ray.init installed a handler of its own
-        stack.write_cluster_file()
+        wrote = stack.write_cluster_file()
         stack.wait_ready()
         _print_status(stack.status())
         console.print(f"gateway: {stack.urls['gateway']} (robot keys: {stack.credential_files[0]}); "
@@ -96,7 +97,8 @@ def ray_up(
         raise CliError(str(exc)) from None
     finally:
         stack.stop()
-        CLUSTER_FILE.unlink(missing_ok=True)
+        if wrote is not None:  # never another `reoi ray up`'s (one that failed on a port in use wrote none)
+            wrote.unlink(missing_ok=True)
 
 
 @ray_app.command("status")

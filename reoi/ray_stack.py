@@ -31,7 +31,7 @@ from typing import Callable, Literal
 import httpx
 
 from reoi.ray_config import SERVE_CONFIG, deployments
-from reoi.registry import SERVICES, get_spec
+from reoi.registry import get_spec
 from reoi.stack import STACK_KEY_NAME, StackError, configured_port, port_in_use
 from shared.auth import init_files, new_secret, read_service_token, sha256_hex
 from shared.settings import REPO_ROOT, Settings
@@ -299,6 +299,3 @@ def start_ray_stack(nodes: int = 2, env: dict[str, str] | None = None, port: int
         stack.stop()
         raise
     return stack
-
-
-__all__ = ["RayStack", "start_ray_stack", "cluster_status", "connect", "CLUSTER_FILE", "SERVICES"]
