@@ -28,6 +28,9 @@ class Settings(BaseSettings):
     host: str = Field("127.0.0.1", description="interface a service binds to")
     port: int | None = Field(None, description="port a service binds to; default: its DEFAULT_PORTS entry")
     log_level: str = "info"
+    spec: str = Field(
+        "kitchen", description="the task spec every process runs with: a name in specs/ (specs/<name>.yaml) or a "
+        "YAML path; image size, action space, plan limits, labels and thresholds come from it")
 
     gateway_url: str = _url("gateway")
     world_model_url: str = _url("world_model")

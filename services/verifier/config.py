@@ -8,6 +8,7 @@ Calibration notes: `services/verifier/README.md` (numbers from `python -m servic
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 # Labels of instances that may be novel distractors. robot/target/goal/support are never candidates:
@@ -116,3 +117,31 @@ class GeometryConfig:
                      "min_grasp_cover"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+
+
+# Fields in pixels (scaled with min(H, W) / reference_px) and in pixel counts (scaled with its square).
+PX_LENGTHS = ("ring_px", "ssim_sigma", "touch_px", "carry_shift_px", "grip_px", "clearance_px")
+PX_AREAS = ("min_area_px", "min_contact_px", "min_target_px", "min_robot_part_px")
+
+
+def _scaled(cls: type, values: dict, scale: float) -> object:
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} fields {unknown}")
+    out = {}
+    for name, value in values.items():
+        if name == "reference_blur_sigmas":
+            value = tuple(float(v) * scale for v in value)
+        elif name in PX_LENGTHS or name in PX_AREAS:
+            factor = scale if name in PX_LENGTHS else scale * scale
+            value = value * factor if isinstance(value, float) else max(1 if value else 0, round(value * factor))
+        out[name] = value
+    return cls(**out)
+
+
+def configs_from_spec(spec) -> tuple[DistractorConfig, GeometryConfig]:
+    """The verifier's thresholds from a TaskSpec (`spec.verifier`), pixel values scaled to its camera."""
+    scale = min(spec.camera.height, spec.camera.width) / spec.verifier.reference_px
+    return (_scaled(DistractorConfig, dict(spec.verifier.distractors), scale),
+            _scaled(GeometryConfig, dict(spec.verifier.geometry), scale))

@@ -1,0 +1,238 @@
+"""The task and embodiment as data: a `TaskSpec` loaded from YAML (`specs/<name>.yaml` or any path).
+
+Every process loads the spec named by `settings.spec` (`REOI_SPEC`, or `--spec NAME|PATH` on the CLI)
+and reads image size, action space, plan limits, labels, the safety-check rule, the verifier's
+thresholds and the depth range from it, never from module constants. `specs/kitchen.yaml` is the
+shipped simulator's kitchen (the numbers the code used before the spec existed).
+
+A spec that does not parse or validate raises `SpecError`, whose message names the file and the
+field (`specs/x.yaml: action.axes.1.low: ...`), so a bad spec stops a process at start-up.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+SPECS_DIR = Path(__file__).resolve().parent.parent / "specs"
+ROLES = ("robot", "target", "goal", "support", "object")
+"""What an instance is to the task: robot (arm, gripper), target (the object to move), goal (where it
+goes), support (surfaces things rest on), object (anything else: a possible distractor)."""
+
+
+class SpecError(ValueError):
+    """A spec that cannot be used; the message names the file and the field."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Camera(_Strict):
+    height: int = Field(ge=8, le=4096, description="frame height H the world model sees, pixels")
+    width: int = Field(ge=8, le=4096, description="frame width W the world model sees, pixels (non-square allowed)")
+    fit: Literal["crop", "letterbox"] = Field(
+        "crop", description="how a frame of another aspect ratio is brought to H x W: centre crop or letterbox")
+    intrinsics: list[list[float]] | None = Field(
+        None, description="3x3 pinhole matrix K of an H x W frame (pixels), for backends that need 3-D")
+    extrinsics: list[list[float]] | None = Field(
+        None, description="4x4 world (metres) -> camera transform, for backends that need 3-D")
+    projection: list[list[float]] | None = Field(
+        None, description="3x4 world (metres) -> homogeneous pixel matrix of an H x W frame (K [R|t])")
+
+    @model_validator(mode="after")
+    def _shapes(self) -> "Camera":
+        for name, rows, cols in (("intrinsics", 3, 3), ("extrinsics", 4, 4), ("projection", 3, 4)):
+            value = getattr(self, name)
+            if value is not None and (len(value) != rows or any(len(row) != cols for row in value)):
+                raise ValueError(f"{name} must be a {rows}x{cols} matrix")
+        return self
+
+
+class Axis(_Strict):
+    name: str = Field(min_length=1, description="axis name, e.g. x or gripper")
+    unit: str = Field(description="unit of the axis values, e.g. m, rad, 1 (dimensionless)")
+    low: float = Field(description="smallest allowed value, in `unit`")
+    high: float = Field(description="largest allowed value, in `unit`")
+
+    @model_validator(mode="after")
+    def _bounds(self) -> "Axis":
+        if not (math.isfinite(self.low) and math.isfinite(self.high) and self.low < self.high):
+            raise ValueError(f"need finite low < high, got [{self.low}, {self.high}]")
+        return self
+
+
+class ActionSpace(_Strict):
+    axes: list[Axis] = Field(min_length=1, max_length=64, description="one entry per action dimension, in order")
+    step: str = Field(min_length=1, description="what one plan step means to the robot")
+    max_step_m: float | None = Field(None, gt=0, description="the farthest one step moves the end effector, metres")
+    gripper_axis: str | None = Field(None, description="name of the gripper-command axis, if any")
+    gripper_close_threshold: float | None = Field(None, description="gripper command above this closes the gripper")
+
+    @model_validator(mode="after")
+    def _names(self) -> "ActionSpace":
+        names = [a.name for a in self.axes]
+        if len(set(names)) != len(names):
+            raise ValueError(f"axis names must be unique, got {names}")
+        if self.gripper_axis is not None and self.gripper_axis not in names:
+            raise ValueError(f"gripper_axis {self.gripper_axis!r} is not one of the axes {names}")
+        return self
+
+    @property
+    def dim(self) -> int:
+        return len(self.axes)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.axes)
+
+    @property
+    def low(self) -> tuple[float, ...]:
+        return tuple(a.low for a in self.axes)
+
+    @property
+    def high(self) -> tuple[float, ...]:
+        return tuple(a.high for a in self.axes)
+
+
+class Proprio(_Strict):
+    names: list[str] = Field(min_length=1, max_length=64, description="proprioception entries, in order")
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
+
+
+class PlanLimits(_Strict):
+    max_plans: int = Field(ge=1, le=1024, description="K: most candidate plans in one request")
+    max_steps: int = Field(ge=1, le=1024, description="T: most steps in one plan")
+
+
+class Label(_Strict):
+    name: str = Field(min_length=1, description="finer class name, e.g. pepper")
+    role: Literal[ROLES] = Field(description="what the instance is to the task")  # type: ignore[valid-type]
+    prompts: list[str] = Field(min_length=1, description="text prompts of open-vocabulary segmenters")
+
+
+class SafetyPlan(_Strict):
+    rule: Literal["hold_and_lift"] = Field(
+        description="hold_and_lift: keep every axis but `lift_axis`, raise that one `lift` per step (capped)")
+    lift_axis: str = Field(description="the axis the safety-check plan raises")
+    lift: float = Field(ge=0, description="rise per step, in the lift axis' unit")
+    home: list[float] = Field(description="the pose held when the request has no proprio (one value per axis)")
+
+
+class Verifier(_Strict):
+    task_rule: Literal["pick_and_place"] = Field(
+        description="pick_and_place: the target must be carried by the robot and end in the goal")
+    reference_px: int = Field(
+        ge=8, description="pixel thresholds below are given at this min(H, W); scaled to the camera's")
+    distractors: dict[str, Any] = Field(
+        default_factory=dict, description="services.verifier.config.DistractorConfig fields (px at reference_px)")
+    geometry: dict[str, Any] = Field(
+        default_factory=dict, description="services.verifier.config.GeometryConfig fields (px at reference_px; m)")
+
+
+class DepthRange(_Strict):
+    near_m: float = Field(gt=0, description="depth of the nearest scene point, metres")
+    far_m: float = Field(gt=0, description="depth of the farthest scene point, metres")
+
+    @model_validator(mode="after")
+    def _order(self) -> "DepthRange":
+        if not self.near_m < self.far_m:
+            raise ValueError(f"need near_m < far_m, got {self.near_m}, {self.far_m}")
+        return self
+
+
+class TaskSpec(_Strict):
+    """One task and embodiment: camera, action space, proprio, plan limits, labels, rules, thresholds."""
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$", description="the spec's name")
+    description: str = ""
+    camera: Camera
+    action: ActionSpace
+    proprio: Proprio
+    plans: PlanLimits
+    labels: list[Label] = Field(min_length=1)
+    instruction: str = Field(min_length=1, max_length=2000, description="the default task instruction")
+    safety_plan: SafetyPlan
+    verifier: Verifier
+    depth: DepthRange
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "TaskSpec":
+        names = self.action.names
+        if self.safety_plan.lift_axis not in names:
+            raise ValueError(f"safety_plan.lift_axis {self.safety_plan.lift_axis!r} is not one of the axes {list(names)}")
+        if len(self.safety_plan.home) != self.action.dim:
+            raise ValueError(f"safety_plan.home has {len(self.safety_plan.home)} values for {self.action.dim} axes")
+        for axis, value in zip(self.action.axes, self.safety_plan.home):
+            if not axis.low <= value <= axis.high:
+                raise ValueError(f"safety_plan.home: {axis.name}={value} is outside [{axis.low}, {axis.high}]")
+        if len({label.name for label in self.labels}) != len(self.labels):
+            raise ValueError("labels: names must be unique")
+        return self
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        """(H, W) of the frames every stage exchanges."""
+        return self.camera.height, self.camera.width
+
+    @property
+    def prompt_text(self) -> str:
+        """Every label's prompts as one '. '-separated detector prompt ("robot arm. gripper. ... object.")."""
+        return " ".join(f"{p}." for label in self.labels for p in label.prompts)
+
+    def role_of(self, name: str) -> str | None:
+        return next((label.role for label in self.labels if label.name == name), None)
+
+
+def _field(loc: tuple) -> str:
+    return ".".join(str(p) for p in loc) or "(top level)"
+
+
+def spec_path(name_or_path: str | Path) -> Path:
+    """'kitchen' -> specs/kitchen.yaml; anything with a suffix or a slash -> that path."""
+    text = str(name_or_path)
+    if text.endswith((".yaml", ".yml")) or "/" in text or "\\" in text:
+        return Path(text).expanduser()
+    return SPECS_DIR / f"{text}.yaml"
+
+
+def parse_spec(text: str, source: str = "<spec>") -> TaskSpec:
+    """YAML text -> TaskSpec, or SpecError naming `source` and the first bad fields."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise SpecError(f"{source}: not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise SpecError(f"{source}: expected a mapping of spec fields, got {type(data).__name__}")
+    try:
+        return TaskSpec.model_validate(data)
+    except ValidationError as exc:
+        problems = "; ".join(f"{_field(e['loc'])}: {e['msg']}" for e in exc.errors()[:5])
+        raise SpecError(f"{source}: {problems}") from None
+
+
+def load_spec(name_or_path: str | Path) -> TaskSpec:
+    """A spec by name (specs/<name>.yaml) or path; SpecError if missing or invalid."""
+    path = spec_path(name_or_path)
+    if not path.is_file():
+        known = ", ".join(sorted(p.stem for p in SPECS_DIR.glob("*.yaml")))
+        raise SpecError(f"{path}: no such spec file (shipped specs: {known})")
+    return _load_cached(path.resolve(), path.stat().st_mtime_ns)
+
+
+@lru_cache(maxsize=16)
+def _load_cached(path: Path, stamp: int) -> TaskSpec:
+    return parse_spec(path.read_text(), str(path))
+
+
+def spec_of(settings: Any) -> TaskSpec:
+    """The spec a process runs with: `settings.spec` (REOI_SPEC), default kitchen."""
+    return load_spec(getattr(settings, "spec", "kitchen"))
