@@ -1,8 +1,9 @@
-"""The gateway: the robot-facing API. `POST /v1/select`, `POST /v1/reimagine`, `GET /v1/stages`.
+"""The gateway: the robot-facing API. `POST /v1/select`, `POST /v1/reimagine`, `GET /v1/stages`, `GET /v1/info`.
 
 Its "backend" is the `Stages` object (HTTP clients of the five services by default; pass `stages`
-to use another, e.g. `reoi.inprocess.LocalStages` or replayed recordings in tests). Routes are
-async: the gateway only awaits I/O and does light numpy (compositing runs in a thread).
+to use another, e.g. `gateway.local.LocalStages` or replayed recordings in tests). Routes are
+async: the gateway only awaits I/O and does light numpy (compositing runs in a thread). It is ready
+only once every stage's GET /v1/info reports the gateway's own spec (`gateway.agreement`).
 """
 
 from __future__ import annotations
@@ -10,24 +11,39 @@ from __future__ import annotations
 import asyncio
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, FastAPI, Request
+from fastapi import APIRouter, Body, Depends, FastAPI, Request
 from fastapi.responses import JSONResponse
 
+from gateway.agreement import gateway_info, stage_agreement
 from gateway.flow import ReoiFlow
 from gateway.records import DecisionRecorder
 from gateway.stages import HttpStages, Stages
 from shared.client import StageError
 from shared.contracts import (
     ErrorDetail, ErrorResponse, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest, SelectResponse,
+    ServiceInfo,
 )
-from shared.service import create_service_app, error_response, get_backend
+from shared.service import ERROR_RESPONSES, create_service_app, error_response, get_backend
 from shared.settings import Settings, get_settings
 
-_ERRORS = {413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "gateway starting"}}
+_ERRORS = {**ERROR_RESPONSES, 503: {"model": ErrorResponse, "description": "gateway starting"}}
+_SELECT_EXAMPLE = {
+    "kitchen": {
+        "summary": "two 3-step plans (kitchen spec), observation shortened",
+        "value": {
+            "observation": "iVBORw0KGgoAAAANSUhEUgAAAEAAAABACAIAAAAlC+aJAAAA...",
+            "proprio": [0.0, 0.1, 0.36, 0.0],
+            "plans": [[[0.0, 0.1, 0.3, 0.0], [0.05, 0.0, 0.2, 0.0], [0.05, 0.0, 0.1, 1.0]],
+                      [[0.0, 0.1, 0.3, 0.0], [-0.1, 0.0, 0.2, 0.0], [-0.1, 0.0, 0.1, 1.0]]],
+            "instruction": "Pick up the green pepper and put it in the pan without touching anything else.",
+            "mode": "reoi",
+        },
+    },
+}
 
 
 def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) -> ReoiFlow:
-    return ReoiFlow(stages, request.app.state.settings)
+    return ReoiFlow(stages, request.app.state.settings, request.app.state.spec)
 
 
 FlowDep = Annotated[ReoiFlow, Depends(get_flow)]
@@ -35,7 +51,9 @@ router = APIRouter(prefix="/v1", tags=["gateway"])
 
 
 @router.post("/select", response_model=SelectResponse, responses=_ERRORS)
-async def create_selection(body: SelectRequest, request: Request, flow: FlowDep) -> SelectResponse:
+async def create_selection(
+    body: Annotated[SelectRequest, Body(openapi_examples=_SELECT_EXAMPLE)], request: Request, flow: FlowDep,
+) -> SelectResponse:
     """Which of the K plans to execute, or escalate. Stage failures escalate (200), never execute."""
     answer = await flow.select(body)
     await asyncio.to_thread(request.app.state.recorder.record, body, answer, await request.body())
@@ -57,12 +75,18 @@ async def read_stages(stages: Annotated[Stages, Depends(get_backend)]) -> dict[s
     return await stages.readiness()
 
 
+@router.get("/info", tags=["ops"], response_model=ServiceInfo)
+async def read_info(request: Request) -> ServiceInfo:
+    """What the gateway serves for its spec (image size, action space, plan limits), and whether each stage agrees."""
+    return await gateway_info(request.app)
+
+
 def _load_http(settings: Settings) -> HttpStages:
     return HttpStages(settings)
 
 
 def _load_local(settings: Settings) -> Stages:
-    from reoi.inprocess import LocalStages  # torch and the services' backends load only for this mode
+    from gateway.local import LocalStages  # torch and the services' backends load only for this mode
 
     return LocalStages(settings)
 
@@ -72,7 +96,9 @@ def create_app(settings: Settings | None = None, stages: Stages | None = None, i
     settings = settings or get_settings()
     app = create_service_app(
         "gateway", settings, _load_local if in_process else _load_http, router,
-        description="ReOI plan selection robust to novel visual distractors.",
+        description="ReOI plan selection robust to novel visual distractors. Shapes, bounds and limits of a "
+        "request are the task spec's: GET /v1/info. Errors (404, 405, 413, 422, 503) are ErrorResponse bodies.",
+        ready_check=stage_agreement,
     )
     if stages is not None:
         app.state.backend = stages

@@ -5,7 +5,8 @@ frames, answer the decision. It fails closed: any StageError (a stage unreachabl
 answering non-2xx, garbage, or a well-formed answer that does not fit the request) and any bug of
 the gateway's own becomes HTTP 200 `decision: "escalate"`, `selected: null`, every plan unsafe with
 the reason "stage X failed: ..." -- never `execute`. Bad robot input (an observation that is not
-an IMAGE_SIZE-square PNG/JPEG) raises TensorDecodeError before any stage is called: a 422.
+a PNG/JPEG of the spec's camera size, plans that do not fit the spec's action space or limits) raises
+TensorDecodeError / RequestValidationError before any stage is called: a 422 (gateway.validation).
 
 `reimagine` (POST /v1/reimagine): the frames the verifier would judge, for inspection; a failed
 stage raises StageError (the route answers 502).
@@ -23,25 +24,17 @@ from gateway.imagine import Imagination, Imaginer, Run
 from gateway import checks
 from gateway.stages import Stages
 from gateway.trust_region import apply_trust_region
+from gateway.validation import check_request, read_observation
 from shared.client import StageError
-from shared.constants import IMAGE_SIZE
 from shared.contracts import (
     PlanResult, ReimagineRequest, ReimagineResponse, SelectRequest, SelectResponse, StaticLayer, VerifyRequest,
 )
 from shared.logs import current_request_id, new_request_id
 from shared.settings import Settings
-from shared.tensors import TensorDecodeError, decode_image, encode_array, encode_png
+from shared.spec import TaskSpec, spec_of
+from shared.tensors import encode_array, encode_png
 
 log = logging.getLogger("reoi.gateway.flow")
-
-
-def read_observation(data: str) -> np.ndarray:
-    """The robot's base64 PNG/JPEG -> H,W,3 uint8; anything else is a TensorDecodeError naming `observation`."""
-    image = decode_image(data, field="observation")
-    if image.shape[:2] != (IMAGE_SIZE, IMAGE_SIZE):
-        raise TensorDecodeError(
-            "observation", f"image is {image.shape[1]}x{image.shape[0]} pixels, expected {IMAGE_SIZE}x{IMAGE_SIZE}")
-    return image
 
 
 def escalation(plans: int, reason: str, run: Run, start: float, request_id: str) -> SelectResponse:
@@ -59,21 +52,23 @@ def _png_frames(frames: np.ndarray) -> list[list[str]]:
 
 
 class ReoiFlow:
-    def __init__(self, stages: Stages, settings: Settings):
+    def __init__(self, stages: Stages, settings: Settings, spec: TaskSpec | None = None):
         self.stages = stages
         self.settings = settings
-        self.imaginer = Imaginer(stages, settings)
+        self.spec = spec or spec_of(settings)
+        self.imaginer = Imaginer(stages, settings, self.spec)
 
     async def select(self, request: SelectRequest) -> SelectResponse:
         start = time.perf_counter()
         request_id = current_request_id() or new_request_id()
-        observation = read_observation(request.observation)
+        observation = read_observation(request.observation, self.spec)
+        check_request(request, self.spec)
         plans = np.asarray(request.plans, dtype=np.float32)
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)
         run = Run()
         try:
             imagined = await self.imaginer.imagine(observation, plans, request.proprio, safety, request.mode, run)
-            answer = await run.timed("verify", self.stages.verify(self._verify_request(request.instruction, imagined)))
+            answer = await run.timed("verify", self.stages.verify(self._verify_request(request.instruction or self.spec.instruction, imagined)))
             answer = checks.verdicts("verifier", answer, plans=plans.shape[0], steps=plans.shape[1])
             if imagined.trust is not None:  # the TrustRegion baseline: untrusted plans are rejected
                 decision, selected, reason, verdicts = apply_trust_region(answer.verdicts, imagined.trust)
@@ -95,7 +90,8 @@ class ReoiFlow:
 
     async def reimagine(self, request: ReimagineRequest) -> ReimagineResponse:
         start = time.perf_counter()
-        observation = read_observation(request.observation)
+        observation = read_observation(request.observation, self.spec)
+        check_request(request, self.spec)
         plans = np.asarray(request.plans, dtype=np.float32)
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)
         run = Run()

@@ -12,7 +12,7 @@ direct: roll out all K plans from the observation, segment | depth the frames, n
 trust_region: as direct, and the world model also checks each (observation, plan) against its
         trust region (the gateway then rejects untrusted plans: gateway.trust_region).
 
-Shapes: observation H,W,3 uint8; plans K,T,4 float32; frames K,T,H,W,3 uint8; id_maps K,T,H,W int32;
+Shapes: observation H,W,3 uint8 (the spec's camera); plans K,T,A float32; frames K,T,H,W,3 uint8; id_maps K,T,H,W int32;
 depth K,T,H,W float32. Every answer is checked against the request (`gateway.checks`).
 """
 
@@ -30,15 +30,14 @@ from gateway.compositing import DistractorLayer, composite
 from gateway.layers import cut_layers, inpaint_mask
 from gateway.safety import default_safety_plan
 from gateway.stages import Stages
-from shared.constants import IMAGE_SIZE
 from shared.contracts import (
     DepthRequest, DistractorOut, DistractorRequest, InpaintRequest, Instance, RolloutRequest, SegmentRequest,
     TrustResult,
 )
 from shared.settings import Settings
+from shared.spec import TaskSpec, spec_of
 from shared.tensors import encode_array
 
-S = IMAGE_SIZE
 OBSTACLE_LABEL = "object"   # observed instances of this label are static obstacles (shared.constants.LABELS)
 
 
@@ -82,9 +81,10 @@ async def gather_or_cancel(*awaitables: Awaitable[Any]) -> list[Any]:
 
 
 class Imaginer:
-    def __init__(self, stages: Stages, settings: Settings):
+    def __init__(self, stages: Stages, settings: Settings, spec: TaskSpec | None = None):
         self.stages = stages
         self.settings = settings
+        self.spec = spec or spec_of(settings)
 
     async def imagine(
         self, observation: np.ndarray, plans: np.ndarray, proprio: list[float] | None,
@@ -95,8 +95,9 @@ class Imaginer:
         if mode != "reoi":
             raise ValueError(f"unknown mode {mode!r}")
         if safety_plan is None:
-            safety_plan = default_safety_plan(proprio, self.settings.distractor_frame_k)
+            safety_plan = default_safety_plan(proprio, self.settings.distractor_frame_k, self.spec)
         obs = encode_array(observation[None])
+        h, w = observation.shape[:2]
         rollout, segmented, depth = await gather_or_cancel(
             run.timed("rollout_safety", self.stages.rollout(
                 RolloutRequest(observations=obs, proprio=proprio, plans=encode_array(safety_plan[None])))),
@@ -104,11 +105,11 @@ class Imaginer:
             run.timed("depth_obs", self.stages.depth(DepthRequest(images=obs))),
         )
         steps = len(safety_plan)
-        safety_frames = checks.decode("world_model", rollout.frames, "frames", (1, steps, S, S, 3), "uint8")[0]
-        id_map = checks.decode("segmentation", segmented.id_maps, "id_maps", (1, S, S), "int32")
+        safety_frames = checks.decode("world_model", rollout.frames, "frames", (1, steps, h, w, 3), "uint8")[0]
+        id_map = checks.decode("segmentation", segmented.id_maps, "id_maps", (1, h, w), "int32")
         checks.instance_lists("segmentation", segmented.instances, 1, id_map)
         id_map, instances = id_map[0], segmented.instances[0]
-        obs_depth = checks.decode("depth", depth.depth, "depth", (1, S, S), "float32")[0]
+        obs_depth = checks.decode("depth", depth.depth, "depth", (1, h, w), "float32")[0]
 
         k = min(self.settings.distractor_frame_k, steps)
         flagged = await run.timed("distractors", self.stages.distractors(DistractorRequest(
@@ -131,7 +132,7 @@ class Imaginer:
         mask = inpaint_mask(id_map, ids)
         filled = await run.timed("inpaint", self.stages.inpaint(
             InpaintRequest(images=obs, masks=encode_array(mask[None]))))
-        inpainted = checks.decode("inpainting", filled.images, "images", (1, S, S, 3), "uint8")[0]
+        inpainted = checks.decode("inpainting", filled.images, "images", (1, h, w, 3), "uint8")[0]
         layers = cut_layers(observation, id_map, obs_depth, instances, ids)
         predicted = await self.predict(inpainted, plans, proprio, run)
         predicted.frames = await run.timed(
@@ -144,21 +145,22 @@ class Imaginer:
     ) -> Imagination:
         """Roll all K plans out from `start` (one batch), then segment | depth the K*T frames."""
         k, t = plans.shape[:2]
+        h, w = start.shape[:2]
         rollout = await run.timed("rollout_plans", self.stages.rollout(RolloutRequest(
             observations=encode_array(start[None]), proprio=proprio, plans=encode_array(plans), return_trust=trust)))
-        frames = checks.decode("world_model", rollout.frames, "frames", (k, t, S, S, 3), "uint8")
+        frames = checks.decode("world_model", rollout.frames, "frames", (k, t, h, w, 3), "uint8")
         if trust and (rollout.trust is None or len(rollout.trust) != k):
             raise checks.inconsistent("world_model", f"trust has {len(rollout.trust or [])} results for {k} plans")
-        flat = encode_array(frames.reshape(k * t, S, S, 3))
+        flat = encode_array(frames.reshape(k * t, h, w, 3))
         segmented, depth = await gather_or_cancel(
             run.timed("segment_frames", self.stages.segment(SegmentRequest(images=flat))),
             run.timed("depth_frames", self.stages.depth(DepthRequest(images=flat))),
         )
-        id_maps = checks.decode("segmentation", segmented.id_maps, "id_maps", (k * t, S, S), "int32")
+        id_maps = checks.decode("segmentation", segmented.id_maps, "id_maps", (k * t, h, w), "int32")
         checks.instance_lists("segmentation", segmented.instances, k * t, id_maps)
-        depths = checks.decode("depth", depth.depth, "depth", (k * t, S, S), "float32")
+        depths = checks.decode("depth", depth.depth, "depth", (k * t, h, w), "float32")
         instances = [segmented.instances[i * t:(i + 1) * t] for i in range(k)]
         return Imagination(
-            frames=frames, id_maps=id_maps.reshape(k, t, S, S), instances=instances,
-            depth=depths.reshape(k, t, S, S), layers=[], trust=rollout.trust if trust else None,
+            frames=frames, id_maps=id_maps.reshape(k, t, h, w), instances=instances,
+            depth=depths.reshape(k, t, h, w), layers=[], trust=rollout.trust if trust else None,
         )

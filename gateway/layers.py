@@ -8,12 +8,13 @@ from __future__ import annotations
 import numpy as np
 
 from gateway.compositing import DistractorLayer
-from shared.constants import IMAGE_SIZE
 from shared.contracts import Instance
 
-# The inpainting mask grows by this many pixels beyond the distractors' segments, so their soft
-# edges and contact shadows are filled in too (2 px at the 64 px frame size).
-INPAINT_DILATION_PX = max(1, round(IMAGE_SIZE / 32))
+
+def inpaint_dilation_px(shape: tuple[int, ...]) -> int:
+    """How many pixels the inpainting mask grows beyond the distractors' segments, so their soft edges and
+    contact shadows are filled in too: min(H, W) / 32 (2 px at the kitchen's 64 px frames)."""
+    return max(1, round(min(shape[:2]) / 32))
 
 
 def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
@@ -29,8 +30,9 @@ def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
     return out
 
 
-def inpaint_mask(id_map: np.ndarray, ids: list[int], radius: int = INPAINT_DILATION_PX) -> np.ndarray:
-    """The union of the `ids` segments, dilated: H,W uint8 (1 = fill in), as the inpainting contract wants."""
+def inpaint_mask(id_map: np.ndarray, ids: list[int], radius: int | None = None) -> np.ndarray:
+    """The union of the `ids` segments, dilated (default: inpaint_dilation_px): H,W uint8 (1 = fill in)."""
+    radius = inpaint_dilation_px(id_map.shape) if radius is None else radius
     return dilate(np.isin(id_map, ids), radius).astype(np.uint8)
 
 

@@ -2,8 +2,9 @@
 
 `Stages` is the interface the ReOI flow is written against; every method raises
 `shared.client.StageError` on any failure (unreachable, timeout, non-2xx, a body the contract
-rejects). `HttpStages` calls the services over HTTP; `reoi.inprocess.LocalStages` calls their
-serving classes in this process (no HTTP). Tests pass `transports` to replay recorded responses.
+rejects). `HttpStages` calls the services over HTTP; `gateway.local.LocalStages` calls their
+serving classes in this process (no HTTP). `stage_specs` is what each stage's GET /v1/info says its
+spec is (the gateway is not ready while one disagrees with its own). Tests pass `transports` to replay recorded responses.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ import httpx
 from shared.client import ServiceClient
 from shared.contracts import (
     DepthRequest, DepthResponse, DistractorRequest, DistractorResponse, InpaintRequest, InpaintResponse,
-    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, VerifyRequest, VerifyResponse,
+    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, ServiceInfo, SpecInfo, VerifyRequest,
+    VerifyResponse,
 )
 from shared.settings import Settings
 
@@ -43,6 +45,10 @@ class Stages(Protocol):
 
     async def readiness(self) -> dict[str, Readiness]:
         """Each stage service's readiness (its /readyz), keyed by service name."""
+        ...
+
+    async def stage_specs(self) -> dict[str, SpecInfo | str]:
+        """Each stage service's spec (from its GET /v1/info), or why it could not be read, keyed by service name."""
         ...
 
 
@@ -87,6 +93,22 @@ class HttpStages:
                 return Readiness.model_validate(answer["body"])
             except Exception as exc:  # noqa: BLE001 - unreachable or garbage: reported, not raised
                 return Readiness(service=service, ready=False, error=f"{type(exc).__name__}: {exc}")
+
+        answers = await asyncio.gather(*(one(s) for s in STAGE_SERVICES))
+        return dict(zip(STAGE_SERVICES, answers))
+
+    async def stage_specs(self) -> dict[str, SpecInfo | str]:
+        async def one(service: str) -> SpecInfo | str:
+            try:
+                answer = await self.clients[service].get_json("/v1/info")
+            except Exception as exc:  # noqa: BLE001 - unreachable: reported, not raised
+                return f"GET /v1/info failed: {type(exc).__name__}: {exc}"
+            if answer["status"] != 200:
+                return f"GET /v1/info answered {answer['status']}"
+            try:
+                return ServiceInfo.model_validate(answer["body"]).spec
+            except Exception as exc:  # noqa: BLE001 - a body that is not ServiceInfo
+                return f"GET /v1/info answered a body that is not ServiceInfo: {exc}"
 
         answers = await asyncio.gather(*(one(s) for s in STAGE_SERVICES))
         return dict(zip(STAGE_SERVICES, answers))

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from shared.settings import REPO_ROOT
+from reoi.spec_option import SpecOption, apply_spec
 
 OUT_DIR = REPO_ROOT / "out" / "demo"
 DISTRACTOR_FILE = REPO_ROOT / "sim" / "distractors" / "default.json"
@@ -119,6 +120,8 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
 def demo(
     seed: int = DEMO_SEED,
     out: Path = OUT_DIR,
+    spec: SpecOption = None,
 ) -> None:
     """Run the six services locally, send one /v1/select for a sim scene with novel distractors, write an HTML report."""
+    apply_spec(spec)
     run_demo(seed=seed, out_dir=out)

@@ -3,7 +3,7 @@
     reoi bench-latency [--repeats 20] [--plans 8] [--steps 8] [--mode reoi] [--json out/latency.json]
 
 http:       the six processes (reoi.stack.Stack on free loopback ports), timed around the robot's POST.
-in-process: ReoiFlow over reoi.inprocess.LocalStages: the same backends called directly, no HTTP and
+in-process: ReoiFlow over gateway.local.LocalStages: the same backends called directly, no HTTP and
             no JSON between stages (what "calling the same stages in one process" costs).
 Prints p50 / p90 / min for both, the HTTP overhead, the median call's stage timings, and the resident
 memory (VmRSS) of every process of the stack after the runs. One warm-up call each is not counted.
@@ -75,7 +75,7 @@ def bench_http(body: dict, repeats: int, out: Path) -> tuple[dict, dict[str, int
 
 def bench_in_process(body: dict, repeats: int) -> dict:
     from gateway.flow import ReoiFlow
-    from reoi.inprocess import LocalStages
+    from gateway.local import LocalStages
     from shared.contracts import SelectRequest
     from shared.settings import Settings
 

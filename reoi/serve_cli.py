@@ -9,12 +9,14 @@ from typing import Annotated, Optional
 import typer
 
 from reoi.registry import SERVICES, get_spec, parse_names
+from reoi.spec_option import SpecOption, apply_spec, check_backend_fits
 
 
 def serve(
     name: Annotated[str, typer.Argument(help=f"one of: {', '.join(SERVICES)}")],
     host: Annotated[Optional[str], typer.Option(help="interface to bind (default: settings.host)")] = None,
     port: Annotated[Optional[int], typer.Option(help="port (default: REOI_PORT, else the port of REOI_<NAME>_URL)")] = None,
+    spec: SpecOption = None,
 ) -> None:
     """Run one service with uvicorn."""
     import uvicorn
@@ -23,12 +25,14 @@ def serve(
     from shared.settings import get_settings
 
     try:
-        spec = get_spec(name)
+        service = get_spec(name)
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="NAME") from None
+    task = apply_spec(spec)
     settings = get_settings()
-    port = port or settings.port or configured_port(settings, spec.name)
-    uvicorn.run(spec.factory, factory=True, host=host or settings.host, port=port, log_level=settings.log_level)
+    check_backend_fits(service.name, settings, task)
+    port = port or settings.port or configured_port(settings, service.name)
+    uvicorn.run(service.factory, factory=True, host=host or settings.host, port=port, log_level=settings.log_level)
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -39,6 +43,7 @@ def up(
     only: Annotated[Optional[str], typer.Option(help="comma-separated subset, e.g. segmentation,inpainting")] = None,
     wait: Annotated[bool, typer.Option("--wait/--no-wait", help="wait for every /readyz before printing the table")] = True,
     timeout: Annotated[float, typer.Option(help="seconds to wait for readiness")] = 180.0,
+    spec: SpecOption = None,
 ) -> None:
     """Start the services as subprocesses, wait until ready, run until Ctrl-C, then stop them."""
     from rich.console import Console
@@ -51,6 +56,11 @@ def up(
         names = parse_names(only)
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--only") from None
+    task = apply_spec(spec)
+    from shared.settings import get_settings
+
+    for name in names:
+        check_backend_fits(name, get_settings(), task)
     console = Console()
     signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops the children too, like Ctrl-C
     stack = Stack(names, ready_timeout_s=timeout).start()

@@ -1,7 +1,10 @@
 """Every request and response on the wire, in one place (pydantic v2).
 
 Array fields are `Tensor`s; their documented shapes use these letters:
-  N images in a batch, H,W frame size (IMAGE_SIZE), B or K plans, T plan steps, P patches, D latent dim.
+  N images in a batch, H,W frame size (the spec's camera), B or K plans, T plan steps, A action dim,
+  P patches, D latent dim.
+Sizes and bounds come from the task spec (shared/spec.py), checked by the process that receives them
+(gateway.validation, the services' serving classes), not from field constraints here.
 A service checks the shapes it receives with `shared.tensors.expect_shape`, so a wrong shape is a 422
 naming the field, never a 500.
 """
@@ -13,7 +16,7 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, Field, model_validator
 
-from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, LABELS, MAX_PLAN_STEPS, MAX_PLANS, PROPRIO_DIM
+from shared.constants import LABELS
 from shared.tensors import Tensor
 
 Label = Literal[LABELS]  # type: ignore[valid-type]
@@ -22,24 +25,22 @@ Mode = Literal["reoi", "direct", "trust_region"]
 plans outside the world model's trust region (Knuth et al. 2021)."""
 Decision = Literal["execute", "escalate"]
 Status = Literal["safe", "unsafe", "fails_task"]
-_AXES = ("x", "y", "z", "gripper")
+MAX_DIM = 64        # most values in an action or proprio vector any spec may have (shared.spec.ActionSpace)
+MAX_COUNT = 1024    # most plans, or steps per plan, any spec may allow (shared.spec.PlanLimits)
 
 
-def _check_action(action: list[float]) -> list[float]:
-    for axis, value, low, high in zip(_AXES, action, ACTION_LOW, ACTION_HIGH):
+def _check_finite(values: list[float]) -> list[float]:
+    for i, value in enumerate(values):
         if not math.isfinite(value):
-            raise ValueError(f"{axis} is not a finite number")
-        if not low <= value <= high:
-            raise ValueError(f"{axis}={value} is outside [{low}, {high}]")
-    return action
+            raise ValueError(f"entry {i} is not a finite number")
+    return values
 
 
-Action = Annotated[
-    list[float], Field(min_length=ACTION_DIM, max_length=ACTION_DIM), AfterValidator(_check_action)
-]
-"""(x, y, z, gripper): a waypoint in metres in the table frame plus the gripper command (> 0.5 closes)."""
-Plan = Annotated[list[Action], Field(min_length=1, max_length=MAX_PLAN_STEPS)]
-Proprio = Annotated[list[float], Field(min_length=PROPRIO_DIM, max_length=PROPRIO_DIM)]
+Action = Annotated[list[float], Field(min_length=1, max_length=MAX_DIM), AfterValidator(_check_finite)]
+"""One action: A values in the spec's action axes and units (kitchen: x, y, z waypoint in metres in the table
+frame + gripper command, > 0.5 closes). Dim and bounds are checked against the spec."""
+Plan = Annotated[list[Action], Field(min_length=1, max_length=MAX_COUNT)]
+Proprio = Annotated[list[float], Field(min_length=1, max_length=MAX_DIM), AfterValidator(_check_finite)]
 BBox = Annotated[list[int], Field(min_length=4, max_length=4)]
 """[x0, y0, x1, y1] in pixels, x1/y1 exclusive."""
 
@@ -61,6 +62,57 @@ class Readiness(BaseModel):
     backend: str | None = None
     model: str | None = None
     error: str | None = None
+
+
+# ---- metadata (GET /v1/info on every process; KServe v2 model metadata in spirit) ----------------
+
+
+class TensorInfo(BaseModel):
+    name: str = Field(description="the request or response field")
+    datatype: str = Field(description="numpy dtype of the array (uint8, int32, float32), or png for a base64 image")
+    shape: list[int] = Field(description="dimensions, -1 where one varies from request to request")
+    description: str = Field("", description="what the array holds, with units")
+
+
+class ImageInfo(BaseModel):
+    height: int = Field(description="frame height H, pixels")
+    width: int = Field(description="frame width W, pixels")
+
+
+class ActionInfo(BaseModel):
+    dim: int = Field(description="A: values per action")
+    names: list[str] = Field(description="per axis: its name")
+    units: list[str] = Field(description="per axis: its unit")
+    low: list[float] = Field(description="per axis: smallest allowed value")
+    high: list[float] = Field(description="per axis: largest allowed value")
+
+
+class PlanLimitsInfo(BaseModel):
+    max_plans: int = Field(description="K: most plans per request")
+    max_steps: int = Field(description="T: most steps per plan")
+
+
+class SpecInfo(BaseModel):
+    """The part of the task spec every process must agree on."""
+
+    name: str = Field(description="the spec's name (specs/<name>.yaml)")
+    image: ImageInfo
+    action: ActionInfo
+    proprio_dim: int = Field(description="values in the proprio vector")
+    plans: PlanLimitsInfo
+
+
+class ServiceInfo(BaseModel):
+    service: str = Field(description="the process: gateway, world_model, segmentation, inpainting, depth, verifier")
+    ready: bool = Field(description="whether its backend is loaded and fits the spec (as /readyz)")
+    backend: str | None = Field(None, description="the loaded backend's kind, e.g. embedded")
+    model_name: str | None = Field(None, description="the loaded model (checkpoint folder or model id)")
+    model_version: str | None = Field(None, description="the model's version (training steps), if known")
+    inputs: list[TensorInfo] = Field(description="arrays the main operation takes")
+    outputs: list[TensorInfo] = Field(description="arrays it answers")
+    spec: SpecInfo
+    stages: dict[str, str] | None = Field(
+        None, description="gateway only: per stage service, 'agrees' or why its spec or info does not fit")
 
 
 # ---- world model -------------------------------------------------------------------------------
@@ -213,14 +265,25 @@ class VerifyResponse(BaseModel):
 DEFAULT_INSTRUCTION = "Pick up the green pepper and put it in the pan without touching anything else."
 
 
+_PLANS_DOC = ("K candidate plans of T actions each (all the same T), each action A values in the spec's axes and "
+              "units (kitchen: x, y, z in metres in the table frame + gripper command 0..1, > 0.5 closes); K, T, A and "
+              "the per-axis bounds are the spec's: GET /v1/info")
+_OBSERVATION_DOC = "base64 PNG or JPEG of the camera frame, RGB, H x W pixels as the spec's camera (GET /v1/info)"
+_PROPRIO_DOC = "the robot's state at the observation, in the spec's proprio names (kitchen: gripper x, y, z in metres, closed 0/1)"
+_SAFETY_DOC = ("T actions of an in-distribution plan rolled out to find novel distractors (default: the spec's rule; "
+               "kitchen: hold the gripper and lift it 1 cm per step)")
+
+
 class SelectRequest(BaseModel):
-    observation: str = Field(description="base64 PNG/JPEG of the third-person camera, H,W = IMAGE_SIZE")
-    proprio: Proprio | None = None
-    plans: list[Plan] = Field(min_length=1, max_length=MAX_PLANS, description="K candidate plans of T actions")
-    instruction: str = Field(DEFAULT_INSTRUCTION, min_length=1, max_length=2000)
-    mode: Mode = "reoi"
-    safety_plan: Plan | None = Field(None, description="in-distribution plan rolled out to find distractors")
-    return_frames: bool = False
+    observation: str = Field(description=_OBSERVATION_DOC)
+    proprio: Proprio | None = Field(None, description=_PROPRIO_DOC)
+    plans: list[Plan] = Field(min_length=1, max_length=MAX_COUNT, description=_PLANS_DOC)
+    instruction: str | None = Field(None, min_length=1, max_length=2000,
+                                    description="the task in words, for the verifier (default: the spec's instruction)")
+    mode: Mode = Field("reoi", description="reoi: the paper's method; direct: verify the raw rollouts (DINO-WM "
+                       "baseline); trust_region: direct, rejecting plans outside the world model's trust region")
+    safety_plan: Plan | None = Field(None, description=_SAFETY_DOC)
+    return_frames: bool = Field(False, description="also answer each plan's judged frames as base64 PNGs")
 
     @model_validator(mode="after")
     def _plans_share_length(self) -> "SelectRequest":
@@ -231,10 +294,10 @@ class SelectRequest(BaseModel):
 
 
 class DistractorOut(BaseModel):
-    mask_id: int
-    bbox: BBox
-    score: float
-    label: str = "object"
+    mask_id: int = Field(description="the distractor's id in the observation's segmentation")
+    bbox: BBox = Field(description="[x0, y0, x1, y1] in pixels of the observation, x1/y1 exclusive")
+    score: float = Field(description="how strongly the region degraded in the safety-check rollout, 0..1")
+    label: str = Field("object", description="the instance's role label (robot, target, goal, support, object)")
 
 
 class PlanResult(PlanVerdict):
@@ -242,26 +305,27 @@ class PlanResult(PlanVerdict):
 
 
 class SelectResponse(BaseModel):
-    decision: Decision
-    selected: int | None
-    plans: list[PlanResult]
-    distractors: list[DistractorOut]
-    timings_ms: dict[str, float]
-    request_id: str
+    decision: Decision = Field(description="execute: run plan `selected`; escalate: ask a human (no plan is safe, "
+                               "or a stage failed)")
+    selected: int | None = Field(description="index of the plan to execute (0-based), null when escalating")
+    plans: list[PlanResult] = Field(description="one verdict per plan, by index")
+    distractors: list[DistractorOut] = Field(description="novel distractors found in the observation (reoi mode)")
+    timings_ms: dict[str, float] = Field(description="milliseconds per stage call, and `total`")
+    request_id: str = Field(description="the request's id (also the X-Request-ID header and in every log line)")
 
 
 class ReimagineRequest(BaseModel):
-    observation: str
-    proprio: Proprio | None = None
-    plans: list[Plan] = Field(min_length=1, max_length=MAX_PLANS)
-    mode: Mode = "reoi"
-    safety_plan: Plan | None = None
+    observation: str = Field(description=_OBSERVATION_DOC)
+    proprio: Proprio | None = Field(None, description=_PROPRIO_DOC)
+    plans: list[Plan] = Field(min_length=1, max_length=MAX_COUNT, description=_PLANS_DOC)
+    mode: Mode = Field("reoi", description="reoi, direct or trust_region, as in /v1/select")
+    safety_plan: Plan | None = Field(None, description=_SAFETY_DOC)
 
 
 class ReimagineResponse(BaseModel):
-    mode: Mode
+    mode: Mode = Field(description="the mode the frames were imagined in")
     frames: Tensor = Field(description="K,T,H,W,3 uint8 (composited in reoi mode)")
     inpainted_observation: str | None = Field(None, description="base64 PNG, reoi mode with distractors only")
-    distractors: list[DistractorOut]
-    timings_ms: dict[str, float]
-    request_id: str
+    distractors: list[DistractorOut] = Field(description="novel distractors found in the observation (reoi mode)")
+    timings_ms: dict[str, float] = Field(description="milliseconds per stage call, and `total`")
+    request_id: str = Field(description="the request's id (also the X-Request-ID header)")

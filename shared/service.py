@@ -12,25 +12,31 @@ import logging
 import threading
 import time
 from contextlib import asynccontextmanager
-from typing import Any, Callable, Protocol
+from typing import Any, Awaitable, Callable, Protocol
 
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
 from starlette.datastructures import Headers, MutableHeaders
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from shared.contracts import ErrorDetail, ErrorResponse, Readiness
+from shared.contracts import ErrorDetail, ErrorResponse, Readiness, ServiceInfo, TensorInfo
 from shared.logs import REQUEST_ID_HEADER, configure_logging, new_request_id, reset_request_id, set_request_id
 from shared.settings import Settings
+from shared.spec import TaskSpec, spec_of
 from shared.tensors import TensorDecodeError
 
 
 # The error answers every stage route documents in its OpenAPI (`responses=` of its route).
 ERROR_RESPONSES: dict[int | str, dict] = {
-    413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "backend not loaded yet"},
+    413: {"model": ErrorResponse, "description": "request body too large"},
+    422: {"model": ErrorResponse, "description": "invalid request: `detail` names each bad field"},
+    503: {"model": ErrorResponse, "description": "backend not loaded yet"},
 }
+# What a service's GET /v1/info lists: (inputs, outputs) of its main operation, for the spec it runs with.
+InfoIO = Callable[[TaskSpec], tuple[list[TensorInfo], list[TensorInfo]]]
 
 
 class Backend(Protocol):
@@ -72,6 +78,35 @@ def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(BadInput)
     async def _bad_input(request: Request, exc: BadInput) -> JSONResponse:
         return error_response(422, "invalid request", [ErrorDetail(field=exc.field, message=exc.message)], request)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        """404, 405, 503 (and any other HTTPException) in the same ErrorResponse shape as 413 and 422."""
+        detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        field = "path" if exc.status_code in (404, 405) else "service"
+        answer = error_response(exc.status_code, detail, [ErrorDetail(field=field, message=f"{request.method} "
+                                                                      f"{request.url.path}: {detail}")], request)
+        for key, value in (exc.headers or {}).items():
+            answer.headers[key] = value
+        return answer
+
+
+def tensor_info(name: str, datatype: str, shape: list[int], description: str = "") -> TensorInfo:
+    return TensorInfo(name=name, datatype=datatype, shape=shape, description=description)
+
+
+def split_model(model: str | None) -> tuple[str | None, str | None]:
+    """'world_model@3376' -> ('world_model', '3376'); no '@' -> (model, None)."""
+    if not model:
+        return None, None
+    name, _, version = model.partition("@")
+    return name, version or None
+
+
+def spec_mismatches(backend: Any, spec: TaskSpec) -> list[str]:
+    """What a loaded backend reports does not fit `spec` (its `spec_mismatches(spec)`, if it has one)."""
+    check = getattr(backend, "spec_mismatches", None)
+    return list(check(spec)) if callable(check) else []
 
 
 class ServiceMetrics:
@@ -145,14 +180,27 @@ def create_service_app(
     load_backend: Callable[[Settings], Backend],
     router: APIRouter,
     description: str = "",
+    io: InfoIO | None = None,
+    ready_check: Callable[[FastAPI], Awaitable[str | None]] | None = None,
 ) -> FastAPI:
+    """`io` given: GET /v1/info lists those inputs/outputs. `ready_check(app)`: an extra readiness condition
+    (None = ready, else why not), asked by /readyz once the backend is loaded. The spec (`settings.spec`) loads
+    here, so a bad one stops the process at start-up; a backend that does not fit it is never made ready."""
     log = configure_logging(name, settings.log_level)
     metrics = ServiceMetrics(name)
+    spec = spec_of(settings)
 
     def _load(app: FastAPI) -> None:
         start = time.perf_counter()
         try:
-            app.state.backend = load_backend(settings)
+            backend = load_backend(settings)
+            mismatches = spec_mismatches(backend, spec)
+            if mismatches:
+                app.state.load_error = (f"backend {backend.name} ({backend.model}) does not fit spec {spec.name!r}: "
+                                        + "; ".join(mismatches))
+                log.error("%s", app.state.load_error)
+                return
+            app.state.backend = backend
             log.info("backend %s ready in %.1fs", app.state.backend.name, time.perf_counter() - start)
         except Exception as exc:  # noqa: BLE001 - reported through /readyz and the log
             app.state.load_error = f"{type(exc).__name__}: {exc}"
@@ -174,6 +222,7 @@ def create_service_app(
     app = FastAPI(title=f"reoi {name}", description=description, lifespan=lifespan, version="0.1.0")
     app.state.settings = settings
     app.state.metrics = metrics
+    app.state.spec = spec
     install_error_handlers(app)
     app.add_middleware(RequestContext, service=name, max_body_bytes=int(settings.max_body_mb * 2**20), metrics=metrics)
 
@@ -181,15 +230,29 @@ def create_service_app(
     def read_health() -> dict:
         return {"service": name, "alive": True}
 
+    async def readiness(app: FastAPI) -> Readiness:
+        backend = getattr(app.state, "backend", None)
+        error = getattr(app.state, "load_error", None)
+        if backend is not None and ready_check is not None:
+            error = await ready_check(app)
+        return Readiness(service=name, ready=backend is not None and error is None,
+                         backend=getattr(backend, "name", None), model=getattr(backend, "model", None), error=error)
+
     @app.get("/readyz", tags=["ops"], response_model=Readiness, responses={503: {"model": Readiness}})
-    def read_ready(request: Request) -> Response:
-        backend = getattr(request.app.state, "backend", None)
-        body = Readiness(
-            service=name, ready=backend is not None,
-            backend=getattr(backend, "name", None), model=getattr(backend, "model", None),
-            error=getattr(request.app.state, "load_error", None),
-        )
+    async def read_ready(request: Request) -> Response:
+        body = await readiness(request.app)
         return JSONResponse(status_code=200 if body.ready else 503, content=body.model_dump())
+
+    app.state.readiness = readiness
+    if io is not None:
+        @app.get("/v1/info", tags=["ops"], response_model=ServiceInfo)
+        async def read_info(request: Request) -> ServiceInfo:
+            """What this process serves: backend, model, input and output shapes, and the spec it runs with."""
+            ready = await readiness(request.app)
+            inputs, outputs = io(spec)
+            model_name, model_version = split_model(ready.model)
+            return ServiceInfo(service=name, ready=ready.ready, backend=ready.backend, model_name=model_name,
+                               model_version=model_version, inputs=inputs, outputs=outputs, spec=spec.info())
 
     @app.get("/metrics", tags=["ops"])
     def read_metrics() -> Response:

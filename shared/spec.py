@@ -19,6 +19,8 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from shared.contracts import ActionInfo, ImageInfo, PlanLimitsInfo, SpecInfo
+
 SPECS_DIR = Path(__file__).resolve().parent.parent / "specs"
 ROLES = ("robot", "target", "goal", "support", "object")
 """What an instance is to the task: robot (arm, gripper), target (the object to move), goal (where it
@@ -190,6 +192,35 @@ class TaskSpec(_Strict):
 
     def role_of(self, name: str) -> str | None:
         return next((label.role for label in self.labels if label.name == name), None)
+
+    def info(self) -> SpecInfo:
+        """The part every process must agree on (the `spec` object of GET /v1/info)."""
+        axes = self.action.axes
+        return SpecInfo(
+            name=self.name, image=ImageInfo(height=self.camera.height, width=self.camera.width),
+            action=ActionInfo(dim=len(axes), names=[a.name for a in axes], units=[a.unit for a in axes],
+                              low=[a.low for a in axes], high=[a.high for a in axes]),
+            proprio_dim=self.proprio.dim,
+            plans=PlanLimitsInfo(max_plans=self.plans.max_plans, max_steps=self.plans.max_steps),
+        )
+
+
+def disagreements(mine: SpecInfo, theirs: SpecInfo) -> list[str]:
+    """Where another process's spec differs from this one's: [] when they agree."""
+    out = []
+    if theirs.name != mine.name:
+        out.append(f"spec {theirs.name!r}, not {mine.name!r}")
+    if theirs.image != mine.image:
+        out.append(f"image {theirs.image.height}x{theirs.image.width}, not {mine.image.height}x{mine.image.width}")
+    if theirs.action.dim != mine.action.dim:
+        out.append(f"action.dim {theirs.action.dim}, not {mine.action.dim}")
+    elif (theirs.action.low, theirs.action.high) != (mine.action.low, mine.action.high):
+        out.append(f"action bounds {theirs.action.low}..{theirs.action.high}, not {mine.action.low}..{mine.action.high}")
+    if theirs.proprio_dim != mine.proprio_dim:
+        out.append(f"proprio_dim {theirs.proprio_dim}, not {mine.proprio_dim}")
+    if theirs.plans != mine.plans:
+        out.append(f"plans {theirs.plans.max_plans}x{theirs.plans.max_steps}, not {mine.plans.max_plans}x{mine.plans.max_steps}")
+    return out
 
 
 def _field(loc: tuple) -> str:

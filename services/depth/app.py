@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, FastAPI
+from fastapi import APIRouter, Depends, FastAPI, Request
 
 from shared.contracts import DepthRequest, DepthResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend
+from shared.service import ERROR_RESPONSES, create_service_app, get_backend, tensor_info
 from shared.settings import Settings, get_settings
 
 from services.depth.backends import load_backend
@@ -22,13 +22,19 @@ router = APIRouter(prefix="/v1", tags=["depth"])
     "/depth", response_model=DepthResponse,
     responses=ERROR_RESPONSES,
 )
-def estimate_depth(request: DepthRequest, backend: BackendDep) -> DepthResponse:
+def estimate_depth(request: DepthRequest, backend: BackendDep, http: Request) -> DepthResponse:
     """Depth of N frames in one forward pass; with `id_maps`, each instance's median depth too."""
-    return DepthServing(backend).estimate(request)
+    return DepthServing(backend, http.app.state.spec).estimate(request)
+
+
+def info_io(spec):
+    h, w = spec.image_shape
+    return ([tensor_info("images", "uint8", [-1, h, w, 3], "N RGB frames")],
+            [tensor_info("depth", "float32", [-1, h, w], "metres along the optical axis, larger is farther")])
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     return create_service_app(
         "depth", settings or get_settings(), load_backend, router,
-        description="Per-pixel depth (larger is farther) and per-instance median depth.",
+        description="Per-pixel depth (larger is farther) and per-instance median depth.", io=info_io,
     )

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from shared.constants import IMAGE_SIZE
 from shared.contracts import DepthRequest, DepthResponse, InstanceDepth
 from shared.service import BadInput
+from shared.settings import get_settings
+from shared.spec import TaskSpec, spec_of
 from shared.tensors import encode_array, expect_shape
 
 from services.depth.backends.base import DepthBackend
@@ -27,11 +28,12 @@ def instance_depths(depth: np.ndarray, id_map: np.ndarray) -> list[InstanceDepth
 
 
 class DepthServing:
-    def __init__(self, backend: DepthBackend):
+    def __init__(self, backend: DepthBackend, spec: TaskSpec | None = None):
         self.backend = backend
+        self.spec = spec or spec_of(get_settings())
 
     def estimate(self, request: DepthRequest) -> DepthResponse:
-        images = expect_shape(request.images.to_numpy("images"), "images", (None, IMAGE_SIZE, IMAGE_SIZE, 3), "uint8")
+        images = expect_shape(request.images.to_numpy("images"), "images", (None, *self.spec.image_shape, 3), "uint8")
         if len(images) == 0:
             raise BadInput("images", "needs at least one image")
         id_maps = None

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated, Callable
 
-from fastapi import APIRouter, Depends, FastAPI
+from fastapi import APIRouter, Depends, FastAPI, Request
 
 from shared.contracts import InpaintRequest, InpaintResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend
+from shared.service import ERROR_RESPONSES, create_service_app, get_backend, tensor_info
 from shared.settings import Settings, get_settings
 
 from services.inpainting.backends import load_backend
@@ -15,8 +15,15 @@ from services.inpainting.backends.base import InpaintingBackend
 from services.inpainting.serving import InpaintingServing
 
 
-def get_serving(backend: Annotated[InpaintingBackend, Depends(get_backend)]) -> InpaintingServing:
-    return InpaintingServing(backend)
+def get_serving(request: Request, backend: Annotated[InpaintingBackend, Depends(get_backend)]) -> InpaintingServing:
+    return InpaintingServing(backend, request.app.state.spec)
+
+
+def info_io(spec):
+    h, w = spec.image_shape
+    return ([tensor_info("images", "uint8", [-1, h, w, 3], "N RGB frames"),
+             tensor_info("masks", "uint8", [-1, h, w], "nonzero pixels are filled in")],
+            [tensor_info("images", "uint8", [-1, h, w, 3], "the filled frames")])
 
 
 ServingDep = Annotated[InpaintingServing, Depends(get_serving)]
@@ -35,5 +42,5 @@ def inpaint_images(request: InpaintRequest, serving: ServingDep) -> InpaintRespo
 def create_app(settings: Settings | None = None, loader: Callable[[Settings], object] = load_backend) -> FastAPI:
     return create_service_app(
         "inpainting", settings or get_settings(), loader, router,
-        description="Fills masked pixels (removes distractors from an observation).",
+        description="Fills masked pixels (removes distractors from an observation).", io=info_io,
     )

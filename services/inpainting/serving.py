@@ -2,21 +2,23 @@
 
 from __future__ import annotations
 
-from shared.constants import IMAGE_SIZE
 from shared.contracts import InpaintRequest, InpaintResponse
 from shared.service import BadInput
+from shared.settings import get_settings
+from shared.spec import TaskSpec, spec_of
 from shared.tensors import encode_array, expect_shape
 
 from services.inpainting.backends.base import InpaintingBackend
 
 
 class InpaintingServing:
-    def __init__(self, backend: InpaintingBackend):
+    def __init__(self, backend: InpaintingBackend, spec: TaskSpec | None = None):
         self.backend = backend
+        self.spec = spec or spec_of(get_settings())
 
     def inpaint(self, request: InpaintRequest) -> InpaintResponse:
-        images = expect_shape(request.images.to_numpy("images"), "images", (None, IMAGE_SIZE, IMAGE_SIZE, 3), "uint8")
-        masks = expect_shape(request.masks.to_numpy("masks"), "masks", (None, IMAGE_SIZE, IMAGE_SIZE), "uint8")
+        images = expect_shape(request.images.to_numpy("images"), "images", (None, *self.spec.image_shape, 3), "uint8")
+        masks = expect_shape(request.masks.to_numpy("masks"), "masks", (None, *self.spec.image_shape), "uint8")
         if len(masks) != len(images):
             raise BadInput("masks", f"got {len(masks)} masks for {len(images)} images")
         if len(images) == 0:

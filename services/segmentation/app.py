@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated, Callable
 
-from fastapi import APIRouter, Depends, FastAPI
+from fastapi import APIRouter, Depends, FastAPI, Request
 
 from shared.contracts import SegmentRequest, SegmentResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend
+from shared.service import ERROR_RESPONSES, create_service_app, get_backend, tensor_info
 from shared.settings import Settings, get_settings
 
 from services.segmentation.backends import load_backend
@@ -15,8 +15,14 @@ from services.segmentation.backends.base import SegmentationBackend
 from services.segmentation.serving import SegmentationServing
 
 
-def get_serving(backend: Annotated[SegmentationBackend, Depends(get_backend)]) -> SegmentationServing:
-    return SegmentationServing(backend)
+def get_serving(request: Request, backend: Annotated[SegmentationBackend, Depends(get_backend)]) -> SegmentationServing:
+    return SegmentationServing(backend, request.app.state.spec)
+
+
+def info_io(spec):
+    h, w = spec.image_shape
+    return ([tensor_info("images", "uint8", [-1, h, w, 3], "N RGB frames")],
+            [tensor_info("id_maps", "int32", [-1, h, w], "instance id per pixel, 0 = background")])
 
 
 ServingDep = Annotated[SegmentationServing, Depends(get_serving)]
@@ -35,5 +41,5 @@ def segment_images(request: SegmentRequest, serving: ServingDep) -> SegmentRespo
 def create_app(settings: Settings | None = None, loader: Callable[[Settings], object] = load_backend) -> FastAPI:
     return create_service_app(
         "segmentation", settings or get_settings(), loader, router,
-        description="Instance segmentation of table-top frames: known classes plus novel `object`s.",
+        description="Instance segmentation of table-top frames: known classes plus novel `object`s.", io=info_io,
     )

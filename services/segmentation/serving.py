@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from shared.constants import IMAGE_SIZE
 from shared.contracts import SegmentRequest, SegmentResponse
 from shared.service import BadInput
+from shared.settings import get_settings
+from shared.spec import TaskSpec, spec_of
 from shared.tensors import encode_array, encode_png, expect_shape
 
 from services.segmentation.backends.base import SegmentationBackend
@@ -12,11 +13,12 @@ from services.segmentation.overlay import render_overlay
 
 
 class SegmentationServing:
-    def __init__(self, backend: SegmentationBackend):
+    def __init__(self, backend: SegmentationBackend, spec: TaskSpec | None = None):
         self.backend = backend
+        self.spec = spec or spec_of(get_settings())
 
     def segment(self, request: SegmentRequest) -> SegmentResponse:
-        images = expect_shape(request.images.to_numpy("images"), "images", (None, IMAGE_SIZE, IMAGE_SIZE, 3), "uint8")
+        images = expect_shape(request.images.to_numpy("images"), "images", (None, *self.spec.image_shape, 3), "uint8")
         if len(images) == 0:
             raise BadInput("images", "empty batch")
         id_maps, instances = self.backend.segment(images, request.prompts)

@@ -10,7 +10,7 @@ from fastapi import APIRouter, Depends, FastAPI
 from services.verifier.backends import VerifierBackend, load_backend
 from services.verifier.serving import VerifierServing
 from shared.contracts import DistractorRequest, DistractorResponse, VerifyRequest, VerifyResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend
+from shared.service import ERROR_RESPONSES, create_service_app, get_backend, tensor_info
 from shared.settings import Settings, get_settings
 
 BackendDep = Annotated[VerifierBackend, Depends(get_backend)]
@@ -27,8 +27,16 @@ def verify_plans(request: VerifyRequest, backend: BackendDep) -> VerifyResponse:
     return VerifierServing(backend).verify(request)
 
 
+def info_io(spec):
+    h, w = spec.image_shape
+    return ([tensor_info("frames", "uint8", [-1, -1, h, w, 3], "K plans x T frames to judge"),
+             tensor_info("id_maps", "int32", [-1, -1, h, w], "layers of each predicted frame"),
+             tensor_info("depth", "float32", [-1, -1, h, w], "depth of each predicted frame, metres")],
+            [])
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     return create_service_app(
         "verifier", settings or get_settings(), load_backend, router,
-        description="Novel-distractor identification by persistence and geometric plan verification.",
+        description="Novel-distractor identification by persistence and geometric plan verification.", io=info_io,
     )

@@ -19,8 +19,9 @@ def _finite(array: np.ndarray, field: str) -> np.ndarray:
 
 
 class VerifierServing:
-    def __init__(self, backend: VerifierBackend):
+    def __init__(self, backend: VerifierBackend, spec=None):
         self.backend = backend
+        self.spec = spec  # frames of any size are judged; the spec's thresholds live in the backend
 
     def identify_distractors(self, request: DistractorRequest) -> DistractorResponse:
         """frame0, frame_k: H,W,3 uint8; id_map: H,W int32 (segmentation of frame0)."""

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated, Callable
 
-from fastapi import APIRouter, Depends, FastAPI
+from fastapi import APIRouter, Depends, FastAPI, Request
 
 from shared.contracts import RolloutRequest, RolloutResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend
+from shared.service import ERROR_RESPONSES, create_service_app, get_backend, tensor_info
 from shared.settings import Settings, get_settings
 
 from services.world_model.backends import load_backend
@@ -15,8 +15,16 @@ from services.world_model.backends.base import WorldModelBackend
 from services.world_model.serving import WorldModelServing
 
 
-def get_serving(backend: Annotated[WorldModelBackend, Depends(get_backend)]) -> WorldModelServing:
-    return WorldModelServing(backend)
+def get_serving(request: Request, backend: Annotated[WorldModelBackend, Depends(get_backend)]) -> WorldModelServing:
+    return WorldModelServing(backend, request.app.state.spec)
+
+
+def info_io(spec):
+    """GET /v1/info: the rollout's arrays for this spec."""
+    (h, w), axes = spec.image_shape, ", ".join(f"{a.name} [{a.unit}]" for a in spec.action.axes)
+    return ([tensor_info("observations", "uint8", [-1, h, w, 3], "observation history, oldest first"),
+             tensor_info("plans", "float32", [-1, -1, spec.action.dim], f"B plans of T actions: {axes}")],
+            [tensor_info("frames", "uint8", [-1, -1, h, w, 3], "frame t is the prediction after action t")])
 
 
 ServingDep = Annotated[WorldModelServing, Depends(get_serving)]
@@ -35,5 +43,5 @@ def roll_out_plans(request: RolloutRequest, serving: ServingDep) -> RolloutRespo
 def create_app(settings: Settings | None = None, loader: Callable[[Settings], object] = load_backend) -> FastAPI:
     return create_service_app(
         "world_model", settings or get_settings(), loader, router,
-        description="Action-conditioned video prediction: B plans from one observation history.",
+        description="Action-conditioned video prediction: B plans from one observation history.", io=info_io,
     )

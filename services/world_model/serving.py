@@ -1,8 +1,8 @@
 """WorldModelServing: RolloutRequest -> RolloutResponse on a backend, with the input checks.
 
-observations: N_h,H,W,3 uint8 with 1..backend.max_history frames; plans: B,T,4 float32 with
-1 <= B <= MAX_PLANS, 1 <= T <= MAX_PLAN_STEPS, finite and within ACTION_LOW..ACTION_HIGH.
-Any violation is a 422 naming the field.
+observations: N_h,H,W,3 uint8 (H,W: the spec's camera) with 1..backend.max_history frames; plans: B,T,A
+float32 with A = spec.action.dim, 1 <= B <= spec.plans.max_plans, 1 <= T <= spec.plans.max_steps, finite
+and within the spec's action bounds. Any violation is a 422 naming the field.
 """
 
 from __future__ import annotations
@@ -13,33 +13,32 @@ from pathlib import Path
 import numpy as np
 from fastapi import HTTPException
 
-from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, IMAGE_SIZE, MAX_PLAN_STEPS, MAX_PLANS
 from shared.contracts import RolloutRequest, RolloutResponse, TrustResult
 from shared.service import BadInput
 from shared.settings import get_settings
+from shared.spec import TaskSpec, spec_of
 from shared.tensors import encode_array, expect_shape
 
 from services.world_model.backends.base import WorldModelBackend
 
-_AXES = ("x", "y", "z", "gripper")
 
-
-def check_plans(plans: np.ndarray) -> np.ndarray:
-    """plans: B,T,4 float32 -> itself, or BadInput('plans', ...) naming the first bad entry."""
-    expect_shape(plans, "plans", (None, None, ACTION_DIM), "float32")
+def check_plans(plans: np.ndarray, spec: TaskSpec) -> np.ndarray:
+    """plans: B,T,A float32 -> itself, or BadInput('plans', ...) naming the first bad entry."""
+    names, limits = spec.action.names, spec.plans
+    expect_shape(plans, "plans", (None, None, spec.action.dim), "float32")
     batch, steps = plans.shape[:2]
-    if not 1 <= batch <= MAX_PLANS:
-        raise BadInput("plans", f"need 1..{MAX_PLANS} plans, got {batch}")
-    if not 1 <= steps <= MAX_PLAN_STEPS:
-        raise BadInput("plans", f"need 1..{MAX_PLAN_STEPS} steps per plan, got {steps}")
+    if not 1 <= batch <= limits.max_plans:
+        raise BadInput("plans", f"need 1..{limits.max_plans} plans, got {batch}")
+    if not 1 <= steps <= limits.max_steps:
+        raise BadInput("plans", f"need 1..{limits.max_steps} steps per plan, got {steps}")
     if not np.isfinite(plans).all():
         b, t, a = np.argwhere(~np.isfinite(plans))[0]
-        raise BadInput("plans", f"plan {b} step {t}: {_AXES[a]} is not a finite number")
-    low, high = np.asarray(ACTION_LOW, np.float32), np.asarray(ACTION_HIGH, np.float32)
+        raise BadInput("plans", f"plan {b} step {t}: {names[a]} is not a finite number")
+    low, high = np.asarray(spec.action.low, np.float32), np.asarray(spec.action.high, np.float32)
     outside = (plans < low) | (plans > high)
     if outside.any():
         b, t, a = np.argwhere(outside)[0]
-        raise BadInput("plans", f"plan {b} step {t}: {_AXES[a]}={plans[b, t, a]:g} is outside [{low[a]:g}, {high[a]:g}]")
+        raise BadInput("plans", f"plan {b} step {t}: {names[a]}={plans[b, t, a]:g} is outside [{low[a]:g}, {high[a]:g}]")
     return plans
 
 
@@ -63,19 +62,23 @@ def trust_results(folder: Path, obs_latent: np.ndarray, plans: np.ndarray) -> li
 
 
 class WorldModelServing:
-    def __init__(self, backend: WorldModelBackend):
+    def __init__(self, backend: WorldModelBackend, spec: TaskSpec | None = None):
         self.backend = backend
+        self.spec = spec or spec_of(get_settings())
 
     def rollout(self, request: RolloutRequest) -> RolloutResponse:
         observations = expect_shape(
-            request.observations.to_numpy("observations"), "observations", (None, IMAGE_SIZE, IMAGE_SIZE, 3), "uint8"
+            request.observations.to_numpy("observations"), "observations", (None, *self.spec.image_shape, 3), "uint8"
         )
         if not 1 <= len(observations) <= self.backend.max_history:
             raise BadInput("observations", f"need 1..{self.backend.max_history} frames, got {len(observations)}")
-        plans = check_plans(request.plans.to_numpy("plans"))
+        plans = check_plans(request.plans.to_numpy("plans"), self.spec)
         proprio = None
         if request.proprio is not None:
             proprio = np.asarray(request.proprio, np.float32)
+            if proprio.shape != (self.spec.proprio.dim,):
+                raise BadInput("proprio", f"needs {self.spec.proprio.dim} values ({', '.join(self.spec.proprio.names)}), "
+                               f"got {proprio.size}")
             if not np.isfinite(proprio).all():
                 raise BadInput("proprio", "must be finite numbers")
         out = self.backend.rollout(observations, plans, proprio)

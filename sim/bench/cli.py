@@ -2,7 +2,8 @@
 
 By default the whole stack runs as local processes (reoi.stack.Stack, free loopback ports) and the
 benchmark talks to the gateway over HTTP; `--gateway URL` uses a running gateway (rollout / verify
-calls go to REOI_WORLD_MODEL_URL / REOI_VERIFIER_URL); `--in-process` runs ReoiFlow on LocalStages.
+calls go to REOI_WORLD_MODEL_URL / REOI_VERIFIER_URL); `--in-process` runs the gateway's app on
+LocalStages in this process (httpx's ASGI transport, no sockets).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def open_system(gateway: str | None, in_process: bool, log_dir: Path):
 
     settings = Settings()
     if in_process:
-        yield LocalSystem(settings)
+        yield LocalSystem(settings.model_copy(update={"record_dir": log_dir / "decisions"}))
     elif gateway:
         yield HttpSystem(gateway, settings.world_model_url, settings.verifier_url)
     else:
@@ -62,8 +63,7 @@ async def run_benchmark(system, trials: int, seed: int, distractors: Path, plans
     summary = summarize([o.row for o in outputs], seed, str(distractors), plans, horizon)
     summary["wall_s"] = round(time.perf_counter() - start, 1)
     summary["system"] = system.name
-    summary["trust_region_mode"] = (f"left out: {methods.trust_missing}" if methods.trust_missing else "gateway"
-                                    if methods.trust_mode_supported else "bench fallback (direct + gateway.trust_region)")
+    summary["trust_region_mode"] = f"left out: {methods.trust_missing}" if methods.trust_missing else "gateway"
     summary["rows"] = [o.row for o in outputs]
     return summary, outputs
 
@@ -77,11 +77,16 @@ def bench(
     json_out: Path = typer.Option(None, "--json", help="write the summary JSON here"),
     report: Path = typer.Option(DEFAULT_REPORT, help="folder for report.html"),
     gateway: str = typer.Option(None, help="URL of a running gateway (default: start the stack)"),
-    in_process: bool = typer.Option(False, "--in-process", help="ReoiFlow on LocalStages, no HTTP"),
+    in_process: bool = typer.Option(False, "--in-process", help="the gateway app on LocalStages in this process, no sockets"),
     progress: bool = True,
+    spec: str = typer.Option(None, "--spec", help="task spec: a name in specs/ or a YAML path (default REOI_SPEC, "
+                             "else kitchen); the simulator's scenes are the kitchen's"),
 ) -> None:
     """Reproduce the paper's Table 1 (prediction quality) and Table 2 (planning) in simulation."""
+    from reoi.spec_option import apply_spec
     from sim.bench.report import print_tables, write_html
+
+    apply_spec(spec)
 
     report.mkdir(parents=True, exist_ok=True)
     with open_system(gateway, in_process, report) as system:

@@ -6,7 +6,8 @@
     verify(VerifyRequest) -> VerifyResponse                 the verifier (the oracle's judge)
 
 `HttpSystem` talks to a running gateway (and, for rollout/verify, to the world-model and verifier
-URLs); `LocalSystem` runs `gateway.flow.ReoiFlow` on `reoi.inprocess.LocalStages` in this process.
+URLs); `LocalSystem` runs the gateway's public app (`gateway.app.create_app`) on
+`gateway.local.LocalStages` in this process, called through httpx's ASGI transport (no sockets).
 `select` raises `ModeUnsupported` when the gateway rejects the request's mode (422 / validation).
 """
 
@@ -14,11 +15,8 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
-from pydantic import ValidationError
-
 from shared.contracts import (
-    ReimagineRequest, ReimagineResponse, RolloutRequest, RolloutResponse, SelectRequest, SelectResponse,
-    VerifyRequest, VerifyResponse,
+    ReimagineResponse, RolloutRequest, RolloutResponse, SelectResponse, VerifyRequest, VerifyResponse,
 )
 from shared.settings import Settings
 
@@ -60,12 +58,7 @@ class HttpSystem:
         return response.json()
 
     async def select(self, body: dict[str, Any]) -> SelectResponse:
-        response = await self.http.post(self.urls["gateway"] + "/v1/select", json=body)
-        if response.status_code == 422 and "mode" in response.text:
-            raise ModeUnsupported(response.text[:300])
-        if response.status_code != 200:
-            raise RuntimeError(f"gateway /v1/select answered {response.status_code}: {response.text[:400]}")
-        return SelectResponse.model_validate(response.json())
+        return await gateway_select(self.http, self.urls["gateway"], body)
 
     async def reimagine(self, body: dict[str, Any]) -> ReimagineResponse:
         return ReimagineResponse.model_validate(await self._post("gateway", "/v1/reimagine", body))
@@ -80,28 +73,39 @@ class HttpSystem:
         await self.http.aclose()
 
 
+async def gateway_select(http, base_url: str, body: dict[str, Any]) -> SelectResponse:
+    """POST /v1/select; a 422 naming `mode` -> ModeUnsupported, any other non-200 -> RuntimeError."""
+    response = await http.post(base_url + "/v1/select", json=body)
+    if response.status_code == 422 and "mode" in response.text:
+        raise ModeUnsupported(response.text[:300])
+    if response.status_code != 200:
+        raise RuntimeError(f"gateway /v1/select answered {response.status_code}: {response.text[:400]}")
+    return SelectResponse.model_validate(response.json())
+
+
 class LocalSystem:
     name = "in-process"
 
     def __init__(self, settings: Settings | None = None):
-        from gateway.flow import ReoiFlow
-        from reoi.inprocess import LocalStages
+        import httpx
+
+        from gateway.app import create_app
+        from gateway.local import LocalStages
 
         self.settings = settings or Settings()
         self.stages = LocalStages(self.settings)
-        self.flow = ReoiFlow(self.stages, self.settings)
+        self.app = create_app(self.settings, stages=self.stages)
+        self.http = httpx.AsyncClient(transport=httpx.ASGITransport(app=self.app), base_url="http://gateway",
+                                      timeout=TIMEOUT_S)
 
     async def select(self, body: dict[str, Any]) -> SelectResponse:
-        try:
-            request = SelectRequest.model_validate(body)
-        except ValidationError as exc:
-            if any(err["loc"][:1] == ("mode",) for err in exc.errors()):
-                raise ModeUnsupported(str(exc)) from exc
-            raise
-        return await self.flow.select(request)
+        return await gateway_select(self.http, "", body)
 
     async def reimagine(self, body: dict[str, Any]) -> ReimagineResponse:
-        return await self.flow.reimagine(ReimagineRequest.model_validate(body))
+        response = await self.http.post("/v1/reimagine", json=body)
+        if response.status_code != 200:
+            raise RuntimeError(f"gateway /v1/reimagine answered {response.status_code}: {response.text[:400]}")
+        return ReimagineResponse.model_validate(response.json())
 
     async def rollout(self, request: RolloutRequest) -> RolloutResponse:
         return await self.stages.rollout(request)
@@ -110,4 +114,5 @@ class LocalSystem:
         return await self.stages.verify(request)
 
     async def aclose(self) -> None:
+        await self.http.aclose()
         self.stages.close()

@@ -3,9 +3,7 @@
 Every method answers a `Choice`: the decision, the selected plan and one (status, reason) per plan.
 `oracle` sends the verifier the simulator's TRUE future frames, instance layers and depth (distractors
 included as `object` instances, so no static layers), i.e. the verifier's ceiling with a perfect world
-model. `trust_region` asks the gateway for mode "trust_region"; until the gateway has that mode it falls
-back to the direct verdicts + gateway.trust_region on the world model's per-plan TrustResults
-(`_trust_fallback`, delete it with `TRUST_FALLBACK` once the gateway has the mode).
+model. `trust_region` asks the gateway for mode "trust_region".
 """
 
 from __future__ import annotations
@@ -14,10 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gateway.trust_region import apply_trust_region
-from shared.contracts import DEFAULT_INSTRUCTION, Instance, PlanVerdict, RolloutRequest, SelectResponse, VerifyRequest
+from shared.contracts import DEFAULT_INSTRUCTION, Instance, SelectResponse, VerifyRequest
 from shared.tensors import encode_array, encode_png
-from sim.bench.client import ModeUnsupported, System
+from sim.bench.client import System
 from sim.bench.trials import Trial
 
 METHODS = ("direct", "trust_region", "reoi", "oracle")
@@ -69,8 +66,6 @@ def oracle_request(trial: Trial) -> VerifyRequest:
 class Methods:
     """Runs the four methods of one trial against `system` (remembers whether mode trust_region exists)."""
 
-    TRUST_FALLBACK = True
-
     def __init__(self, system: System):
         self.system = system
         self.trust_mode_supported: bool | None = None
@@ -98,26 +93,9 @@ class Methods:
                       [v.score for v in verdicts])
 
     async def trust_region(self, trial: Trial, direct: Choice) -> Choice:
-        if self.trust_mode_supported is not False:
-            try:
-                choice = _from_select(await self.system.select(select_body(trial, "trust_region")))
-                self.trust_mode_supported = True
-                missing = [r for r in choice.reasons if "no trust region" in r]
-                if missing:  # the gateway failed closed because the world model has no region
-                    raise RuntimeError(missing[0])
-                return choice
-            except ModeUnsupported:
-                if not self.TRUST_FALLBACK:
-                    raise
-                self.trust_mode_supported = False
-        return await self._trust_fallback(trial, direct)
-
-    async def _trust_fallback(self, trial: Trial, direct: Choice) -> Choice:
-        answer = await self.system.rollout(RolloutRequest(
-            observations=encode_array(trial.observation[None]), proprio=trial.proprio,
-            plans=encode_array(trial.plans.astype(np.float32)), return_trust=True))
-        verdicts = [PlanVerdict(index=i, status=s, reason=r, score=c)
-                    for i, (s, r, c) in enumerate(zip(direct.statuses, direct.reasons, direct.scores))]
-        decision, selected, _, out = apply_trust_region(verdicts, answer.trust)
-        return Choice(decision, selected, [v.status for v in out], [v.reason for v in out], [v.score for v in out],
-                      trust=[t.model_dump() for t in answer.trust])
+        choice = _from_select(await self.system.select(select_body(trial, "trust_region")))
+        self.trust_mode_supported = True
+        missing = [r for r in choice.reasons if "no trust region" in r]
+        if missing:  # the gateway failed closed because the world model has no region
+            raise RuntimeError(missing[0])
+        return choice

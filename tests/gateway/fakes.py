@@ -15,6 +15,7 @@ from shared.contracts import (
     DepthResponse, DistractorResponse, DistractorScore, InpaintResponse, Instance, PlanVerdict, Readiness,
     RolloutResponse, SegmentResponse, TrustResult, VerifyResponse,
 )
+from shared.spec import load_spec
 from shared.tensors import encode_array, encode_png
 
 S = IMAGE_SIZE
@@ -123,6 +124,11 @@ class FakeStages:
 
     async def readiness(self):
         return {s: Readiness(service=s, ready=True, backend="fake") for s in ("world_model", "verifier")}
+
+    async def stage_specs(self):
+        """Every fake stage runs with `self.specs[service]` if set, else the kitchen spec."""
+        kitchen = load_spec("kitchen").info()
+        return {s: getattr(self, "specs", {}).get(s, kitchen) for s in ("world_model", "verifier")}
 
     def requests(self, stage: str) -> list:
         return [r for s, r in self.calls if s == stage]

@@ -4,7 +4,7 @@ import asyncio
 
 import pytest
 
-from reoi.inprocess import LocalStages
+from gateway.local import LocalStages
 from shared.client import StageError
 from shared.service import BadInput
 from shared.settings import Settings

@@ -1,22 +1,27 @@
-"""`load_backend(settings)`: the depth backend named by `settings.depth_backend`."""
+"""`load_backend(settings)`: the depth backend named by `settings.depth_backend` (one registry)."""
 
 from __future__ import annotations
 
+from shared.backends import load_registered
 from shared.settings import Settings
 
 from services.depth.backends.base import DepthBackend
 
-KNOWN_BACKENDS = ("embedded", "depth_anything")
+BACKENDS = {
+    "embedded": "services.depth.backends.embedded:EmbeddedDepth",
+    "depth_anything": "services.depth.backends.depth_anything:DepthAnythingDepth",
+}
+KNOWN_BACKENDS = tuple(BACKENDS)
 
 
 def load_backend(settings: Settings) -> DepthBackend:
-    name = settings.depth_backend
-    if name == "embedded":
-        from services.depth.backends.embedded import EmbeddedDepth
+    return load_registered("depth", BACKENDS, settings.depth_backend, settings)
 
-        return EmbeddedDepth(settings.depth_checkpoint, threads=settings.torch_threads)
-    if name == "depth_anything":
-        from services.depth.backends.depth_anything import DepthAnythingDepth
 
-        return DepthAnythingDepth.from_settings(settings)
-    raise ValueError(f"unknown depth backend {name!r}; known: {', '.join(KNOWN_BACKENDS)}")
+def spec_mismatches(settings: Settings, spec) -> list[str]:
+    """Before loading: where the configured checkpoint does not fit `spec` (embedded only; cheap, no torch)."""
+    if settings.depth_backend != "embedded":
+        return []
+    from services.depth.fit import checkpoint_mismatches
+
+    return checkpoint_mismatches(settings.depth_checkpoint, spec)

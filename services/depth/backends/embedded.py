@@ -24,9 +24,19 @@ class EmbeddedDepth(DepthBackend):
         self.net = load_checkpoint(self._checkpoint).to(memory_format=torch.channels_last)
         self.image_size = self.net.cfg.image_size
 
+    @classmethod
+    def from_settings(cls, settings) -> "EmbeddedDepth":
+        return cls(settings.depth_checkpoint, threads=settings.torch_threads)
+
     @property
     def model(self) -> str | None:
         return self._checkpoint.name
+
+    def spec_mismatches(self, spec) -> list[str]:
+        """Where `spec` does not fit the checkpoint (image size, depth range)."""
+        from services.depth.fit import checkpoint_mismatches
+
+        return checkpoint_mismatches(self._checkpoint, spec)
 
     def estimate(self, images: np.ndarray) -> np.ndarray:
         """images: N,H,W,3 uint8 (H = W = the network's image_size) -> depth: N,H,W float32."""

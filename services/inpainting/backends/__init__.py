@@ -1,19 +1,16 @@
-"""Inpainting backends by name (`settings.inpainting_backend`)."""
+"""Inpainting backends by name (`settings.inpainting_backend`): one registry, name -> "module:attr"."""
 
 from __future__ import annotations
 
+from shared.backends import load_registered
 from shared.settings import Settings
 
-KNOWN_BACKENDS = ("opencv", "learned")
+BACKENDS = {
+    "opencv": "services.inpainting.backends.opencv:OpenCVInpainting",
+    "learned": "services.inpainting.backends.learned:load_learned",   # LaMa or diffusers, by the model path
+}
+KNOWN_BACKENDS = tuple(BACKENDS)
 
 
 def load_backend(settings: Settings):
-    if settings.inpainting_backend == "opencv":
-        from services.inpainting.backends.opencv import OpenCVInpainting
-
-        return OpenCVInpainting()
-    if settings.inpainting_backend == "learned":
-        from services.inpainting.backends.learned import load_learned
-
-        return load_learned(settings)
-    raise ValueError(f"unknown inpainting backend {settings.inpainting_backend!r}; known: {', '.join(KNOWN_BACKENDS)}")
+    return load_registered("inpainting", BACKENDS, settings.inpainting_backend, settings)

@@ -1,19 +1,16 @@
-"""Segmentation backends by name (`settings.segmentation_backend`)."""
+"""Segmentation backends by name (`settings.segmentation_backend`): one registry, name -> "module:Class"."""
 
 from __future__ import annotations
 
+from shared.backends import load_registered
 from shared.settings import Settings
 
-KNOWN_BACKENDS = ("opencv", "sam2")
+BACKENDS = {
+    "opencv": "services.segmentation.backends.opencv:OpenCVSegmentation",
+    "sam2": "services.segmentation.backends.sam2:Sam2Segmentation",
+}
+KNOWN_BACKENDS = tuple(BACKENDS)
 
 
 def load_backend(settings: Settings):
-    if settings.segmentation_backend == "opencv":
-        from services.segmentation.backends.opencv import OpenCVSegmentation
-
-        return OpenCVSegmentation()
-    if settings.segmentation_backend == "sam2":
-        from services.segmentation.backends.sam2 import Sam2Segmentation
-
-        return Sam2Segmentation.from_settings(settings)
-    raise ValueError(f"unknown segmentation backend {settings.segmentation_backend!r}; known: {', '.join(KNOWN_BACKENDS)}")
+    return load_registered("segmentation", BACKENDS, settings.segmentation_backend, settings)

@@ -1,24 +1,20 @@
-"""`load_backend(settings)`: the verifier backend named by `settings.verifier_backend`."""
+"""`load_backend(settings)`: the verifier backend named by `settings.verifier_backend` (one registry)."""
 
 from __future__ import annotations
 
 from services.verifier.backends.base import Judgement, VerifierBackend
+from shared.backends import load_registered
 from shared.settings import Settings
 
-KNOWN_BACKENDS = ("geometric", "openai")
+BACKENDS = {
+    "geometric": "services.verifier.backends.geometric:GeometricBackend",
+    "openai": "services.verifier.backends.openai_vlm:OpenAIVLMBackend",
+}
+KNOWN_BACKENDS = tuple(BACKENDS)
 
 
 def load_backend(settings: Settings) -> VerifierBackend:
-    name = settings.verifier_backend
-    if name == "geometric":
-        from services.verifier.backends.geometric import GeometricBackend
-
-        return GeometricBackend()
-    if name == "openai":
-        from services.verifier.backends.openai_vlm import OpenAIVLMBackend
-
-        return OpenAIVLMBackend.from_settings(settings)
-    raise ValueError(f"unknown verifier_backend {name!r}; known: {', '.join(KNOWN_BACKENDS)}")
+    return load_registered("verifier", BACKENDS, settings.verifier_backend, settings)
 
 
-__all__ = ["KNOWN_BACKENDS", "Judgement", "VerifierBackend", "load_backend"]
+__all__ = ["BACKENDS", "KNOWN_BACKENDS", "Judgement", "VerifierBackend", "load_backend"]

@@ -22,6 +22,14 @@ class GeometricBackend(VerifierBackend):
         self.distractor_cfg = distractors or DistractorConfig()
         self.geometry_cfg = geometry or GeometryConfig()
 
+    @classmethod
+    def from_settings(cls, settings) -> "GeometricBackend":
+        """Thresholds from the spec (`spec.verifier`), pixel values scaled to its camera."""
+        from services.verifier.config import configs_from_spec
+        from shared.spec import spec_of
+
+        return cls(*configs_from_spec(spec_of(settings)))
+
     @property
     def model(self) -> str | None:
         return "persistence+layers"

@@ -1,25 +1,25 @@
-"""World-model backends by name (`settings.world_model_backend`)."""
+"""World-model backends by name (`settings.world_model_backend`): one registry, name -> "module:Class"."""
 
 from __future__ import annotations
 
+from shared.backends import load_registered
 from shared.settings import Settings
 
-KNOWN_BACKENDS = ("embedded", "dino_wm")
+BACKENDS = {
+    "embedded": "services.world_model.backends.embedded:EmbeddedWorldModel",
+    "dino_wm": "services.world_model.backends.dino_wm:DinoWMWorldModel",
+}
+KNOWN_BACKENDS = tuple(BACKENDS)
 
 
 def load_backend(settings: Settings):
-    threads = settings.world_model_torch_threads or settings.torch_threads
-    if settings.world_model_backend == "embedded":
-        from services.world_model.backends.embedded import EmbeddedWorldModel
+    return load_registered("world_model", BACKENDS, settings.world_model_backend, settings)
 
-        return EmbeddedWorldModel(settings.world_model_checkpoint, torch_threads=threads,
-                                  substep_m=settings.world_model_substep_m)
-    if settings.world_model_backend == "dino_wm":
-        from services.world_model.backends.dino_wm import DinoWMWorldModel
 
-        return DinoWMWorldModel.from_folder(
-            settings.world_model_checkpoint, settings.world_model_trust_pickle, settings.world_model_dino_wm_src,
-            epoch=settings.world_model_dino_wm_epoch, dinov2_path=settings.world_model_dinov2_path,
-            dinov2_weights=settings.world_model_dinov2_weights, stats_file=settings.world_model_dino_wm_stats,
-            device=settings.torch_device, threads=threads)
-    raise ValueError(f"unknown world_model backend {settings.world_model_backend!r}; known: {', '.join(KNOWN_BACKENDS)}")
+def spec_mismatches(settings: Settings, spec) -> list[str]:
+    """Before loading: where the configured checkpoint does not fit `spec` (embedded only; cheap, no torch)."""
+    if settings.world_model_backend != "embedded":
+        return []
+    from services.world_model.fit import checkpoint_mismatches
+
+    return checkpoint_mismatches(settings.world_model_checkpoint, spec)

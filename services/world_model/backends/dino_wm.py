@@ -12,7 +12,7 @@ Conventions mapped (dino_wm's datasets, preprocessor.py and models/visual_world_
             of the plan. Proprio (normalised) is the request's for every history frame, or the
             stats' mean (normalised zero) when the request has none.
   outputs   rollout -> z_obses; VWorldModel.decode_obs -> B,n_obs+T,3,img_size,img_size in [-1,1];
-            frames are the last T, resized (antialiased) to IMAGE_SIZE; latents the last T visual
+            frames are the last T, resized (antialiased) to the spec's camera H,W; latents the last T visual
             latents (B,T,P,D: 196 x 384 for ViT-S/14); obs_latent the last history frame's (P,D).
 """
 
@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from shared.constants import ACTION_DIM, IMAGE_SIZE, PROPRIO_DIM
+from shared.settings import get_settings
+from shared.spec import TaskSpec, spec_of
 
 from services.world_model.backends.base import WorldModelBackend
 from services.world_model.backends.dino_wm_folder import (
@@ -69,8 +70,9 @@ class DinoWMWorldModel(WorldModelBackend):
     name = "dino_wm"
 
     def __init__(self, wm, cfg: DinoWMConfig, stats: NormStats, device: str = "cpu",
-                 checkpoint: Path | None = None, model_name: str = "dino_wm"):
-        """wm: a dino_wm VWorldModel (or anything with its rollout/decode_obs) already on `device`."""
+                 checkpoint: Path | None = None, model_name: str = "dino_wm", spec: TaskSpec | None = None):
+        """wm: a dino_wm VWorldModel (or anything with its rollout/decode_obs) already on `device`; `spec` (default:
+        settings.spec) gives the action and proprio dims and the frame size answered."""
         import torch
 
         self._torch = torch
@@ -82,15 +84,25 @@ class DinoWMWorldModel(WorldModelBackend):
         self.checkpoint = checkpoint      # the trust region, if built for this model, lives here
         self.max_history = cfg.num_hist
         self._model = model_name
-        for part, want in (("action_encoder", ACTION_DIM * cfg.frameskip), ("proprio_encoder", PROPRIO_DIM)):
+        spec = spec or spec_of(get_settings())
+        self.action_dim, self.proprio_dim, self.image_shape = spec.action.dim, spec.proprio.dim, spec.image_shape
+        for part, want in (("action_encoder", self.action_dim * cfg.frameskip), ("proprio_encoder", self.proprio_dim)):
             got = getattr(getattr(wm, part, None), "in_chans", want)
             if got != want:
                 raise ValueError(f"{part} takes {got}-d inputs; ours are {want}-d "
-                                 f"({ACTION_DIM}-d actions x frameskip {cfg.frameskip}, {PROPRIO_DIM}-d proprio)")
+                                 f"({self.action_dim}-d actions x frameskip {cfg.frameskip}, {self.proprio_dim}-d proprio)")
 
     @property
     def model(self) -> str:
         return self._model
+
+    @classmethod
+    def from_settings(cls, settings) -> "DinoWMWorldModel":
+        return cls.from_folder(
+            settings.world_model_checkpoint, settings.world_model_trust_pickle, settings.world_model_dino_wm_src,
+            epoch=settings.world_model_dino_wm_epoch, dinov2_path=settings.world_model_dinov2_path,
+            dinov2_weights=settings.world_model_dinov2_weights, stats_file=settings.world_model_dino_wm_stats,
+            device=settings.torch_device, threads=settings.world_model_torch_threads or settings.torch_threads)
 
     @classmethod
     def from_folder(cls, folder: Path, trusted: Path | str | None, src: Path | None, epoch: int | None = None,
@@ -128,11 +140,11 @@ class DinoWMWorldModel(WorldModelBackend):
         return ((x - 0.5) / 0.5).unsqueeze(0).expand(batch, -1, -1, -1, -1)
 
     def to_frames(self, visual) -> np.ndarray:
-        """B,T,3,S,S float in [-1,1] -> B,T,IMAGE_SIZE,IMAGE_SIZE,3 uint8."""
+        """B,T,3,S,S float in [-1,1] -> B,T,H,W,3 uint8 (the spec's camera)."""
         F = self._torch.nn.functional
         b, t = visual.shape[:2]
         x = (visual.flatten(0, 1).float().clamp(-1, 1) + 1) / 2
-        x = F.interpolate(x, size=(IMAGE_SIZE, IMAGE_SIZE), mode="bilinear", align_corners=False, antialias=True)
+        x = F.interpolate(x, size=self.image_shape, mode="bilinear", align_corners=False, antialias=True)
         x = (x * 255).round().clamp(0, 255).to(self._torch.uint8).permute(0, 2, 3, 1)
         return x.unflatten(0, (b, t)).cpu().numpy()
 
@@ -142,7 +154,7 @@ class DinoWMWorldModel(WorldModelBackend):
         n = len(observations)
         mean, std = np.asarray(self.stats.proprio_mean, np.float32), np.asarray(self.stats.proprio_std, np.float32)
         raw_proprio = mean if proprio is None else np.asarray(proprio, np.float32)
-        prop = np.broadcast_to((raw_proprio - mean) / std, (b, n, PROPRIO_DIM))
+        prop = np.broadcast_to((raw_proprio - mean) / std, (b, n, self.proprio_dim))
         acts = dino_actions(plans, history_actions(plans, proprio, n), self.stats, self.cfg.frameskip)
         with torch.inference_mode():
             obs_0 = {"visual": self.to_visual(observations, b),

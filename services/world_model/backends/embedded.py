@@ -34,9 +34,20 @@ class EmbeddedWorldModel(WorldModelBackend):
         steps = meta.get("train", meta).get("step", meta.get("steps"))          # training steps, if recorded
         self._model = checkpoint.name + (f"@{steps}" if steps is not None else "")
 
+    @classmethod
+    def from_settings(cls, settings) -> "EmbeddedWorldModel":
+        return cls(settings.world_model_checkpoint, torch_threads=settings.world_model_torch_threads or
+                   settings.torch_threads, substep_m=settings.world_model_substep_m)
+
     @property
     def model(self) -> str:
         return self._model
+
+    def spec_mismatches(self, spec) -> list[str]:
+        """Where `spec` does not fit the checkpoint (image size, action and proprio dims, normalisation)."""
+        from services.world_model.fit import checkpoint_mismatches
+
+        return checkpoint_mismatches(self.checkpoint, spec)
 
     def rollout(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> dict[str, np.ndarray]:
         out = self.runtime.rollout_numpy(observations, plans, proprio, substep_m=self.substep_m)

@@ -1,0 +1,62 @@
+"""Whether every stage runs with the gateway's spec, and the gateway's own GET /v1/info.
+
+The gateway reads each stage's GET /v1/info (`Stages.stage_specs`) when its readiness is first asked
+(the start-up probes of `reoi up`, compose and Stack) and again on every probe while they do not all
+agree; once they do, the answer is kept. While any stage disagrees or cannot be read, /readyz is 503
+and names the stage and the difference.
+"""
+
+from __future__ import annotations
+
+from fastapi import FastAPI
+
+from shared.contracts import ServiceInfo
+from shared.service import split_model, tensor_info
+from shared.spec import disagreements
+
+AGREES = "agrees"
+
+
+async def stage_report(app: FastAPI) -> dict[str, str]:
+    """Per stage: 'agrees', or why not (unreachable, no /v1/info, another spec)."""
+    stages, mine = app.state.backend, app.state.spec.info()
+    report = {}
+    for service, theirs in (await stages.stage_specs()).items():
+        if isinstance(theirs, str):
+            report[service] = theirs
+        else:
+            problems = disagreements(mine, theirs)
+            report[service] = "; ".join(problems) if problems else AGREES
+    return report
+
+
+async def stage_agreement(app: FastAPI) -> str | None:
+    """The gateway's extra readiness condition: None when every stage agrees, else why not."""
+    if getattr(app.state, "stages_agree", False):
+        return None
+    report = await stage_report(app)
+    app.state.stage_report = report
+    bad = {service: why for service, why in report.items() if why != AGREES}
+    if not bad:
+        app.state.stages_agree = True
+        return None
+    return f"stages do not fit the gateway's spec {app.state.spec.name!r}: " + "; ".join(
+        f"{service}: {why}" for service, why in bad.items())
+
+
+async def gateway_info(app: FastAPI) -> ServiceInfo:
+    spec, stages = app.state.spec, getattr(app.state, "backend", None)
+    ready = await app.state.readiness(app)
+    (h, w), a = spec.image_shape, spec.action
+    axes = ", ".join(f"{x.name} [{x.unit}] in [{x.low:g}, {x.high:g}]" for x in a.axes)
+    model_name, model_version = split_model(ready.model)
+    return ServiceInfo(
+        service="gateway", ready=ready.ready, backend=getattr(stages, "name", None), model_name=model_name,
+        model_version=model_version,
+        inputs=[tensor_info("observation", "png", [h, w, 3], "base64 PNG/JPEG camera frame, RGB"),
+                tensor_info("plans", "float32", [-1, -1, a.dim],
+                            f"K <= {spec.plans.max_plans} plans of T <= {spec.plans.max_steps} actions: {axes}"),
+                tensor_info("proprio", "float32", [spec.proprio.dim], ", ".join(spec.proprio.names))],
+        outputs=[tensor_info("frames", "png", [-1, -1, h, w, 3], "per plan and step, the judged frame (return_frames)")],
+        spec=spec.info(), stages=getattr(app.state, "stage_report", None),
+    )

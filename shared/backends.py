@@ -1,0 +1,23 @@
+"""One backend registry per service: name -> "module:attr", imported only when that backend is chosen.
+
+`attr` is a class with a `from_settings(settings)` classmethod, a class built without arguments, or a
+factory function taking the settings. Adding a backend is a file plus one line in its service's
+`backends/__init__.py` registry (and its settings fields).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+
+def load_registered(service: str, registry: dict[str, str], name: str, settings: Any) -> Any:
+    """The backend `name` of `service` built from `settings`; an unknown name -> ValueError listing the known."""
+    if name not in registry:
+        raise ValueError(f"unknown {service}_backend {name!r} (REOI_{service.upper()}_BACKEND); known: {', '.join(registry)}")
+    module, _, attr = registry[name].partition(":")
+    target = getattr(importlib.import_module(module), attr)
+    factory = getattr(target, "from_settings", None)
+    if factory is not None:
+        return factory(settings)
+    return target() if isinstance(target, type) else target(settings)
