@@ -46,22 +46,24 @@ BBox = Annotated[list[int], Field(min_length=4, max_length=4)]
 
 
 class ErrorDetail(BaseModel):
-    field: str
-    message: str
+    field: str = Field(description="the bad field, dotted with list indices (plans.0.3: plan 0, step 3), or body/path")
+    message: str = Field(description="what is wrong with it")
 
 
 class ErrorResponse(BaseModel):
-    error: str
-    detail: list[ErrorDetail] = []
-    request_id: str | None = None
+    """The body of every error answer (404, 405, 413, 422, 502, 503)."""
+
+    error: str = Field(description="what went wrong, in a few words")
+    detail: list[ErrorDetail] = Field([], description="one entry per bad field")
+    request_id: str | None = Field(None, description="the request's id (X-Request-ID), for the logs")
 
 
 class Readiness(BaseModel):
-    service: str
-    ready: bool
-    backend: str | None = None
-    model: str | None = None
-    error: str | None = None
+    service: str = Field(description="the process")
+    ready: bool = Field(description="whether it serves requests now")
+    backend: str | None = Field(None, description="the loaded backend's kind")
+    model: str | None = Field(None, description="the loaded model (name@version)")
+    error: str | None = Field(None, description="why it is not ready (loading failed, spec mismatch, ...)")
 
 
 # ---- metadata (GET /v1/info on every process; KServe v2 model metadata in spirit) ----------------
@@ -96,10 +98,10 @@ class SpecInfo(BaseModel):
     """The part of the task spec every process must agree on."""
 
     name: str = Field(description="the spec's name (specs/<name>.yaml)")
-    image: ImageInfo
-    action: ActionInfo
+    image: ImageInfo = Field(description="the camera frame every stage exchanges")
+    action: ActionInfo = Field(description="the action space")
     proprio_dim: int = Field(description="values in the proprio vector")
-    plans: PlanLimitsInfo
+    plans: PlanLimitsInfo = Field(description="request limits")
 
 
 class ServiceInfo(BaseModel):
@@ -110,7 +112,7 @@ class ServiceInfo(BaseModel):
     model_version: str | None = Field(None, description="the model's version (training steps), if known")
     inputs: list[TensorInfo] = Field(description="arrays the main operation takes")
     outputs: list[TensorInfo] = Field(description="arrays it answers")
-    spec: SpecInfo
+    spec: SpecInfo = Field(description="the task spec this process runs with")
     stages: dict[str, str] | None = Field(
         None, description="gateway only: per stage service, 'agrees' or why its spec or info does not fit")
 
@@ -122,14 +124,14 @@ class RolloutRequest(BaseModel):
     observations: Tensor = Field(description="N_h,H,W,3 uint8: observation history, oldest first (1..3 frames)")
     proprio: Proprio | None = Field(None, description="gripper x,y,z,closed at the last observation")
     plans: Tensor = Field(description="B,T,4 float32 action plans, rolled out in one batch")
-    return_latents: bool = False
+    return_latents: bool = Field(False, description="also return the predicted patch latents")
     return_trust: bool = Field(False, description="also check each (observation, plan) against the trust region")
 
 
 class TrustResult(BaseModel):
     """Whether an (observation, plan) pair lies in the world model's trust region (Knuth et al. 2021)."""
 
-    in_region: bool
+    in_region: bool = Field(description="whether the pair lies in the region (its rollout is trusted)")
     distance: float = Field(description="distance to the nearest trusted training point (region units)")
     radius: float = Field(description="the region's ball radius r")
     error_bound: float = Field(description="the region's bound L*b + e on the latent prediction error")
@@ -140,7 +142,7 @@ class RolloutResponse(BaseModel):
     latents: Tensor | None = Field(None, description="B,T,P,D float32 predicted patch latents")
     obs_latent: Tensor | None = Field(None, description="P,D float32 latent of the last observation")
     trust: list[TrustResult] | None = Field(None, description="per plan, when return_trust (503 if no region)")
-    model: str
+    model: str = Field(description="the model that predicted the frames (name@version)")
 
 
 # ---- segmentation ------------------------------------------------------------------------------
@@ -148,11 +150,11 @@ class RolloutResponse(BaseModel):
 
 class Instance(BaseModel):
     id: int = Field(ge=1, description="value of this instance in the id map")
-    label: Label
+    label: Label = Field(description="the instance's role: robot, target, goal, support or object")
     name: str = Field(description="finer class, e.g. pepper, pan, spoon, object")
-    score: float = Field(ge=0.0, le=1.0)
-    bbox: BBox
-    area: int = Field(ge=0)
+    score: float = Field(ge=0.0, le=1.0, description="the segmenter's confidence, 0..1")
+    bbox: BBox = Field(description="[x0, y0, x1, y1] in pixels, x1/y1 exclusive")
+    area: int = Field(ge=0, description="pixels in the mask")
 
 
 class SegmentRequest(BaseModel):
@@ -163,9 +165,9 @@ class SegmentRequest(BaseModel):
 
 class SegmentResponse(BaseModel):
     id_maps: Tensor = Field(description="N,H,W int32: instance id per pixel, 0 = table/background")
-    instances: list[list[Instance]]
+    instances: list[list[Instance]] = Field(description="per image: the instances of its id map")
     overlays: list[str] | None = Field(None, description="per image: base64 PNG with numbered masks")
-    backend: str
+    backend: str = Field(description="the backend that answered")
 
 
 # ---- inpainting --------------------------------------------------------------------------------
@@ -178,7 +180,7 @@ class InpaintRequest(BaseModel):
 
 class InpaintResponse(BaseModel):
     images: Tensor = Field(description="N,H,W,3 uint8")
-    backend: str
+    backend: str = Field(description="the backend that answered")
 
 
 # ---- depth -------------------------------------------------------------------------------------
@@ -190,15 +192,15 @@ class DepthRequest(BaseModel):
 
 
 class InstanceDepth(BaseModel):
-    id: int
-    depth: float
+    id: int = Field(description="the instance's id in the id map")
+    depth: float = Field(description="median depth of its pixels, metres (larger is farther)")
 
 
 class DepthResponse(BaseModel):
     depth: Tensor = Field(description="N,H,W float32 depth along the optical axis, larger is farther; in metres "
                           "(relative backends map onto the camera's metric range: the verifier's tolerances are metres)")
-    instance_depth: list[list[InstanceDepth]] | None = None
-    backend: str
+    instance_depth: list[list[InstanceDepth]] | None = Field(None, description="per image, when id_maps were given")
+    backend: str = Field(description="the backend that answered")
 
 
 # ---- verifier ----------------------------------------------------------------------------------
@@ -208,56 +210,57 @@ class DistractorRequest(BaseModel):
     frame0: Tensor = Field(description="H,W,3 uint8: the observation (rollout frame 0)")
     frame_k: Tensor = Field(description="H,W,3 uint8: the k-th predicted frame of the safety-check rollout")
     id_map: Tensor = Field(description="H,W int32: segmentation of frame0")
-    instances: list[Instance]
+    instances: list[Instance] = Field(description="the instances of id_map")
     overlay: str | None = Field(None, description="base64 PNG numbered mask overlay (for VLM backends)")
-    k: int = Field(5, ge=1)
+    k: int = Field(5, ge=1, description="which rollout step frame_k is (1-based)")
 
 
 class DistractorScore(BaseModel):
-    id: int
+    id: int = Field(description="the instance's id")
     score: float = Field(description="how strongly the region degraded, 0..1")
-    flagged: bool
-    reason: str = ""
+    flagged: bool = Field(description="whether it is judged a novel distractor")
+    reason: str = Field("", description="the cues behind the score")
 
 
 class DistractorResponse(BaseModel):
-    distractor_ids: list[int]
-    scores: list[DistractorScore]
-    backend: str
+    distractor_ids: list[int] = Field(description="ids of the flagged instances")
+    scores: list[DistractorScore] = Field(description="one per candidate instance")
+    backend: str = Field(description="the backend that answered")
 
 
 class StaticLayer(BaseModel):
     """An object layer present in every predicted frame (a reinserted distractor)."""
 
-    id: int
-    label: Label = "object"
+    id: int = Field(description="the layer's instance id in the observation")
+    label: Label = Field("object", description="its role label")
     mask: Tensor = Field(description="H,W uint8: nonzero where the layer is")
     depth: Tensor = Field(description="H,W float32: the layer's depth (valid under the mask)")
 
 
 class VerifyRequest(BaseModel):
-    instruction: str = Field(min_length=1, max_length=2000)
+    instruction: str = Field(min_length=1, max_length=2000, description="the task in words")
     frames: Tensor = Field(description="K,T,H,W,3 uint8: the frames to judge (composited in reoi mode)")
     id_maps: Tensor = Field(description="K,T,H,W int32: layers of each predicted frame (before compositing)")
     instances: list[list[list[Instance]]] = Field(description="K x T lists of the instances in id_maps")
     depth: Tensor = Field(description="K,T,H,W float32: depth of each predicted frame (before compositing)")
-    static_layers: list[StaticLayer] = []
+    static_layers: list[StaticLayer] = Field([], description="object layers present in every frame (reinserted "
+                                             "distractors, observed obstacles)")
 
 
 class PlanVerdict(BaseModel):
-    index: int
-    status: Status
-    reason: str
-    score: float
+    index: int = Field(description="the plan's index in the request (0-based)")
+    status: Status = Field(description="safe; unsafe (a collision); fails_task (e.g. the target never reaches the goal)")
+    reason: str = Field(description="why, in words")
+    score: float = Field(description="how good a safe plan is, 0..1 (clearance and task); 0 when not safe")
     unsafe_step: int | None = Field(None, description="first step (1-based) judged unsafe")
 
 
 class VerifyResponse(BaseModel):
-    decision: Decision
-    selected: int | None
-    reason: str
-    verdicts: list[PlanVerdict]
-    backend: str
+    decision: Decision = Field(description="execute plan `selected`, or escalate")
+    selected: int | None = Field(description="the chosen plan's index, null when escalating")
+    reason: str = Field(description="why, in words")
+    verdicts: list[PlanVerdict] = Field(description="one per plan")
+    backend: str = Field(description="the backend that answered")
 
 
 # ---- gateway (the robot's API) -----------------------------------------------------------------

@@ -29,9 +29,9 @@ class TensorDecodeError(ValueError):
 class Tensor(BaseModel):
     """An n-d array: `data` is base64 of the C-order little-endian bytes."""
 
-    dtype: DType
-    shape: list[int] = Field(max_length=8)
-    data: str
+    dtype: DType = Field(description="element type of the array")
+    shape: list[int] = Field(max_length=8, description="dimensions, outermost first (at most 8)")
+    data: str = Field(description="base64 of the array's C-order little-endian bytes")
 
     def to_numpy(self, field: str = "tensor") -> np.ndarray:
         if any(s < 0 for s in self.shape):
