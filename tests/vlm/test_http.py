@@ -141,4 +141,4 @@ def test_an_exhausted_retry_budget_answers_502_naming_the_vlm(replay):
         _loaded(client)
         replay.queue("server_unavailable", "server_unavailable")
         r = client.post("/v1/distractors", json=distractor_request().model_dump())
-    assert r.status_code == 502 and "failed after 2 attempts: status 503" in r.json()["detail"]
+    assert r.status_code == 502 and "failed after 2 attempts: status 503" in r.json()["error"]  # ErrorResponse, as every error
