@@ -61,7 +61,7 @@ class ReoiFlow:
     async def select(self, request: SelectRequest) -> SelectResponse:
         start = time.perf_counter()
         request_id = current_request_id() or new_request_id()
-        observation = read_observation(request.observation, self.spec)
+        observation = read_observation(request.observation, self.spec, self.settings.max_image_pixels)
         check_request(request, self.spec)
         plans = np.asarray(request.plans, dtype=np.float32)
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)
@@ -90,7 +90,7 @@ class ReoiFlow:
 
     async def reimagine(self, request: ReimagineRequest) -> ReimagineResponse:
         start = time.perf_counter()
-        observation = read_observation(request.observation, self.spec)
+        observation = read_observation(request.observation, self.spec, self.settings.max_image_pixels)
         check_request(request, self.spec)
         plans = np.asarray(request.plans, dtype=np.float32)
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)

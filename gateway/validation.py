@@ -10,21 +10,29 @@ from __future__ import annotations
 import numpy as np
 from fastapi.exceptions import RequestValidationError
 
+from gateway.frames import fit_frame
 from shared.spec import TaskSpec
 from shared.tensors import TensorDecodeError, decode_image
 
 MAX_ERRORS = 10   # a request with more bad entries names the first ones
 
 
-def read_observation(data: str, spec: TaskSpec) -> np.ndarray:
-    """The robot's base64 PNG/JPEG -> H,W,3 uint8; anything else is a TensorDecodeError naming `observation`."""
+def read_observation(data: str, spec: TaskSpec, max_pixels: int | None = None) -> np.ndarray:
+    """The robot's base64 PNG/JPEG of any size and aspect -> H,W,3 uint8 of the spec's camera (gateway.frames:
+    cropped or letterboxed as the spec says, antialiased). Without `max_pixels` only the spec's own size is
+    accepted. Anything else is a TensorDecodeError naming `observation`."""
     image = decode_image(data, field="observation")
     height, width = spec.image_shape
-    if image.shape[:2] != (height, width):
+    if image.shape[:2] == (height, width):
+        return image
+    h, w = image.shape[:2]
+    if max_pixels is None:
         raise TensorDecodeError(
-            "observation", f"image is {image.shape[1]}x{image.shape[0]} pixels, expected {width}x{height} "
-            f"(spec {spec.name!r})")
-    return image
+            "observation", f"image is {w}x{h} pixels, expected {width}x{height} (spec {spec.name!r})")
+    if h * w > max_pixels:
+        raise TensorDecodeError("observation", f"image is {w}x{h} = {h * w} pixels, more than the limit of "
+                                f"{max_pixels} (REOI_MAX_IMAGE_PIXELS)")
+    return fit_frame(image, height, width, spec.camera.fit)
 
 
 def _plan_errors(plan: list[list[float]], loc: tuple, spec: TaskSpec, errors: list[dict]) -> None:

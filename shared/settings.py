@@ -92,6 +92,10 @@ class Settings(BaseSettings):
         "rollout is the one stage the gateway waits on alone, so it may use every core")
     stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage")
     max_body_mb: float = Field(64.0, gt=0, description="requests larger than this get 413")
+    max_image_pixels: int = Field(
+        4096 * 4096, ge=1, description="gateway: largest camera frame accepted (height x width pixels, any aspect "
+        "ratio); it is brought once to the spec's camera size (cropped or letterboxed as the spec says, "
+        "antialiased); larger frames get 422")
     distractor_frame_k: int = Field(5, ge=1, description="safety-check frame compared with frame 0 (paper: 5th)")
     reoi_observed_obstacles: bool = Field(
         True, description="reoi: the observation's unflagged `object` instances also go to the verifier as static "

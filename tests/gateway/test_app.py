@@ -56,7 +56,6 @@ def _field_of_error(response) -> str:
 @pytest.mark.parametrize("fields, field", [
     ({"observation": "not base64!"}, "observation"),
     ({"observation": base64.b64encode(b"no image").decode()}, "observation"),
-    ({"observation": encode_png(np.zeros((64, 32, 3), np.uint8))}, "observation"),
     ({"plans": []}, "plans"),
     ({"plans": [[[0.0, 0.0, 9.0, 0.0]]]}, "plans.0.0"),
     ({"plans": [[[0.0, 0.0, 0.3]]]}, "plans.0.0"),

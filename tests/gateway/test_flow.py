@@ -123,7 +123,7 @@ def test_gateway_bug_escalates_too():
 def test_bad_observation_is_a_decode_error():
     stages = FakeStages()
     with pytest.raises(TensorDecodeError) as err:
-        asyncio.run(ReoiFlow(stages, Settings()).select(
+        asyncio.run(ReoiFlow(stages, Settings(max_image_pixels=1000)).select(   # a frame over the pixel limit
             SelectRequest(observation=encode_png(np.zeros((32, 48, 3), np.uint8)), plans=PLANS)))
     assert err.value.field == "observation" and not stages.calls
 

@@ -46,13 +46,16 @@ def test_bounds_limits_and_proprio_come_from_the_spec(client):
     assert _fields(client.post("/v1/reimagine", json={**body, "plans": [[[1.0, 0.0, 0.3, 0.0]]]})) == ["plans.0.0.0"]
 
 
-def test_a_gateway_on_another_spec_takes_that_spec_s_frames(tmp_path):
+def test_a_gateway_on_another_spec_sends_that_spec_s_frames(tmp_path):
     settings = Settings(record_dir=tmp_path, spec=str(write_spec(tmp_path, WIDE)))
-    with TestClient(create_app(settings, stages=FakeStages())) as c:
+    for frame in (np.zeros((48, 64, 3), np.uint8), np.zeros((64, 64, 3), np.uint8)):     # the second is cropped
+        stages = FakeStages()
+        with TestClient(create_app(settings, stages=stages)) as c:
+            assert c.post("/v1/select", json={"observation": encode_png(frame), "plans": PLANS}).status_code == 200
+        assert stages.requests("world_model")[0].observations.shape == [1, 48, 64, 3]
+    with TestClient(create_app(settings.model_copy(update={"max_image_pixels": 1000}), stages=FakeStages())) as c:
         response = c.post("/v1/select", json={"observation": observation_png(), "plans": PLANS})
-        assert _fields(response) == ["observation"] and "expected 64x48 (spec 'wide')" in response.text
-        frame = encode_png(np.zeros((48, 64, 3), np.uint8))
-        assert c.post("/v1/select", json={"observation": frame, "plans": PLANS}).status_code != 422
+    assert _fields(response) == ["observation"] and "more than the limit" in response.text
 
 
 def test_every_error_status_has_the_same_shape(tmp_path):

@@ -1,0 +1,83 @@
+"""Camera frames of any size: brought once to the spec's camera size (crop or letterbox, antialiased), and a
+224x224 or 480x640 frame of a scene gets the same decision as its 64x64 frame."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from gateway.app import create_app
+from gateway.frames import crop_window, fit_frame
+from shared.settings import Settings
+from shared.tensors import encode_png
+from tests.gateway.fakes import TABLE, FakeStages, scene
+from tests.spec.helpers import write_spec
+
+PLANS = [[[0.0, 0.0, 0.3, 0.0]] * 6] * 3
+
+
+def test_a_frame_of_the_right_size_is_untouched():
+    image = scene()
+    assert fit_frame(image, 64, 64) is image
+
+
+def test_crop_takes_the_centred_window_then_resizes():
+    assert crop_window(480, 640, 64, 64) == (slice(0, 480), slice(80, 560))
+    assert crop_window(640, 480, 48, 64) == (slice(140, 500), slice(0, 480))
+    frame = np.zeros((480, 640, 3), np.uint8)
+    frame[:, 80:560] = 200                           # the centre square is grey, the sides black
+    out = fit_frame(frame, 64, 64, "crop")
+    assert out.shape == (64, 64, 3) and (out == 200).all()
+
+
+def test_letterbox_keeps_the_whole_frame_inside_black_bars():
+    frame = np.full((480, 640, 3), 200, np.uint8)
+    out = fit_frame(frame, 64, 64, "letterbox")
+    assert out.shape == (64, 64, 3) and (out[:8] == 0).all() and (out[-8:] == 0).all() and (out[16:48] == 200).all()
+
+
+def test_shrinking_is_antialiased():
+    stripes = np.zeros((256, 256, 3), np.uint8)
+    stripes[:, ::2] = 255                            # 1-px stripes: point sampling would give all black or white
+    out = fit_frame(stripes, 64, 64)
+    assert np.abs(out.astype(int) - 127).max() <= 1
+
+
+def _large(height: int, width: int) -> np.ndarray:
+    """The fake scene enlarged to a height x height square, centred on table-coloured sides."""
+    square = cv2.resize(scene(), (height, height), interpolation=cv2.INTER_NEAREST)
+    frame = np.empty((height, width, 3), np.uint8)
+    frame[:] = TABLE
+    x0 = (width - height) // 2
+    frame[:, x0:x0 + height] = square
+    return frame
+
+
+@pytest.mark.parametrize("height, width", [(224, 224), (480, 640)])
+def test_large_frames_get_the_decision_of_the_64_px_frame(tmp_path, height, width):
+    with TestClient(create_app(Settings(record_dir=tmp_path), stages=FakeStages())) as client:
+        small = client.post("/v1/select", json={"observation": encode_png(scene()), "plans": PLANS}).json()
+        response = client.post("/v1/select", json={"observation": encode_png(_large(height, width)), "plans": PLANS})
+    assert response.status_code == 200, response.text
+    large = response.json()
+    assert (large["decision"], large["selected"]) == (small["decision"], small["selected"]) == ("execute", small["selected"])
+    assert [p["status"] for p in large["plans"]] == [p["status"] for p in small["plans"]]
+    assert [d["mask_id"] for d in large["distractors"]] == [d["mask_id"] for d in small["distractors"]]
+
+
+def test_frames_over_the_pixel_limit_are_refused(tmp_path):
+    with TestClient(create_app(Settings(record_dir=tmp_path, max_image_pixels=100_000), stages=FakeStages())) as c:
+        response = c.post("/v1/select", json={"observation": encode_png(_large(480, 640)), "plans": PLANS})
+    assert response.status_code == 422 and response.json()["detail"][0]["field"] == "observation"
+    assert "more than the limit of 100000" in response.text
+
+
+def test_the_spec_chooses_letterbox(tmp_path):
+    spec = write_spec(tmp_path, (("fit: crop ", "fit: letterbox "),))
+    stages = FakeStages()
+    with TestClient(create_app(Settings(record_dir=tmp_path, spec=str(spec)), stages=stages)) as c:
+        c.post("/v1/select", json={"observation": encode_png(np.full((32, 64, 3), 200, np.uint8)), "plans": PLANS})
+    seen = stages.requests("world_model")[0].observations.to_numpy()[0]
+    assert seen.shape == (64, 64, 3) and (seen[:8] == 0).all() and (seen[24:40] == 200).all()
