@@ -66,9 +66,9 @@ class Settings(BaseSettings):
         "configs/sam2.1/sam2.1_hiera_t.yaml", description="sam2: config name in the sam2 package, or a .yaml path")
     segmentation_detector_path: Path | None = Field(
         None, description="sam2: local transformers Grounding DINO folder; with it, text prompts give boxes (Grounded-SAM2)")
-    segmentation_prompts: str = Field(
-        "robot arm. gripper. green pepper. pan. cutting board. stove. object.",
-        description="sam2 with a detector: prompts used when a request has none ('. '-separated)")
+    segmentation_prompts: str | None = Field(
+        None, description="sam2 with a detector: prompts used when a request has none ('. '-separated); default: the "
+        "spec's label prompts (kitchen: 'robot arm. gripper. green pepper. pan. cutting board. stove. object.')")
     segmentation_box_threshold: float = Field(0.3, ge=0, le=1, description="sam2: detector box score threshold")
     segmentation_text_threshold: float = Field(0.25, ge=0, le=1, description="sam2: detector phrase threshold")
     inpainting_model_path: Path | None = Field(
@@ -77,8 +77,12 @@ class Settings(BaseSettings):
     inpainting_work_size: int | None = Field(None, ge=8, description="learned: side images are filled at (LaMa 256, diffusers 512)")
     depth_anything_path: Path | None = Field(None, description="depth_anything: local transformers model folder")
     depth_anything_metric: bool = Field(False, description="depth_anything: the model outputs metres (metric fine-tune)")
-    depth_near_m: float = Field(0.8, gt=0, description="depth_anything relative: depth of the nearest scene point")
-    depth_far_m: float = Field(1.6, gt=0, description="depth_anything relative: depth of the farthest scene point")
+    depth_near_m: float | None = Field(
+        None, gt=0, description="depth_anything relative: depth of the nearest scene point, metres (default: the spec's "
+        "depth.near_m; kitchen 0.8)")
+    depth_far_m: float | None = Field(
+        None, gt=0, description="depth_anything relative: depth of the farthest scene point, metres (default: the "
+        "spec's depth.far_m; kitchen 1.6)")
     vlm_base_url: str | None = Field(None, description="verifier openai backend: the server's /v1 root URL")
     vlm_model: str | None = Field(None, description="verifier openai backend: model name sent in every request")
     vlm_api_key: SecretStr | None = Field(None, description="verifier openai backend: bearer key (env only, never logged)")

@@ -30,6 +30,28 @@ def test_select_over_http_answers_the_contract(stack):
     assert answer.request_id in record.read_text()
 
 
+def test_all_six_serve_info_for_the_same_spec(stack):
+    infos = {name: httpx.get(url + "/v1/info", timeout=10, trust_env=False).json() for name, url in stack.urls.items()}
+    assert set(infos) == {"gateway", "world_model", "segmentation", "inpainting", "depth", "verifier"}
+    for name, info in infos.items():
+        assert info["service"] == name and info["ready"] is True, info
+        assert info["spec"] == infos["gateway"]["spec"] and info["spec"]["name"] == "kitchen"
+    assert set(infos["gateway"]["stages"].values()) == {"agrees"}
+    assert infos["world_model"]["model_name"] == "world_model" and infos["world_model"]["model_version"]
+
+
+def test_the_client_against_the_live_stack(stack):
+    from reoi.client import Client, ClientError
+
+    scene = make_scene(plans=3, steps=6)
+    with Client(stack.urls["gateway"], timeout=120) as client:
+        selection = client.select(observation=scene.observation, plans=scene.plans, proprio=scene.proprio)
+        assert selection.decision in ("execute", "escalate") and len(selection.verdicts) == 3
+        assert not selection.execute or selection.verdicts[selection.selected].status == "safe"
+        with pytest.raises(ClientError, match="plans"):
+            client.select(observation=scene.observation, plans=scene.plans[..., :2])
+
+
 def test_a_killed_stage_makes_the_gateway_escalate(stack):
     depth = stack.services["depth"].process
     depth.terminate()

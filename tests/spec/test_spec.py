@@ -24,9 +24,9 @@ def test_kitchen_spec_equals_todays_constants():
     assert tuple(dict.fromkeys(label.role for label in spec.labels)) == C.LABELS
     assert spec.instruction == DEFAULT_INSTRUCTION
     assert tuple(spec.safety_plan.home) == SAFETY_HOME and spec.safety_plan.lift == SAFETY_LIFT_M
-    defaults = Settings()
-    assert spec.prompt_text == defaults.segmentation_prompts
-    assert (spec.depth.near_m, spec.depth.far_m) == (defaults.depth_near_m, defaults.depth_far_m)
+    # the values the settings had as defaults before the spec held them
+    assert spec.prompt_text == "robot arm. gripper. green pepper. pan. cutting board. stove. object."
+    assert (spec.depth.near_m, spec.depth.far_m) == (0.8, 1.6)
     assert configs_from_spec(spec) == (DistractorConfig(), GeometryConfig())
 
 

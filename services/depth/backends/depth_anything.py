@@ -72,8 +72,12 @@ class DepthAnythingDepth(DepthBackend):
         torch.set_num_threads(settings.torch_threads)
         processor = AutoImageProcessor.from_pretrained(str(folder), local_files_only=True)
         model = AutoModelForDepthEstimation.from_pretrained(str(folder), local_files_only=True)
+        from shared.spec import spec_of
+
+        depth = spec_of(settings).depth
+        near_m, far_m = settings.depth_near_m or depth.near_m, settings.depth_far_m or depth.far_m
         return cls(model.to(settings.torch_device).eval(), processor, settings.torch_device, settings.depth_anything_metric,
-                   settings.depth_near_m, settings.depth_far_m, model_name=f"depth_anything:{Path(folder).name}")
+                   near_m, far_m, model_name=f"depth_anything:{Path(folder).name}")
 
     def predict(self, images: np.ndarray) -> np.ndarray:
         """images: N,H,W,3 uint8 -> the model's raw output resized to H,W: N,H,W float32."""

@@ -68,7 +68,10 @@ class Sam2Segmentation(SegmentationBackend):
         else:
             generator = SAM2AutomaticMaskGenerator(sam)
             name = f"sam2-auto:{Path(ckpt).name}"
-        return cls(generator, predictor, detector, settings.segmentation_prompts, name)
+        from shared.spec import spec_of
+
+        prompts = settings.segmentation_prompts or spec_of(settings).prompt_text
+        return cls(generator, predictor, detector, prompts, name)
 
     def segment(self, images: np.ndarray, prompts: list[str] | None = None) -> tuple[np.ndarray, list[list[Instance]]]:
         id_maps = np.zeros(images.shape[:3], np.int32)
