@@ -60,9 +60,10 @@ def dino_actions(plans: np.ndarray, history: np.ndarray, stats: NormStats, frame
 
 
 def history_actions(plans: np.ndarray, proprio: np.ndarray | None, n_obs: int) -> np.ndarray:
-    """-> B,n_obs-1,4: the unknown actions between history frames: the last proprio's waypoint
-    (x, y, z, closed) if given, else the plan's first action."""
-    held = np.broadcast_to(proprio, plans[:, :1].shape) if proprio is not None else plans[:, :1]
+    """-> B,n_obs-1,A: the unknown actions between history frames: the last proprio as a waypoint
+    (kitchen: x, y, z, closed) if given and of the action's dim, else the plan's first action."""
+    usable = proprio is not None and np.shape(proprio)[-1:] == plans.shape[-1:]
+    held = np.broadcast_to(proprio, plans[:, :1].shape) if usable else plans[:, :1]
     return np.repeat(held, n_obs - 1, axis=1).astype(np.float32)
 
 
@@ -86,6 +87,9 @@ class DinoWMWorldModel(WorldModelBackend):
         self._model = model_name
         spec = spec or spec_of(get_settings())
         self.action_dim, self.proprio_dim, self.image_shape = spec.action.dim, spec.proprio.dim, spec.image_shape
+        if (len(stats.action_mean), len(stats.proprio_mean)) != (self.action_dim, self.proprio_dim):
+            raise ValueError(f"norm stats have {len(stats.action_mean)}-d actions and {len(stats.proprio_mean)}-d proprio; "
+                             f"spec {spec.name!r} has {self.action_dim} and {self.proprio_dim}")
         for part, want in (("action_encoder", self.action_dim * cfg.frameskip), ("proprio_encoder", self.proprio_dim)):
             got = getattr(getattr(wm, part, None), "in_chans", want)
             if got != want:
@@ -102,12 +106,14 @@ class DinoWMWorldModel(WorldModelBackend):
             settings.world_model_checkpoint, settings.world_model_trust_pickle, settings.world_model_dino_wm_src,
             epoch=settings.world_model_dino_wm_epoch, dinov2_path=settings.world_model_dinov2_path,
             dinov2_weights=settings.world_model_dinov2_weights, stats_file=settings.world_model_dino_wm_stats,
-            device=settings.torch_device, threads=settings.world_model_torch_threads or settings.torch_threads)
+            device=settings.torch_device, threads=settings.world_model_torch_threads or settings.torch_threads,
+            spec=spec_of(settings))
 
     @classmethod
     def from_folder(cls, folder: Path, trusted: Path | str | None, src: Path | None, epoch: int | None = None,
                     dinov2_path: Path | None = None, dinov2_weights: Path | None = None,
-                    stats_file: Path | None = None, device: str = "cpu", threads: int = 1) -> "DinoWMWorldModel":
+                    stats_file: Path | None = None, device: str = "cpu", threads: int = 1,
+                    spec: TaskSpec | None = None) -> "DinoWMWorldModel":
         import torch
 
         from services.world_model.backends.dino_wm_encoder import build_dinov2_encoder
@@ -115,7 +121,8 @@ class DinoWMWorldModel(WorldModelBackend):
         torch.set_num_threads(threads)
         folder = Path(folder)
         cfg = DinoWMConfig.from_yaml(folder / CONFIG_FILE)
-        stats = load_norm_stats(folder, cfg, stats_file)
+        spec = spec or spec_of(get_settings())
+        stats = load_norm_stats(folder, cfg, stats_file, spec.action.dim, spec.proprio.dim)
         path = find_checkpoint(folder, epoch)
         add_source(src)
         parts = load_pickled_checkpoint(path, folder, trusted, device)
@@ -129,14 +136,15 @@ class DinoWMWorldModel(WorldModelBackend):
         wm = import_class(target)(encoder=encoder.to(device), predictor=parts["predictor"], decoder=parts["decoder"],
                                   action_encoder=parts["action_encoder"], proprio_encoder=parts["proprio_encoder"], **kwargs)
         name = f"dino_wm:{folder.resolve().name}@{parts.get('epoch', path.stem.removeprefix('model_'))}"
-        return cls(wm.to(device), cfg, stats, device=device, checkpoint=folder, model_name=name)
+        return cls(wm.to(device), cfg, stats, device=device, checkpoint=folder, model_name=name, spec=spec)
 
     # ---- conversions ----------------------------------------------------------------------------
     def to_visual(self, observations: np.ndarray, batch: int):
         """N_h,H,W,3 uint8 -> B,N_h,3,S,S float in [-1,1] at S = img_size (shared by the B plans)."""
         F = self._torch.nn.functional
         x = self._torch.from_numpy(np.array(observations)).to(self.device).permute(0, 3, 1, 2).float() / 255
-        x = F.interpolate(x, size=(self.cfg.img_size,) * 2, mode="bilinear", align_corners=False)
+        if tuple(x.shape[-2:]) != (self.cfg.img_size,) * 2:    # frames at the checkpoint's native size pass as they are
+            x = F.interpolate(x, size=(self.cfg.img_size,) * 2, mode="bilinear", align_corners=False, antialias=True)
         return ((x - 0.5) / 0.5).unsqueeze(0).expand(batch, -1, -1, -1, -1)
 
     def to_frames(self, visual) -> np.ndarray:
@@ -144,7 +152,8 @@ class DinoWMWorldModel(WorldModelBackend):
         F = self._torch.nn.functional
         b, t = visual.shape[:2]
         x = (visual.flatten(0, 1).float().clamp(-1, 1) + 1) / 2
-        x = F.interpolate(x, size=self.image_shape, mode="bilinear", align_corners=False, antialias=True)
+        if tuple(x.shape[-2:]) != tuple(self.image_shape):
+            x = F.interpolate(x, size=self.image_shape, mode="bilinear", align_corners=False, antialias=True)
         x = (x * 255).round().clamp(0, 255).to(self._torch.uint8).permute(0, 2, 3, 1)
         return x.unflatten(0, (b, t)).cpu().numpy()
 

@@ -158,16 +158,17 @@ def load_pickled_checkpoint(path: Path, folder: Path, trusted: Path | str | None
     return payload
 
 
-def load_norm_stats(folder: Path, cfg: DinoWMConfig, stats_file: Path | None = None) -> NormStats:
+def load_norm_stats(folder: Path, cfg: DinoWMConfig, stats_file: Path | None = None, action_dim: int = 4,
+                    proprio_dim: int = 4) -> NormStats:
     """Action/proprio normalisation stats (NormStats keys), from the first of: `stats_file`,
-    <folder>/norm_stats.json, hydra.yaml's norm_stats; identity if the run did not normalise."""
+    <folder>/norm_stats.json, hydra.yaml's norm_stats; identity (of the given dims) if the run did not normalise."""
     for path in (stats_file, Path(folder) / STATS_FILE):
         if path is not None and Path(path).exists():
             return NormStats(**json.loads(Path(path).read_text()))
     if cfg.norm_stats:
         return NormStats(**cfg.norm_stats)
     if not cfg.normalize_action:
-        return NormStats()
+        return NormStats.identity(action_dim, proprio_dim)
     raise FileNotFoundError(
         f"{folder}: the run normalised actions and proprio (normalize_action: true) but no stats were found; "
         f"write its dataset's action_mean/action_std/proprio_mean/proprio_std to {Path(folder) / STATS_FILE}")

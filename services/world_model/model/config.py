@@ -16,7 +16,8 @@ from shared.constants import ACTION_DIM, IMAGE_SIZE, PROPRIO_DIM
 
 @dataclass
 class NormStats:
-    """Per-dimension mean/std of actions and proprio over the training set (DINO-WM's normalize_action)."""
+    """Per-dimension mean/std of actions and proprio over the training set (DINO-WM's normalize_action).
+    The defaults are the kitchen's 4-d identity; other dims come with their own lists (or `identity(a, p)`)."""
 
     action_mean: list[float] = field(default_factory=lambda: [0.0] * ACTION_DIM)
     action_std: list[float] = field(default_factory=lambda: [1.0] * ACTION_DIM)
@@ -24,12 +25,16 @@ class NormStats:
     proprio_std: list[float] = field(default_factory=lambda: [1.0] * PROPRIO_DIM)
 
     def __post_init__(self) -> None:
-        for name, n in (("action", ACTION_DIM), ("proprio", PROPRIO_DIM)):
+        for name in ("action", "proprio"):
             mean, std = getattr(self, f"{name}_mean"), getattr(self, f"{name}_std")
-            if len(mean) != n or len(std) != n:
-                raise ValueError(f"{name} stats must have {n} entries, got {len(mean)}/{len(std)}")
+            if not mean or len(mean) != len(std):
+                raise ValueError(f"{name} stats need as many mean as std entries (>= 1), got {len(mean)}/{len(std)}")
             if any(s <= 0 for s in std):
                 raise ValueError(f"{name}_std must be positive, got {std}")
+
+    @classmethod
+    def identity(cls, action_dim: int, proprio_dim: int) -> "NormStats":
+        return cls([0.0] * action_dim, [1.0] * action_dim, [0.0] * proprio_dim, [1.0] * proprio_dim)
 
 
 @dataclass
@@ -70,6 +75,9 @@ class WorldModelConfig:
     def __post_init__(self) -> None:
         if isinstance(self.norm, dict):
             self.norm = NormStats(**self.norm)
+        if (len(self.norm.action_mean), len(self.norm.proprio_mean)) != (self.action_dim, self.proprio_dim):
+            raise ValueError(f"norm stats have {len(self.norm.action_mean)}-d actions and {len(self.norm.proprio_mean)}-d "
+                             f"proprio, the model {self.action_dim} and {self.proprio_dim}")
         self.encoder_channels = tuple(self.encoder_channels)
         self.decoder_channels = tuple(self.decoder_channels)
         down = self.image_size // self.grid
