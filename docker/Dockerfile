@@ -19,6 +19,7 @@ COPY gateway ./gateway
 COPY sim ./sim
 COPY reoi ./reoi
 COPY checkpoints ./checkpoints
+COPY specs ./specs
 RUN pip install .
 ENV REOI_HOST=0.0.0.0
 RUN useradd --create-home --uid 10001 reoi && mkdir -p /app/out && chown reoi /app/out

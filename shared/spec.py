@@ -21,7 +21,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from shared.contracts import ActionInfo, ImageInfo, PlanLimitsInfo, SpecInfo
 
-SPECS_DIR = Path(__file__).resolve().parent.parent / "specs"
+_CHECKOUT_SPECS = Path(__file__).resolve().parent.parent / "specs"
+# The checkout's specs/, else ./specs (an installed package, e.g. the image, where WORKDIR holds specs/).
+SPECS_DIR = _CHECKOUT_SPECS if _CHECKOUT_SPECS.is_dir() else Path.cwd() / "specs"
 ROLES = ("robot", "target", "goal", "support", "object")
 """What an instance is to the task: robot (arm, gripper), target (the object to move), goal (where it
 goes), support (surfaces things rest on), object (anything else: a possible distractor)."""
