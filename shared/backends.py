@@ -8,7 +8,8 @@ factory function taking the settings. Adding a backend is a file plus one line i
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from pathlib import Path
+from typing import Any, Callable
 
 
 def load_registered(service: str, registry: dict[str, str], name: str, settings: Any) -> Any:
@@ -21,3 +22,12 @@ def load_registered(service: str, registry: dict[str, str], name: str, settings:
     if factory is not None:
         return factory(settings)
     return target() if isinstance(target, type) else target(settings)
+
+
+def checkpoint_mismatches(folder: Path, spec: Any, trained_for: Callable[[Path], dict],
+                          mismatches: Callable[[dict, Any], list[str]], config_file: str = "config.json") -> list[str]:
+    """Where `spec` does not fit the checkpoint in `folder` (what `trained_for` reads from it, compared by
+    `mismatches`), each prefixed with the folder; a missing config is reported, not raised."""
+    if not (Path(folder) / config_file).exists():
+        return [f"no {config_file} in {folder}"]
+    return [f"{folder}: {m}" for m in mismatches(trained_for(folder), spec)]

@@ -11,6 +11,7 @@ import json
 from pathlib import Path
 
 from services.world_model.model.config import WorldModelConfig
+from shared.backends import checkpoint_mismatches as shared_checkpoint_mismatches
 
 CONFIG_FILE = "config.json"
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(WorldModelConfig) if f.default is not dataclasses.MISSING}
@@ -46,7 +47,4 @@ def mismatches(trained: dict, spec) -> list[str]:
 
 def checkpoint_mismatches(folder: Path, spec) -> list[str]:
     """`mismatches` of the checkpoint in `folder`; a missing config is reported, not raised."""
-    path = Path(folder) / CONFIG_FILE
-    if not path.exists():
-        return [f"no {CONFIG_FILE} in {folder}"]
-    return [f"{folder}: {m}" for m in mismatches(trained_for(folder), spec)]
+    return shared_checkpoint_mismatches(folder, spec, trained_for, mismatches, CONFIG_FILE)

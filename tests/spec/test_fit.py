@@ -14,6 +14,7 @@ from services.world_model import fit as wm_fit
 from shared.settings import Settings, get_settings
 from shared.spec import load_spec
 from tests.spec.helpers import PLANAR, WIDE, write_spec
+from tests.verifier.test_app import _settled
 
 settings = Settings()
 
@@ -51,14 +52,6 @@ def test_depth_range_outside_the_checkpoint(tmp_path):
     far = load_spec(write_spec(tmp_path, (("far_m: 1.6", "far_m: 12.0"),)))
     (problem,) = depth_fit.checkpoint_mismatches(settings.depth_checkpoint, far)
     assert "depth" in problem and "12.0" in problem
-
-
-def _settled(client: TestClient):
-    for _ in range(10_000):
-        ready = client.get("/readyz")
-        if ready.status_code == 200 or ready.json()["error"] is not None:
-            return ready
-    raise AssertionError("the backend never finished loading")
 
 
 @pytest.mark.slow
