@@ -35,6 +35,17 @@ def read_observation(data: str, spec: TaskSpec, max_pixels: int | None = None) -
     return fit_frame(image, height, width, spec.camera.fit)
 
 
+def _fits(plans: list, spec: TaskSpec) -> bool:
+    """Fast path (one numpy pass): every plan T <= max_steps steps of A in-bounds values."""
+    try:
+        array = np.asarray(plans, np.float64)
+    except ValueError:                                # ragged: the slow path names the entry
+        return False
+    action = spec.action
+    return (array.ndim == 3 and array.shape[1] <= spec.plans.max_steps and array.shape[2] == action.dim
+            and bool(((array >= action.low) & (array <= action.high)).all()))
+
+
 def _plan_errors(plan: list[list[float]], loc: tuple, spec: TaskSpec, errors: list[dict]) -> None:
     action, limit = spec.action, spec.plans.max_steps
     if len(plan) > limit:
@@ -59,7 +70,7 @@ def check_request(request, spec: TaskSpec) -> None:
     if len(request.plans) > spec.plans.max_plans:
         errors.append({"loc": ("plans",), "msg": f"has {len(request.plans)} plans, the spec allows at most "
                        f"{spec.plans.max_plans}"})
-    else:
+    elif not _fits(request.plans, spec):
         for k, plan in enumerate(request.plans):
             _plan_errors(plan, ("plans", k), spec, errors)
             if len(errors) >= MAX_ERRORS:
