@@ -12,7 +12,6 @@ from gateway.app import create_app
 from gateway.stages import HttpStages
 from shared.contracts import SelectResponse
 from shared.settings import Settings
-from shared.tensors import encode_png
 from tests.contracts.hops import MODES, RECORDINGS, fault, load_hops, load_select, replay_transports
 
 REOI_KEYS = {"rollout_safety", "segment_obs", "depth_obs", "distractors", "rollout_plans", "segment_frames",
@@ -88,7 +87,8 @@ def test_a_stage_answer_of_the_wrong_shape_escalates(tmp_path):
 
 @pytest.mark.parametrize("change, field", [
     ({"observation": base64.b64encode(b"not an image").decode()}, "observation"),
-    ({"observation": encode_png(__import__("numpy").zeros((48, 64, 3), "uint8"))}, "observation"),
+    ({"plans": [[[0.0, 0.1]]]}, "plans.0.0"),          # 2-D actions: the kitchen spec's are 4-D
+    ({"plans": [[[0.0, 0.1, 0.9, 0.0]]]}, "plans.0.0.2"),  # z above the spec's 0.5 m
     ({"plans": []}, "plans"),
     ({"mode": "trust_me"}, "mode"),
 ])
