@@ -27,7 +27,8 @@ def apply_spec(spec: str | None) -> TaskSpec:
     except SpecError as exc:
         raise typer.BadParameter(str(exc), param_hint="--spec / REOI_SPEC") from None
     path = spec_path(chosen)
-    os.environ["REOI_SPEC"] = chosen if path.parent.name == "specs" and not os.sep in chosen else str(path.resolve())
+    named = path.parent.name == "specs" and os.sep not in chosen      # a name in specs/, kept as a name
+    os.environ["REOI_SPEC"] = chosen if named else str(path.resolve())
     get_settings.cache_clear()
     return loaded
 
