@@ -48,12 +48,14 @@ async def gateway_info(app: FastAPI) -> ServiceInfo:
     spec, stages = app.state.spec, getattr(app.state, "backend", None)
     ready = await app.state.readiness(app)
     (h, w), a = spec.image_shape, spec.action
+    fitted = {"crop": "centre-cropped", "letterbox": "letterboxed"}[spec.camera.fit]
     axes = ", ".join(f"{x.name} [{x.unit}] in [{x.low:g}, {x.high:g}]" for x in a.axes)
     model_name, model_version = split_model(ready.model)
     return ServiceInfo(
         service="gateway", ready=ready.ready, backend=getattr(stages, "name", None), model_name=model_name,
         model_version=model_version,
-        inputs=[tensor_info("observation", "png", [h, w, 3], "base64 PNG/JPEG camera frame, RGB"),
+        inputs=[tensor_info("observation", "png", [h, w, 3], "base64 PNG/JPEG camera frame, RGB; other sizes up to "
+                            f"{app.state.settings.max_image_pixels} pixels are {fitted} to H x W"),
                 tensor_info("plans", "float32", [-1, -1, a.dim],
                             f"K <= {spec.plans.max_plans} plans of T <= {spec.plans.max_steps} actions: {axes}"),
                 tensor_info("proprio", "float32", [spec.proprio.dim], ", ".join(spec.proprio.names))],
