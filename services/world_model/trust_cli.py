@@ -71,7 +71,11 @@ def build_trust_region(checkpoint: Path, data_dir: Path, horizon: int = HORIZON,
     n_ep, steps = data["actions"].shape[:2]
     windows = window_starts(steps, horizon, per_episode, n_ep, np.random.default_rng(seed))
     pts = window_errors(runtime, data, windows, horizon, progress)
-    emb = fit_embedding(pts["obs_latent"], pts["plans"])
+    from shared.settings import get_settings
+    from shared.spec import spec_of
+
+    action = spec_of(get_settings()).action
+    emb = fit_embedding(pts["obs_latent"], pts["plans"], low=action.low, high=action.high)
     z = emb.embed(pts["obs_latent"], pts["plans"])
     threshold = float(np.percentile(pts["errors"], percentile))
     region = fit_trust_region(z, pts["errors"], threshold, embedding=emb)

@@ -3,7 +3,8 @@
 Input space. A point is an (observation, plan) pair, embedded as
     z = [ PCA_k(obs_latent) / s_obs , (plan01 - plan_mean) / s_plan ] / sqrt(2)        (k + T*4 dims)
   obs_latent: P,D latent of the observation (the world model's encoder), flattened, projected on the
-  top-k principal axes of the training points; plan01: T,4 plan scaled to [0, 1] by ACTION_LOW/HIGH.
+  top-k principal axes of the training points; plan01: T,A plan scaled to [0, 1] by the action bounds
+  the region was built with (stored with it; regions from before that field: the kitchen spec's).
   s_obs, s_plan: RMS distance of the training points' block to its mean, so each block has unit RMS
   spread and the whole embedding unit RMS radius (the scale on which the paper's r0 = 0.1 is read).
 Error. e(x) = || predicted latent trajectory - encoded true latent trajectory ||_2 (Frobenius over T,P,D).
@@ -32,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shared.constants import ACTION_HIGH, ACTION_LOW
+from shared.spec import load_spec
 
 REGION_FILE = "trust_region.safetensors"
 INFO_FILE = "trust_region.json"
@@ -53,6 +54,14 @@ class Embedding:
     plan_mean: np.ndarray   # T*4: mean of plan01 over training points
     plan_scale: float       # s_plan
     horizon: int            # T the plans are embedded at (shorter/longer plans are padded/cut)
+    action_low: tuple[float, ...] | None = None    # A: the bounds plan01 is scaled by (None: the kitchen spec's)
+    action_high: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.action_low is None or self.action_high is None:
+            kitchen = load_spec("kitchen").action       # what every region before these fields was built with
+            self.action_low, self.action_high = kitchen.low, kitchen.high
+        self.action_low, self.action_high = tuple(self.action_low), tuple(self.action_high)
 
     def plan_block(self, plans: np.ndarray) -> np.ndarray:
         """plans: B,T',4 -> B,T*4 normalised plan coordinates (pads with the last action, cuts extra steps)."""
@@ -60,7 +69,7 @@ class Embedding:
         if plans.shape[1] < self.horizon:
             pad = np.repeat(plans[:, -1:], self.horizon - plans.shape[1], axis=1)
             plans = np.concatenate([plans, pad], 1)
-        low, high = np.asarray(ACTION_LOW), np.asarray(ACTION_HIGH)
+        low, high = np.asarray(self.action_low), np.asarray(self.action_high)
         p01 = ((plans[:, : self.horizon] - low) / (high - low)).reshape(len(plans), -1)
         return (p01 - self.plan_mean) / self.plan_scale
 
@@ -77,8 +86,13 @@ class Embedding:
         return np.concatenate([self.obs_block(obs_latents), self.plan_block(plans)], 1) / np.sqrt(2.0)
 
 
-def fit_embedding(obs_latents: np.ndarray, plans: np.ndarray, k: int = PCA_DIMS) -> Embedding:
-    """obs_latents: N,P,D, plans: N,T,4 training points -> the Embedding (PCA by SVD)."""
+def fit_embedding(obs_latents: np.ndarray, plans: np.ndarray, k: int = PCA_DIMS,
+                  low: tuple[float, ...] | None = None, high: tuple[float, ...] | None = None) -> Embedding:
+    """obs_latents: N,P,D, plans: N,T,A training points, the action bounds (default: the kitchen spec's)
+    -> the Embedding (PCA by SVD)."""
+    if low is None or high is None:
+        kitchen = load_spec("kitchen").action
+        low, high = kitchen.low, kitchen.high
     flat = np.asarray(obs_latents, np.float64).reshape(len(obs_latents), -1)
     mean = flat.mean(0)
     _, _, vt = np.linalg.svd(flat - mean, full_matrices=False)
@@ -86,12 +100,11 @@ def fit_embedding(obs_latents: np.ndarray, plans: np.ndarray, k: int = PCA_DIMS)
     proj = (flat - mean) @ comps.T
     obs_scale = float(np.sqrt((proj**2).sum(1).mean())) or 1.0
     horizon = plans.shape[1]
-    low, high = np.asarray(ACTION_LOW), np.asarray(ACTION_HIGH)
-    p01 = ((np.asarray(plans, np.float64) - low) / (high - low)).reshape(len(plans), -1)
+    p01 = ((np.asarray(plans, np.float64) - np.asarray(low)) / (np.asarray(high) - np.asarray(low))).reshape(len(plans), -1)
     plan_mean = p01.mean(0)
     plan_scale = float(np.sqrt(((p01 - plan_mean) ** 2).sum(1).mean())) or 1.0
     return Embedding(mean.astype(np.float32), comps.astype(np.float32), obs_scale, plan_mean.astype(np.float32),
-                     plan_scale, horizon)
+                     plan_scale, horizon, tuple(low), tuple(high))
 
 
 def lipschitz_estimate(z: np.ndarray, err: np.ndarray, radius: float, chunk: int = 512) -> tuple[float, int]:
@@ -197,7 +210,8 @@ def save_trust_region(region: TrustRegion, folder: Path) -> tuple[Path, Path]:
     if e is not None:
         arrays.update(latent_mean=e.mean, components=e.components, plan_mean=e.plan_mean)
         meta["embedding"] = {"obs_scale": e.obs_scale, "plan_scale": e.plan_scale, "horizon": e.horizon,
-                             "pca_dims": int(len(e.components))}
+                             "pca_dims": int(len(e.components)), "action_low": list(e.action_low),
+                             "action_high": list(e.action_high)}
     arrays = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in arrays.items()}
     save_file(arrays, str(folder / REGION_FILE), metadata={"format": "reoi-trust-region/1"})
     (folder / INFO_FILE).write_text(json.dumps(meta, indent=1) + "\n")
@@ -217,7 +231,7 @@ def load_trust_region(folder: Path) -> TrustRegion:
     if "embedding" in meta:
         m = meta["embedding"]
         emb = Embedding(arrays["latent_mean"], arrays["components"], m["obs_scale"], arrays["plan_mean"],
-                        m["plan_scale"], m["horizon"])
+                        m["plan_scale"], m["horizon"], m.get("action_low"), m.get("action_high"))
     history = [GrowthStep(**h) for h in meta.get("history", [])]
     extra = {k: v for k, v in meta.items() if k not in TrustRegion.__dataclass_fields__ and k not in (
         "dispersion", "max_error", "error_bound", "points", "embedding")}

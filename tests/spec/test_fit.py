@@ -94,3 +94,21 @@ def test_cli_names_a_bad_spec_and_a_checkpoint_mismatch(tmp_path, cli_env):
     result = CliRunner().invoke(app, ["serve", "world-model", "--spec", str(write_spec(tmp_path, WIDE))])
     assert result.exit_code == 2, result.output
     assert "does not fit spec 'wide'" in " ".join(result.output.replace("│", " ").split())
+
+
+def test_the_trust_region_carries_its_action_bounds(tmp_path):
+    import numpy as np
+
+    from services.world_model.trust_region import fit_embedding, fit_trust_region, load_trust_region, save_trust_region
+
+    shipped = load_trust_region(settings.world_model_checkpoint)        # built before the bounds were stored
+    assert shipped.embedding.action_low == load_spec("kitchen").action.low
+    rng = np.random.default_rng(0)
+    lat, plans = rng.normal(size=(20, 4, 3)), rng.uniform(-1, 1, (20, 3, 2))
+    emb = fit_embedding(lat, plans, k=2, low=(-1.0, -1.0), high=(1.0, 1.0))
+    region = fit_trust_region(emb.embed(lat, plans), rng.uniform(0, 1, 20), threshold=0.5)
+    region.embedding = emb
+    save_trust_region(region, tmp_path)
+    loaded = load_trust_region(tmp_path).embedding
+    assert (loaded.action_low, loaded.action_high) == ((-1.0, -1.0), (1.0, 1.0))
+    assert np.allclose(loaded.plan_block(plans), emb.plan_block(plans), atol=1e-5)
