@@ -102,3 +102,13 @@ def test_gateway_reads_every_stages_info_over_http(tmp_path):
         assert "world_model" not in error and "segmentation" not in error
         answers.update(depth=kitchen, inpainting=kitchen, verifier=kitchen)
         assert client.get("/readyz").status_code == 200
+
+
+@pytest.mark.parametrize("service", ("gateway", *STAGE_SERVICES))
+def test_every_field_of_every_openapi_schema_is_described(service):
+    create = create_gateway if service == "gateway" else _apps()[service]
+    schema = create(Settings()).openapi()
+    missing = [f"{name}.{prop}" for name, component in schema["components"]["schemas"].items()
+               for prop, value in component.get("properties", {}).items() if "description" not in value]
+    assert missing == []
+    assert "/v1/info" in schema["paths"]
