@@ -2,11 +2,14 @@
 
 The gateway reads each stage's GET /v1/info (`Stages.stage_specs`) when its readiness is first asked
 (the start-up probes of `reoi up`, compose and Stack) and again on every probe while they do not all
-agree; once they do, the answer is kept. While any stage disagrees or cannot be read, /readyz is 503
+agree; once they do, the answer is kept for RECHECK_S seconds (a stage replaced by one on another spec
+is found at the next probe after that). While any stage disagrees or cannot be read, /readyz is 503
 and names the stage and the difference.
 """
 
 from __future__ import annotations
+
+import time
 
 from fastapi import FastAPI
 
@@ -15,6 +18,7 @@ from shared.service import split_model, tensor_info
 from shared.spec import disagreements
 
 AGREES = "agrees"
+RECHECK_S = 30.0     # how long an agreement is trusted before the next probe reads the stages again
 
 
 async def stage_report(app: FastAPI) -> dict[str, str]:
@@ -32,14 +36,16 @@ async def stage_report(app: FastAPI) -> dict[str, str]:
 
 async def stage_agreement(app: FastAPI) -> str | None:
     """The gateway's extra readiness condition: None when every stage agrees, else why not."""
-    if getattr(app.state, "stages_agree", False):
+    agreed_at = getattr(app.state, "stages_agreed_at", None)
+    if agreed_at is not None and time.monotonic() - agreed_at < RECHECK_S:
         return None
     report = await stage_report(app)
     app.state.stage_report = report
     bad = {service: why for service, why in report.items() if why != AGREES}
     if not bad:
-        app.state.stages_agree = True
+        app.state.stages_agreed_at = time.monotonic()
         return None
+    app.state.stages_agreed_at = None
     return f"stages do not fit the gateway's spec {app.state.spec.name!r}: " + "; ".join(
         f"{service}: {why}" for service, why in bad.items())
 

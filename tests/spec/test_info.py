@@ -6,6 +6,7 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
+from gateway.agreement import RECHECK_S
 from gateway.app import create_app as create_gateway
 from gateway.stages import STAGE_SERVICES, HttpStages
 from shared.contracts import ServiceInfo
@@ -70,6 +71,10 @@ def test_a_stage_with_another_spec_leaves_the_gateway_not_ready(tmp_path):
         assert client.get("/v1/info").json()["stages"]["verifier"] == "agrees"
         stages.specs = {}                                  # the stage restarted with the kitchen spec
         assert client.get("/readyz").status_code == 200    # re-checked while not ready
+        stages.specs = {"verifier": load_spec(write_spec(tmp_path, WIDE)).info()}
+        assert client.get("/readyz").status_code == 200    # an agreement is kept a while ...
+        client.app.state.stages_agreed_at -= RECHECK_S     # ... RECHECK_S later the stages are read again
+        assert "verifier: spec 'wide'" in client.get("/readyz").json()["error"]
 
 
 def _info_transport(answers: dict[str, object]) -> dict[str, httpx.MockTransport]:
