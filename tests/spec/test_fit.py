@@ -112,3 +112,15 @@ def test_the_trust_region_carries_its_action_bounds(tmp_path):
     loaded = load_trust_region(tmp_path).embedding
     assert (loaded.action_low, loaded.action_high) == ((-1.0, -1.0), (1.0, 1.0))
     assert np.allclose(loaded.plan_block(plans), emb.plan_block(plans), atol=1e-5)
+
+
+def test_the_colour_segmenter_refuses_labels_it_does_not_know(tmp_path):
+    from services.segmentation.backends.opencv import OpenCVSegmentation
+
+    backend = OpenCVSegmentation()
+    assert backend.spec_mismatches(load_spec("kitchen")) == []
+    block = load_spec(write_spec(tmp_path, (("{name: pepper, role: target, prompts: [green pepper]}",
+                                             "{name: block, role: target, prompts: [red block]}"),
+                                            ("{name: stove, role: support", "{name: stove, role: goal"))))
+    problems = backend.spec_mismatches(block)
+    assert len(problems) == 2 and "'block' (target)" in problems[0] and "role goal in the spec, support" in problems[1]

@@ -73,6 +73,21 @@ class OpenCVSegmentation(SegmentationBackend):
     def model(self) -> str:
         return f"colour-prototypes({len(self.prototypes.classes)} classes, max_distance={self.max_distance:g})"
 
+    def spec_mismatches(self, spec) -> list[str]:
+        """The spec's labels (all but the catch-all `object` role) must be instances these colour prototypes
+        know, with the same role: a block the prototypes have never seen would only ever be an `object`."""
+        known = {name.replace("_", " "): label for name, label in self.prototypes.instance_labels.items()}
+        out = []
+        for label in spec.labels:
+            if label.role == "object":
+                continue
+            role = known.get(label.name.replace("_", " "))
+            if role is None:
+                out.append(f"label {label.name!r} ({label.role}): the colour prototypes know {sorted(known)}")
+            elif role != label.role:
+                out.append(f"label {label.name!r}: role {label.role} in the spec, {role} in the colour prototypes")
+        return out
+
     # --- per batch -------------------------------------------------------------------------------
     def segment(self, images: np.ndarray, prompts: list[str] | None = None) -> tuple[np.ndarray, list[list[Instance]]]:
         index = ColourModel.index(images)                                           # N,H,W
