@@ -12,7 +12,7 @@ import yaml
 
 from shared.settings import Settings
 from shared.spec import load_spec, spec_path
-from tests.backends.conftest import FRAMESKIP, NUM_HIST, hydra_config
+from tests.backends.conftest import FRAMESKIP, hydra_config
 
 torch = pytest.importorskip("torch")
 NATIVE = 224

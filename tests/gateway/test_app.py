@@ -3,13 +3,11 @@
 import base64
 import json
 
-import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
 from gateway.app import create_app
 from shared.settings import Settings
-from shared.tensors import encode_png
 from tests.gateway.fakes import FakeStages, observation_png
 
 PLANS = [[[0.0, 0.0, 0.3, 0.0]] * 6] * 2
