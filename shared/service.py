@@ -20,22 +20,29 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
 from starlette.datastructures import Headers, MutableHeaders
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from shared.auth import BEARER_DOC, Authenticator, AuthGuard, Policy
 from shared import deadlines
 from shared.admission import Admission, AdmissionMetrics
-from shared.contracts import ErrorDetail, ErrorResponse, Readiness
+from shared.contracts import ErrorDetail, ErrorResponse, Readiness, ServiceInfo, TensorInfo
 from shared.logs import REQUEST_ID_HEADER, accept_request_id, configure_logging, reset_request_id, set_request_id
 from shared.settings import Settings
+from shared.spec import TaskSpec, spec_of
 from shared.tensors import Tensor, TensorDecodeError
 
 
 # The error answers every stage route documents in its OpenAPI (`responses=` of its route).
 ERROR_RESPONSES: dict[int | str, dict] = {
-    401: {"model": ErrorResponse}, 413: {"model": ErrorResponse}, 422: {"model": ErrorResponse},
-    503: {"description": "backend not loaded yet, overloaded (Retry-After), or the deadline passed / the caller left"},
+    401: {"model": ErrorResponse, "description": "no valid bearer credential (WWW-Authenticate: Bearer)"},
+    413: {"model": ErrorResponse, "description": "request body too large"},
+    422: {"model": ErrorResponse, "description": "invalid request: `detail` names each bad field"},
+    503: {"model": ErrorResponse, "description": "backend not loaded yet, overloaded (Retry-After), or the deadline "
+          "passed / the caller left"},
 }
+# What a service's GET /v1/info lists: (inputs, outputs) of its main operation, for the spec it runs with.
+InfoIO = Callable[[TaskSpec], tuple[list[TensorInfo], list[TensorInfo]]]
 
 
 class Backend(Protocol):
@@ -88,9 +95,38 @@ def install_error_handlers(app: FastAPI) -> None:
 
     app.add_exception_handler(BodyTooLarge, too_large)
 
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        """404, 405, 503 (and any other HTTPException) in the same ErrorResponse shape as 413 and 422."""
+        detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        field = "path" if exc.status_code in (404, 405) else "service"
+        answer = error_response(exc.status_code, detail, [ErrorDetail(field=field, message=f"{request.method} "
+                                                                      f"{request.url.path}: {detail}")], request)
+        for key, value in (exc.headers or {}).items():
+            answer.headers[key] = value
+        return answer
+
 
 async def too_large(request: Request, exc: Exception) -> JSONResponse:
     return error_response(413, "request body too large", [ErrorDetail(field="body", message=str(exc.detail))], request)
+
+
+def tensor_info(name: str, datatype: str, shape: list[int], description: str = "") -> TensorInfo:
+    return TensorInfo(name=name, datatype=datatype, shape=shape, description=description)
+
+
+def split_model(model: str | None) -> tuple[str | None, str | None]:
+    """'world_model@3376' -> ('world_model', '3376'); no '@' -> (model, None)."""
+    if not model:
+        return None, None
+    name, _, version = model.partition("@")
+    return name, version or None
+
+
+def spec_mismatches(backend: Any, spec: TaskSpec) -> list[str]:
+    """What a loaded backend reports does not fit `spec` (its `spec_mismatches(spec)`, if it has one)."""
+    check = getattr(backend, "spec_mismatches", None)
+    return list(check(spec)) if callable(check) else []
 
 
 class ServiceMetrics:
@@ -213,17 +249,31 @@ def create_service_app(
     router: APIRouter,
     description: str = "",
     robot_facing: bool = False,
-    readiness: Callable[[Request], Awaitable[Readiness]] | None = None,
+    io: InfoIO | None = None,
+    ready_check: Callable[[FastAPI], Awaitable[str | None]] | None = None,
+    stage_readiness: Callable[[FastAPI], Awaitable[Readiness]] | None = None,
 ) -> FastAPI:
     """`robot_facing`: routes need a robot API key (the gateway); else the service token (a stage).
-    `readiness` replaces the default /readyz body (backend loaded) when given (the gateway's asks its stages)."""
+    `io` given: GET /v1/info lists those inputs/outputs. `ready_check(app)`: an extra readiness condition
+    (None = ready, else why not), asked by /readyz once the backend is loaded. `stage_readiness(app)` replaces
+    the /readyz body once this process itself is ready (the gateway's asks its stages and breakers). The spec
+    (`settings.spec`) loads here, so a bad one stops the process at start-up; a backend that does not fit it is
+    never made ready."""
     log = configure_logging(name, settings.log_level)
     metrics = ServiceMetrics(name)
+    spec = spec_of(settings)
 
     def _load(app: FastAPI) -> None:
         start = time.perf_counter()
         try:
-            app.state.backend = load_backend(settings)
+            backend = load_backend(settings)
+            mismatches = spec_mismatches(backend, spec)
+            if mismatches:
+                app.state.load_error = (f"backend {backend.name} ({backend.model}) does not fit spec {spec.name!r}: "
+                                        + "; ".join(mismatches))
+                log.error("%s", app.state.load_error)
+                return
+            app.state.backend = backend
             log.info("backend %s ready in %.1fs", app.state.backend.name, time.perf_counter() - start)
         except Exception as exc:  # noqa: BLE001 - reported through /readyz and the log
             app.state.load_error = f"{type(exc).__name__}: {exc}"
@@ -245,6 +295,7 @@ def create_service_app(
     app = FastAPI(title=f"reoi {name}", description=description, lifespan=lifespan, version="0.1.0")
     app.state.settings = settings
     app.state.metrics = metrics
+    app.state.spec = spec
     install_error_handlers(app)
     authenticator = Authenticator(settings.api_keys_file, settings.service_token_file)
     # readiness_checks: callables app -> the reason this process is not ready, or None (auth, decision log, ...)
@@ -267,19 +318,37 @@ def create_service_app(
     def read_health() -> dict:
         return {"service": name, "alive": True}
 
+    async def readiness(app: FastAPI) -> Readiness:
+        """Ready: the backend is loaded, and no readiness check (credentials, decision log, the spec's fit)
+        names a problem; then the gateway's `stage_readiness` adds its stages' health."""
+        backend = getattr(app.state, "backend", None)
+        problems = [getattr(app.state, "load_error", None), *(check(app) for check in app.state.readiness_checks)]
+        if backend is not None and ready_check is not None and not any(problems):
+            problems.append(await ready_check(app))
+        problems = [p for p in problems if p]
+        body = Readiness(service=name, ready=backend is not None and not problems,
+                         backend=getattr(backend, "name", None), model=getattr(backend, "model", None),
+                         error="; ".join(problems) or None)
+        if stage_readiness is not None and body.ready:
+            body = await stage_readiness(app)
+        return body
+
     @app.get("/readyz", tags=["ops"], response_model=Readiness, responses={503: {"model": Readiness}})
     async def read_ready(request: Request) -> Response:
-        backend = getattr(request.app.state, "backend", None)
-        problems = [p for check in request.app.state.readiness_checks if (p := check(request.app))]
-        body = Readiness(
-            service=name, ready=backend is not None and not problems,
-            backend=getattr(backend, "name", None), model=getattr(backend, "model", None),
-            error="; ".join(filter(None, [getattr(request.app.state, "load_error", None), *problems])) or None,
-        )
-        if readiness is not None and body.ready:
-            body = await readiness(request)
+        body = await readiness(request.app)
         content = body.model_dump(exclude={"stages"} if body.stages is None else None)  # stages: gateway only
         return JSONResponse(status_code=200 if body.ready else 503, content=content)
+
+    app.state.readiness = readiness
+    if io is not None:
+        @app.get("/v1/info", tags=["ops"], response_model=ServiceInfo)
+        async def read_info(request: Request) -> ServiceInfo:
+            """What this process serves: backend, model, input and output shapes, and the spec it runs with."""
+            ready = await readiness(request.app)
+            inputs, outputs = io(spec)
+            model_name, model_version = split_model(ready.model)
+            return ServiceInfo(service=name, ready=ready.ready, backend=ready.backend, model_name=model_name,
+                               model_version=model_version, inputs=inputs, outputs=outputs, spec=spec.info())
 
     @app.get("/metrics", tags=["ops"])
     def read_metrics() -> Response:

@@ -30,6 +30,9 @@ class Settings(BaseSettings):
     log_level: str = Field(
         "info", description="log level of every process: debug, info, warning, error; `debug` also makes the `reoi` "
         "CLI print tracebacks")
+    spec: str = Field(
+        "kitchen", description="the task spec every process runs with: a name in specs/ (specs/<name>.yaml) or a "
+        "YAML path; image size, action space, plan limits, labels and thresholds come from it")
 
     gateway_url: str = Field(_url("gateway"), description="where clients (`reoi bench --gateway`, tests) find the gateway")
     world_model_url: str = Field(_url("world_model"), description="gateway: the world_model service (one URL may front replicas)")
@@ -68,9 +71,9 @@ class Settings(BaseSettings):
         "configs/sam2.1/sam2.1_hiera_t.yaml", description="sam2: config name in the sam2 package, or a .yaml path")
     segmentation_detector_path: Path | None = Field(
         None, description="sam2: local transformers Grounding DINO folder; with it, text prompts give boxes (Grounded-SAM2)")
-    segmentation_prompts: str = Field(
-        "robot arm. gripper. green pepper. pan. cutting board. stove. object.",
-        description="sam2 with a detector: prompts used when a request has none ('. '-separated)")
+    segmentation_prompts: str | None = Field(
+        None, description="sam2 with a detector: prompts used when a request has none ('. '-separated); default: the "
+        "spec's label prompts (kitchen: 'robot arm. gripper. green pepper. pan. cutting board. stove. object.')")
     segmentation_box_threshold: float = Field(0.3, ge=0, le=1, description="sam2: detector box score threshold")
     segmentation_text_threshold: float = Field(0.25, ge=0, le=1, description="sam2: detector phrase threshold")
     inpainting_model_path: Path | None = Field(
@@ -79,8 +82,12 @@ class Settings(BaseSettings):
     inpainting_work_size: int | None = Field(None, ge=8, description="learned: side images are filled at (LaMa 256, diffusers 512)")
     depth_anything_path: Path | None = Field(None, description="depth_anything: local transformers model folder")
     depth_anything_metric: bool = Field(False, description="depth_anything: the model outputs metres (metric fine-tune)")
-    depth_near_m: float = Field(0.8, gt=0, description="depth_anything relative: depth of the nearest scene point")
-    depth_far_m: float = Field(1.6, gt=0, description="depth_anything relative: depth of the farthest scene point")
+    depth_near_m: float | None = Field(
+        None, gt=0, description="depth_anything relative: depth of the nearest scene point, metres (default: the spec's "
+        "depth.near_m; kitchen 0.8)")
+    depth_far_m: float | None = Field(
+        None, gt=0, description="depth_anything relative: depth of the farthest scene point, metres (default: the "
+        "spec's depth.far_m; kitchen 1.6)")
     vlm_base_url: str | None = Field(None, description="verifier openai backend: the server's /v1 root URL")
     vlm_model: str | None = Field(None, description="verifier openai backend: model name sent in every request")
     vlm_api_key: SecretStr | None = Field(None, description="verifier openai backend: bearer key (env only, never logged)")
@@ -116,7 +123,8 @@ class Settings(BaseSettings):
         "stream (chunked bodies too); a robot request is one small image and K x T actions")
     max_image_pixels: int = Field(
         4_194_304, ge=1, description="images whose PNG/JPEG header declares more pixels (width x height) get 422 "
-        "before they are decoded")
+        "before they are decoded; a camera frame up to this size, at any aspect ratio, is brought once to the "
+        "spec's camera size (cropped or letterboxed as the spec says, antialiased)")
     max_answer_mb: float = Field(
         128.0, gt=0, description="gateway: a stage answer larger than this is not read further and fails the stage")
     max_batch_images: int = Field(

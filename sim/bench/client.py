@@ -6,19 +6,20 @@
     verify(VerifyRequest) -> VerifyResponse                 the verifier (the oracle's judge)
 
 `HttpSystem` talks to a running gateway (and, for rollout/verify, to the world-model and verifier
-URLs); `LocalSystem` runs `gateway.flow.ReoiFlow` on `reoi.inprocess.LocalStages` in this process.
+URLs); `LocalSystem` runs the gateway's public app (`gateway.app.create_app`) on
+`gateway.local.LocalStages` in this process, called through httpx's ASGI transport (no sockets).
 `select` raises `ModeUnsupported` when the gateway rejects the request's mode (422 / validation).
 """
 
 from __future__ import annotations
 
+import shutil
+import tempfile
+from pathlib import Path
 from typing import Any, Protocol
 
-from pydantic import ValidationError
-
 from shared.contracts import (
-    ReimagineRequest, ReimagineResponse, RolloutRequest, RolloutResponse, SelectRequest, SelectResponse,
-    VerifyRequest, VerifyResponse,
+    ReimagineResponse, RolloutRequest, RolloutResponse, SelectResponse, VerifyRequest, VerifyResponse,
 )
 from shared.settings import Settings
 
@@ -63,12 +64,7 @@ class HttpSystem:
         return response.json()
 
     async def select(self, body: dict[str, Any]) -> SelectResponse:
-        response = await self.http.post(self.urls["gateway"] + "/v1/select", json=body, headers=self._headers("gateway"))
-        if response.status_code == 422 and "mode" in response.text:
-            raise ModeUnsupported(response.text[:300])
-        if response.status_code != 200:
-            raise RuntimeError(f"gateway /v1/select answered {response.status_code}: {response.text[:400]}")
-        return SelectResponse.model_validate(response.json())
+        return await gateway_select(self.http, self.urls["gateway"], body, self._headers("gateway"))
 
     def _headers(self, service: str) -> dict[str, str]:
         credential = self._auth[service]
@@ -87,28 +83,45 @@ class HttpSystem:
         await self.http.aclose()
 
 
+async def gateway_select(http, base_url: str, body: dict[str, Any], headers: dict[str, str] | None = None) -> SelectResponse:
+    """POST /v1/select; a 422 naming `mode` -> ModeUnsupported, any other non-200 -> RuntimeError."""
+    response = await http.post(base_url + "/v1/select", json=body, headers=headers)
+    if response.status_code == 422 and "mode" in response.text:
+        raise ModeUnsupported(response.text[:300])
+    if response.status_code != 200:
+        raise RuntimeError(f"gateway /v1/select answered {response.status_code}: {response.text[:400]}")
+    return SelectResponse.model_validate(response.json())
+
+
 class LocalSystem:
     name = "in-process"
 
     def __init__(self, settings: Settings | None = None):
-        from gateway.flow import ReoiFlow
-        from reoi.inprocess import LocalStages
+        import httpx
 
-        self.settings = settings or Settings()
+        from gateway.app import create_app
+        from gateway.local import LocalStages
+        from shared.auth import write_ephemeral
+
+        # credentials of this run's own (the gateway app authenticates its robots even in process): a private
+        # temp folder, the clear key only in memory
+        self._secrets = Path(tempfile.mkdtemp(prefix="reoi-bench-secrets-"))
+        keys, token, key = write_ephemeral(self._secrets, "bench")
+        headers = {"Authorization": f"Bearer {key}"}
+        self.settings = (settings or Settings()).model_copy(update={"api_keys_file": keys, "service_token_file": token})
         self.stages = LocalStages(self.settings)
-        self.flow = ReoiFlow(self.stages, self.settings)
+        self.app = create_app(self.settings, stages=self.stages)
+        self.http = httpx.AsyncClient(transport=httpx.ASGITransport(app=self.app), base_url="http://gateway",
+                                      timeout=TIMEOUT_S, headers=headers)
 
     async def select(self, body: dict[str, Any]) -> SelectResponse:
-        try:
-            request = SelectRequest.model_validate(body)
-        except ValidationError as exc:
-            if any(err["loc"][:1] == ("mode",) for err in exc.errors()):
-                raise ModeUnsupported(str(exc)) from exc
-            raise
-        return await self.flow.select(request)
+        return await gateway_select(self.http, "", body)
 
     async def reimagine(self, body: dict[str, Any]) -> ReimagineResponse:
-        return await self.flow.reimagine(ReimagineRequest.model_validate(body))
+        response = await self.http.post("/v1/reimagine", json=body)
+        if response.status_code != 200:
+            raise RuntimeError(f"gateway /v1/reimagine answered {response.status_code}: {response.text[:400]}")
+        return ReimagineResponse.model_validate(response.json())
 
     async def rollout(self, request: RolloutRequest) -> RolloutResponse:
         return await self.stages.rollout(request)
@@ -117,4 +130,6 @@ class LocalSystem:
         return await self.stages.verify(request)
 
     async def aclose(self) -> None:
+        await self.http.aclose()
         self.stages.close()
+        shutil.rmtree(self._secrets, ignore_errors=True)
