@@ -1,8 +1,9 @@
-"""The gateway: the robot-facing API. `POST /v1/select`, `POST /v1/reimagine`, `GET /v1/stages`.
+"""The gateway: the robot-facing API. `POST /v1/select`, `POST /v1/reimagine`, `GET /v1/stages`, `GET /v1/info`.
 
 Its "backend" is the `Stages` object (HTTP clients of the five services by default; pass `stages`
-to use another, e.g. `reoi.inprocess.LocalStages` or replayed recordings in tests). Routes are
-async: the gateway only awaits I/O and does light numpy (compositing runs in a thread).
+to use another, e.g. `gateway.local.LocalStages` or replayed recordings in tests). Routes are
+async: the gateway only awaits I/O and does light numpy (compositing runs in a thread). It is ready
+only once every stage's GET /v1/info reports the gateway's own spec (`gateway.agreement`).
 """
 
 from __future__ import annotations
@@ -11,9 +12,10 @@ import asyncio
 import logging
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, FastAPI, Request
+from fastapi import APIRouter, Body, Depends, FastAPI, Request
 from fastapi.responses import JSONResponse
 
+from gateway.agreement import gateway_info, stage_agreement
 from gateway.breakers import BreakerCollector
 from gateway.flow import ReoiFlow, robot_reason
 from gateway.records import DecisionRecorder, RecordError, new_decision_id
@@ -21,18 +23,30 @@ from gateway.stages import HttpStages, Stages
 from shared.client import StageError
 from shared.contracts import (
     ErrorDetail, ErrorResponse, PlanResult, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest,
-    SelectResponse, StageHealth,
+    SelectResponse, ServiceInfo, StageHealth,
 )
-from shared.service import create_service_app, error_response, get_backend
+from shared.service import ERROR_RESPONSES, create_service_app, error_response, get_backend
 from shared.settings import Settings, get_settings
 from shared.tensors import warm_image_codecs
 
-_ERRORS = {401: {"model": ErrorResponse}, 413: {"model": ErrorResponse}, 422: {"model": ErrorResponse},
-           503: {"description": "gateway starting"}}
+_ERRORS = {**ERROR_RESPONSES, 503: {"model": ErrorResponse, "description": "gateway starting"}}
+_SELECT_EXAMPLE = {
+    "kitchen": {
+        "summary": "two 3-step plans (kitchen spec), observation shortened",
+        "value": {
+            "observation": "iVBORw0KGgoAAAANSUhEUgAAAEAAAABACAIAAAAlC+aJAAAA...",
+            "proprio": [0.0, 0.1, 0.36, 0.0],
+            "plans": [[[0.0, 0.1, 0.3, 0.0], [0.05, 0.0, 0.2, 0.0], [0.05, 0.0, 0.1, 1.0]],
+                      [[0.0, 0.1, 0.3, 0.0], [-0.1, 0.0, 0.2, 0.0], [-0.1, 0.0, 0.1, 1.0]]],
+            "instruction": "Pick up the green pepper and put it in the pan without touching anything else.",
+            "mode": "reoi",
+        },
+    },
+}
 
 
 def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) -> ReoiFlow:
-    return ReoiFlow(stages, request.app.state.settings)
+    return ReoiFlow(stages, request.app.state.settings, request.app.state.spec)
 
 
 FlowDep = Annotated[ReoiFlow, Depends(get_flow)]
@@ -52,7 +66,9 @@ router = APIRouter(prefix="/v1", tags=["gateway"])
 
 
 @router.post("/select", response_model=SelectResponse, responses=_ERRORS)
-async def create_selection(body: SelectRequest, request: Request, flow: FlowDep) -> SelectResponse:
+async def create_selection(
+    body: Annotated[SelectRequest, Body(openapi_examples=_SELECT_EXAMPLE)], request: Request, flow: FlowDep,
+) -> SelectResponse:
     """Which of the K plans to execute, or escalate. Stage failures escalate (200), never execute; so does
     a decision that could not be recorded (fsynced) before the answer leaves."""
     answer = (await flow.select(body)).model_copy(update={"decision_id": new_decision_id()})
@@ -75,10 +91,10 @@ async def create_reimagination(body: ReimagineRequest, request: Request, flow: F
         return error_response(502, robot_reason(exc), [ErrorDetail(field=exc.stage, message=exc.code)], request)
 
 
-async def read_gateway_readiness(request: Request) -> Readiness:
+async def read_gateway_readiness(app: FastAPI) -> Readiness:
     """Ready only while every stage answers its /readyz 200 (cached: settings.readiness_cache_s) and no
     breaker is open. A half-open breaker counts as ready: its probe is how the stage gets back in."""
-    stages = request.app.state.backend
+    stages = app.state.backend
     if callable(health := getattr(stages, "health", None)):
         states = await health()
     else:  # in-process or test stages: no breakers
@@ -94,12 +110,18 @@ async def read_stages(stages: Annotated[Stages, Depends(get_backend)]) -> dict[s
     return await stages.readiness()
 
 
+@router.get("/info", tags=["ops"], response_model=ServiceInfo)
+async def read_info(request: Request) -> ServiceInfo:
+    """What the gateway serves for its spec (image size, action space, plan limits), and whether each stage agrees."""
+    return await gateway_info(request.app)
+
+
 def _load_http(settings: Settings) -> HttpStages:
     return HttpStages(settings)
 
 
 def _load_local(settings: Settings) -> Stages:
-    from reoi.inprocess import LocalStages  # torch and the services' backends load only for this mode
+    from gateway.local import LocalStages  # torch and the services' backends load only for this mode
 
     return LocalStages(settings)
 
@@ -110,8 +132,9 @@ def create_app(settings: Settings | None = None, stages: Stages | None = None, i
     warm_image_codecs()
     app = create_service_app(
         "gateway", settings, _load_local if in_process else _load_http, router,
-        description="ReOI plan selection robust to novel visual distractors.", robot_facing=True,
-        readiness=read_gateway_readiness,
+        description="ReOI plan selection robust to novel visual distractors. Shapes, bounds and limits of a "
+        "request are the task spec's: GET /v1/info. Errors (401, 404, 405, 413, 422, 503) are ErrorResponse bodies.",
+        robot_facing=True, ready_check=stage_agreement, stage_readiness=read_gateway_readiness,
     )
     if stages is not None:
         app.state.backend = stages

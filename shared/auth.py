@@ -253,3 +253,11 @@ def add_key(api_keys_file: Path, name: str) -> str:
         os.fsync(handle.fileno())
     os.chmod(path, 0o600)
     return key
+
+
+def write_ephemeral(directory: Path, name: str) -> tuple[Path, Path, str]:
+    """Credentials of one run of its own (the in-process benchmark, the example robot loop): a keys file
+    holding one fresh key `name` and a service token, in `directory`; -> (keys file, token file, clear key)."""
+    keys, token = Path(directory) / "api_keys", Path(directory) / "service_token"
+    init_files(keys, token)
+    return keys, token, add_key(keys, name)

@@ -57,6 +57,32 @@ def test_the_decision_log_verifies_and_names_the_client(stack):
     assert all(json.loads(line)["client"] == STACK_KEY_NAME for line in path.read_text().splitlines())
 
 
+def test_all_six_serve_info_for_the_same_spec(stack):
+    def info(name: str, url: str) -> dict:
+        headers = stack.robot_headers if name == "gateway" else stack.service_headers
+        return httpx.get(url + "/v1/info", headers=headers, timeout=10, trust_env=False).json()
+
+    infos = {name: info(name, url) for name, url in stack.urls.items()}
+    assert set(infos) == {"gateway", "world_model", "segmentation", "inpainting", "depth", "verifier"}
+    for name, info in infos.items():
+        assert info["service"] == name and info["ready"] is True, info
+        assert info["spec"] == infos["gateway"]["spec"] and info["spec"]["name"] == "kitchen"
+    assert set(infos["gateway"]["stages"].values()) == {"agrees"}
+    assert infos["world_model"]["model_name"] == "world_model" and infos["world_model"]["model_version"]
+
+
+def test_the_client_against_the_live_stack(stack):
+    from reoi.client import Client, ClientError
+
+    scene = make_scene(plans=3, steps=6)
+    with Client(stack.urls["gateway"], api_key=stack.api_key, timeout=120) as client:
+        selection = client.select(observation=scene.observation, plans=scene.plans, proprio=scene.proprio)
+        assert selection.decision in ("execute", "escalate") and len(selection.verdicts) == 3
+        assert not selection.execute or selection.verdicts[selection.selected].status == "safe"
+        with pytest.raises(ClientError, match="plans"):
+            client.select(observation=scene.observation, plans=scene.plans[..., :2])
+
+
 def test_a_stage_killed_with_sigkill_escalates_until_the_supervisor_restarts_it(stack):
     depth = stack.services["depth"]
     others = {name: svc.process.pid for name, svc in stack.services.items() if name != "depth"}
