@@ -60,6 +60,8 @@ def ray_up(
              "(default: deploy/ray/serve_config.yaml)")] = None,
     cpus_per_node: Annotated[float, typer.Option(min=0.5, help="logical CPUs each node offers the replicas")] = 3.0,
     timeout: Annotated[float, typer.Option(help="seconds to wait until every service is ready")] = 300.0,
+    cluster_file: Annotated[Optional[Path], typer.Option(
+        help="where to note the cluster's address for `reoi ray status` (default: out/ray/cluster.json)")] = None,
 ) -> None:
     """Start a local Ray cluster of NODES nodes, deploy every service on Serve, serve the gateway until Ctrl-C.
 
@@ -70,7 +72,7 @@ def ray_up(
     from rich.console import Console
 
     from reoi.ray_config import SERVE_CONFIG, RayConfigError
-    from reoi.ray_stack import RayStack
+    from reoi.ray_stack import CLUSTER_FILE, RayStack
     from reoi.stack import StackError
 
     console = Console()
@@ -85,7 +87,7 @@ def ray_up(
         console.print(f"starting a {nodes}-node Ray cluster on 127.0.0.1 and deploying the services ...")
         stack.start()
         signal.signal(signal.SIGTERM, _interrupt)  # again: ray.init installed a handler of its own
-        wrote = stack.write_cluster_file()
+        wrote = stack.write_cluster_file(cluster_file or CLUSTER_FILE)
         stack.wait_ready()
         _print_status(stack.status())
         console.print(f"gateway: {stack.urls['gateway']} (robot keys: {stack.credential_files[0]}); "
@@ -105,7 +107,9 @@ def ray_up(
 def ray_status(
     as_json: Annotated[bool, typer.Option("--json", help="print JSON: `nodes` and `deployments` (replicas, node ids)")] = False,
     address: Annotated[Optional[str], typer.Option(
-        help="the cluster's GCS address (default: the running `reoi ray up`'s, from out/ray/cluster.json)")] = None,
+        help="the cluster's GCS address (default: the running `reoi ray up`'s, from its cluster file)")] = None,
+    cluster_file: Annotated[Optional[Path], typer.Option(
+        help="the cluster file `reoi ray up` wrote (default: out/ray/cluster.json)")] = None,
 ) -> None:
     """The running cluster's nodes and each deployment's replicas with the node each runs on."""
     _require_ray()
@@ -114,10 +118,11 @@ def ray_status(
     from reoi.ray_stack import CLUSTER_FILE, cluster_status, connect
 
     gateway_url = None
+    cluster_file = cluster_file or CLUSTER_FILE
     if address is None:
-        if not CLUSTER_FILE.exists():
-            raise CliError(f"no `reoi ray up` is running ({CLUSTER_FILE} is missing): start one, or pass --address")
-        found = json.loads(CLUSTER_FILE.read_text())
+        if not cluster_file.exists():
+            raise CliError(f"no `reoi ray up` is running ({cluster_file} is missing): start one, or pass --address")
+        found = json.loads(cluster_file.read_text())
         address, gateway_url = found["address"], found.get("gateway_url")
     host, _, gcs_port = address.rpartition(":")
     try:

@@ -9,7 +9,6 @@ the gateway escalates, never executes, until Serve has replaced it.
 
 from __future__ import annotations
 
-import ipaddress
 import json
 import os
 import subprocess
@@ -28,6 +27,7 @@ from reoi.ray_stack import RayStack, start_ray_stack  # noqa: E402
 from reoi.registry import SERVICES  # noqa: E402
 from reoi.stack import Stack, free_port  # noqa: E402
 from shared.settings import REPO_ROOT  # noqa: E402
+from tests.ray.procs import descendants, listening  # noqa: E402
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 ENV = {"REOI_STAGE_TIMEOUT_S": "30", "REOI_DEFAULT_DEADLINE_MS": "120000"}
@@ -98,51 +98,9 @@ def test_status_lists_both_nodes_and_where_every_replica_runs(ray_stack):
         {name: [r["node_id"] for r in d["replicas"]] for name, d in status["deployments"].items()}
 
 
-def _descendants(root: int) -> set[int]:
-    children: dict[int, list[int]] = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-            children.setdefault(ppid, []).append(int(entry.name))
-    found, todo = set(), [root]
-    while todo:
-        pid = todo.pop()
-        found.add(pid)
-        todo.extend(children.get(pid, []))
-    return found
-
-
-def _listening(pids: set[int]) -> list[tuple[str, int]]:
-    """(address, pid) of every listening TCP socket of `pids`, from /proc."""
-    inodes = {}
-    for pid in pids:
-        try:
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                link = os.readlink(f"/proc/{pid}/fd/{fd}")
-                if link.startswith("socket:["):
-                    inodes[int(link[8:-1])] = pid
-        except OSError:
-            continue
-    found = []
-    for table, v6 in (("/proc/net/tcp", False), ("/proc/net/tcp6", True)):
-        for line in Path(table).read_text().splitlines()[1:]:
-            fields = line.split()
-            local, state, inode = fields[1], fields[3], int(fields[9])
-            if state != "0A" or inode not in inodes:
-                continue
-            raw = bytes.fromhex(local.split(":")[0])
-            words = [raw[i:i + 4][::-1] for i in range(0, len(raw), 4)]
-            address = ipaddress.ip_address(b"".join(words)) if v6 else ipaddress.ip_address(raw[::-1])
-            found.append((address, inodes[inode]))
-    return found
-
-
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads Linux's /proc")
 def test_every_ray_process_listens_on_loopback_only(ray_stack):
-    sockets = _listening(_descendants(os.getpid()))
+    sockets = listening(descendants(os.getpid()))
     assert len(sockets) > 10  # GCS, raylets, workers, Serve's proxy and replicas
     exposed = [(str(a), pid) for a, pid in sockets
                if not (a.is_loopback or (getattr(a, "ipv4_mapped", None) and a.ipv4_mapped.is_loopback))]
