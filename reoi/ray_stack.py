@@ -20,20 +20,17 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Literal
+from typing import Literal
 
 import httpx
 
 from reoi.ray_config import SERVE_CONFIG, deployments
 from reoi.registry import get_spec
-from reoi.stack import STACK_KEY_NAME, StackError, configured_port, port_in_use
-from shared.auth import init_files, new_secret, read_service_token, sha256_hex
+from reoi.stack import StackCredentials, StackError, configured_port, port_in_use
 from shared.settings import REPO_ROOT, Settings
 
 LOCALHOST = "127.0.0.1"
@@ -91,7 +88,7 @@ def connect(address: str) -> None:
 
 
 @dataclass
-class RayStack:
+class RayStack(StackCredentials):
     nodes: int = 2
     port: int | None = None                 # the Serve proxy's port: the gateway's (default: its configured port)
     cpus_per_node: float = 3.0              # logical CPUs of each node (ray_actor_options num_cpus draw on them)
@@ -108,9 +105,7 @@ class RayStack:
         self._settings = self.settings or Settings()
         self.port = self.port or configured_port(self._settings, "gateway")
         self.deployments = deployments(self.config)
-        self.api_key: str | None = new_secret() if self.credentials == "ephemeral" else None
-        self._service_token: str | None = new_secret() if self.credentials == "ephemeral" else None
-        self._secrets_dir: Path | None = None
+        self._init_credentials()
         self._cluster = None
         self._saved_env: dict[str, str | None] = {}
         self._stopped = threading.Event()
@@ -129,34 +124,7 @@ class RayStack:
     def address(self) -> str | None:
         return None if self._cluster is None else self._cluster.address
 
-    @property
-    def credential_files(self) -> tuple[Path, Path]:
-        if self._secrets_dir is not None:
-            return self._secrets_dir / "api_keys", self._secrets_dir / "service_token"
-        return Path(self._settings.api_keys_file).resolve(), Path(self._settings.service_token_file).resolve()
-
-    @property
-    def robot_headers(self) -> dict[str, str]:
-        if self.api_key is None:
-            raise StackError("this stack uses the settings' keys: send one of yours (`reoi keys add NAME`)")
-        return {"Authorization": f"Bearer {self.api_key}"}
-
-    @property
-    def service_headers(self) -> dict[str, str]:
-        return {"Authorization": f"Bearer {self._service_token or read_service_token(self.credential_files[1])}"}
-
     # -- start / stop -------------------------------------------------------------------------------
-    def _write_credentials(self) -> None:
-        if self.credentials == "settings":
-            init_files(*self.credential_files)
-            return
-        self._secrets_dir = Path(tempfile.mkdtemp(prefix="reoi-ray-secrets-"))
-        keys, token = self.credential_files
-        for path, text in ((keys, f"{STACK_KEY_NAME}:{sha256_hex(self.api_key)}\n"), (token, self._service_token + "\n")):
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-            with os.fdopen(fd, "w") as handle:
-                handle.write(text)
-
     def service_env(self, name: str) -> dict[str, str]:
         """The env_vars of service `name`'s replicas: the config file's, then this stack's stage URLs,
         credentials and `env`."""
@@ -260,9 +228,7 @@ class RayStack:
             if self._cluster is not None:
                 self._cluster.shutdown()
                 self._cluster = None
-            if self._secrets_dir is not None:
-                shutil.rmtree(self._secrets_dir, ignore_errors=True)
-                self._secrets_dir = None
+            self._remove_credentials()
             for key, value in self._saved_env.items():
                 if value is None:
                     os.environ.pop(key, None)
@@ -284,18 +250,9 @@ class RayStack:
 
 
 def start_ray_stack(nodes: int = 2, env: dict[str, str] | None = None, port: int | None = None,
-                    ready_timeout_s: float = 300.0, on_start: Callable[[RayStack], None] | None = None) -> RayStack:
-    """One call for `reoi bench-latency --engine ray`: a started, ready RayStack on a free port by default
-    (`.urls["gateway"]`, `.robot_headers`; call `.stop()` when done)."""
+                    ready_timeout_s: float = 300.0) -> RayStack:
+    """One call for `reoi bench-latency --engine ray`: a started, ready RayStack (on a free port by default,
+    credentials of its own): `.urls["gateway"]`, `.robot_headers`; `.stop()` when done."""
     from reoi.stack import free_port
 
-    stack = RayStack(nodes=nodes, env=dict(env or {}), port=port or free_port(), ready_timeout_s=ready_timeout_s)
-    stack.start()
-    try:
-        if on_start is not None:
-            on_start(stack)
-        stack.wait_ready()
-    except BaseException:
-        stack.stop()
-        raise
-    return stack
+    return RayStack(nodes=nodes, env=dict(env or {}), port=port or free_port(), ready_timeout_s=ready_timeout_s).__enter__()

@@ -106,8 +106,61 @@ class ServiceProcess:
         return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
 
 
+class StackCredentials:
+    """A stack's credentials (Stack and reoi.ray_stack.RayStack): with `credentials="ephemeral"` a robot key
+    and a service token of its own, written to a private temp folder (removed on stop); with "settings"
+    the settings' files, created if missing. Needs `self.credentials` and `self._settings`."""
+
+    credentials: Literal["ephemeral", "settings"]
+    _settings: Settings
+
+    def _init_credentials(self) -> None:
+        self._secrets_dir: Path | None = None
+        self.api_key: str | None = new_secret() if self.credentials == "ephemeral" else None
+        self._service_token: str | None = new_secret() if self.credentials == "ephemeral" else None
+
+    @property
+    def credential_files(self) -> tuple[Path, Path]:
+        """(api keys file, service token file) the children use."""
+        if self._secrets_dir is not None:
+            return self._secrets_dir / "api_keys", self._secrets_dir / "service_token"
+        return Path(self._settings.api_keys_file).resolve(), Path(self._settings.service_token_file).resolve()
+
+    @property
+    def robot_headers(self) -> dict[str, str]:
+        """Authorization for the gateway's /v1/* (ephemeral stacks only: settings' keys are not known in clear)."""
+        if self.api_key is None:
+            raise StackError("this stack uses the settings' keys: send one of yours (`reoi keys add NAME`)")
+        return {"Authorization": f"Bearer {self.api_key}"}
+
+    @property
+    def service_token(self) -> str:
+        """The token every stage route needs (tests, the benchmark's direct calls)."""
+        return self._service_token or read_service_token(self.credential_files[1])
+
+    @property
+    def service_headers(self) -> dict[str, str]:
+        return {"Authorization": f"Bearer {self.service_token}"}
+
+    def _write_credentials(self) -> None:
+        if self.credentials == "settings":
+            init_files(*self.credential_files)
+            return
+        self._secrets_dir = Path(tempfile.mkdtemp(prefix="reoi-stack-secrets-"))  # mode 0700
+        keys, token = self.credential_files
+        for path, text in ((keys, f"{STACK_KEY_NAME}:{sha256_hex(self.api_key)}\n"), (token, self._service_token + "\n")):
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            with os.fdopen(fd, "w") as handle:
+                handle.write(text)
+
+    def _remove_credentials(self) -> None:
+        if self._secrets_dir is not None:
+            shutil.rmtree(self._secrets_dir, ignore_errors=True)
+            self._secrets_dir = None
+
+
 @dataclass
-class Stack:
+class Stack(StackCredentials):
     names: Iterable[str] | None = None
     ports: dict[str, int] = field(default_factory=dict)
     host: str = "127.0.0.1"
@@ -135,36 +188,11 @@ class Stack:
         self._stopped = threading.Event()
         self._lock = threading.Lock()      # spawning vs stopping
         self._supervisor: threading.Thread | None = None
-        self._secrets_dir: Path | None = None
-        self.api_key: str | None = new_secret() if self.credentials == "ephemeral" else None
-        self._service_token: str | None = new_secret() if self.credentials == "ephemeral" else None
+        self._init_credentials()
 
     @property
     def urls(self) -> dict[str, str]:
         return {name: svc.url for name, svc in self.services.items()}
-
-    @property
-    def credential_files(self) -> tuple[Path, Path]:
-        """(api keys file, service token file) the children use."""
-        if self._secrets_dir is not None:
-            return self._secrets_dir / "api_keys", self._secrets_dir / "service_token"
-        return Path(self._settings.api_keys_file).resolve(), Path(self._settings.service_token_file).resolve()
-
-    @property
-    def robot_headers(self) -> dict[str, str]:
-        """Authorization for the gateway's /v1/* (ephemeral stacks only: settings' keys are not known in clear)."""
-        if self.api_key is None:
-            raise StackError("this stack uses the settings' keys: send one of yours (`reoi keys add NAME`)")
-        return {"Authorization": f"Bearer {self.api_key}"}
-
-    @property
-    def service_token(self) -> str:
-        """The token every stage route needs (tests, the benchmark's direct calls)."""
-        return self._service_token or read_service_token(self.credential_files[1])
-
-    @property
-    def service_headers(self) -> dict[str, str]:
-        return {"Authorization": f"Bearer {self.service_token}"}
 
     def child_env(self) -> dict[str, str]:
         env = {**os.environ, **self.env}
@@ -173,17 +201,6 @@ class Stack:
         env.update({"REOI_API_KEYS_FILE": str(keys), "REOI_SERVICE_TOKEN_FILE": str(token)})
         env["PYTHONUNBUFFERED"] = "1"
         return env
-
-    def _write_credentials(self) -> None:
-        if self.credentials == "settings":
-            init_files(*self.credential_files)
-            return
-        self._secrets_dir = Path(tempfile.mkdtemp(prefix="reoi-stack-secrets-"))  # mode 0700
-        keys, token = self.credential_files
-        for path, text in ((keys, f"{STACK_KEY_NAME}:{sha256_hex(self.api_key)}\n"), (token, self._service_token + "\n")):
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-            with os.fdopen(fd, "w") as handle:
-                handle.write(text)
 
     def _spawn(self, svc: ServiceProcess, env: dict[str, str], mode: str = "wb") -> None:
         command = [
@@ -299,9 +316,7 @@ class Stack:
             except subprocess.TimeoutExpired:
                 process.kill()
                 process.wait()
-        if self._secrets_dir is not None:
-            shutil.rmtree(self._secrets_dir, ignore_errors=True)
-            self._secrets_dir = None
+        self._remove_credentials()
 
     def __enter__(self) -> "Stack":
         self.start()
