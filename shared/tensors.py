@@ -1,18 +1,24 @@
 """Array and image codecs for the wire.
 
 Internal hops carry arrays as `Tensor`: raw little-endian bytes (base64) with dtype and shape,
-validated on decode (length must equal prod(shape) * itemsize). The robot-facing API also accepts
-PNG/JPEG images as base64 strings (`decode_image`).
+validated on decode (length must equal prod(shape) * itemsize, computed in Python ints so no shape
+overflows; each dimension at most MAX_DIM). The robot-facing API also accepts PNG/JPEG images as
+base64 strings (`decode_image`).
 """
 
 from __future__ import annotations
 
 import base64
 import binascii
+import math
 from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
+
+# Largest dimension a Tensor may declare: numpy and OpenCV index with C longs and ints, and no array
+# of this system comes near it (a larger one is a 422, even with zero elements).
+MAX_DIM = 2**31 - 1
 
 DType = Literal["uint8", "int16", "int32", "int64", "float16", "float32", "bool"]
 
@@ -36,12 +42,14 @@ class Tensor(BaseModel):
     def to_numpy(self, field: str = "tensor") -> np.ndarray:
         if any(s < 0 for s in self.shape):
             raise TensorDecodeError(field, f"negative dimension in shape {self.shape}")
+        if any(s > MAX_DIM for s in self.shape):
+            raise TensorDecodeError(field, f"dimension larger than {MAX_DIM} in shape {self.shape}")
         try:
             raw = base64.b64decode(self.data, validate=True)
         except (binascii.Error, ValueError) as exc:
             raise TensorDecodeError(field, f"data is not valid base64 ({exc})") from None
         dtype = np.dtype(self.dtype).newbyteorder("<")
-        expected = int(np.prod(self.shape, dtype=np.int64)) * dtype.itemsize
+        expected = math.prod(self.shape) * dtype.itemsize  # Python ints: no overflow
         if len(raw) != expected:
             raise TensorDecodeError(
                 field, f"data has {len(raw)} bytes, shape {self.shape} of {self.dtype} needs {expected}"

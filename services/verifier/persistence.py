@@ -58,6 +58,11 @@ def _reference_mask(id_map: np.ndarray, instances: list[Instance], cfg: Distract
     return ~(cv2.dilate(moving_or_judged.astype(np.uint8), kernel) > 0)
 
 
+def ssim_window(cfg: DistractorConfig) -> int:
+    """Side of skimage's Gaussian SSIM window for cfg.ssim_sigma (truncate 3.5): frames need at least this."""
+    return 2 * int(3.5 * cfg.ssim_sigma + 0.5) + 1
+
+
 def ssim_map(frame0: np.ndarray, frame_k: np.ndarray, cfg: DistractorConfig) -> np.ndarray:
     """H,W,3 uint8 x2 -> H,W float SSIM of the grey images (Gaussian window, data range 255)."""
     g0 = cv2.cvtColor(frame0, cv2.COLOR_RGB2GRAY).astype(np.float64)

@@ -98,6 +98,17 @@ def test_bad_input_is_a_422_naming_the_field(client, route, make, path, value, f
     assert field in [d["field"] for d in r.json()["detail"]]
 
 
+@pytest.mark.parametrize("side", [0, 1, 10])
+def test_frames_smaller_than_the_ssim_window_are_a_422(client, side):
+    """They were a 500 (skimage's win_size); 11 px is the window of ssim_sigma 1.5."""
+    tiny = encode_array(np.zeros((side, side, 3), np.uint8)).model_dump()
+    payload = {"frame0": tiny, "frame_k": tiny, "instances": [],
+               "id_map": encode_array(np.zeros((side, side), np.int32)).model_dump()}
+    r = client.post("/v1/distractors", json=payload)
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["field"] == "frame0" and "SSIM window" in r.json()["detail"][0]["message"]
+
+
 def test_duplicate_instance_ids_are_a_422(client):
     payload = distractor_payload()
     payload["instances"] *= 2

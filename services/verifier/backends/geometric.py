@@ -11,8 +11,9 @@ import numpy as np
 from services.verifier.backends.base import Judgement, VerifierBackend
 from services.verifier.config import DistractorConfig, GeometryConfig
 from services.verifier.judge import Collider, decide, judge_plans
-from services.verifier.persistence import identify_distractors
+from services.verifier.persistence import identify_distractors, ssim_window
 from shared.contracts import DistractorScore, Instance
+from shared.service import BadInput
 
 
 class GeometricBackend(VerifierBackend):
@@ -30,6 +31,10 @@ class GeometricBackend(VerifierBackend):
         self, frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
         overlay: str | None, k: int,
     ) -> list[DistractorScore]:
+        side = ssim_window(self.distractor_cfg)
+        if min(frame0.shape[:2]) < side:
+            raise BadInput("frame0", f"frames of {frame0.shape[1]}x{frame0.shape[0]} pixels are smaller than the "
+                           f"{side}x{side} SSIM window the persistence test compares them with")
         return identify_distractors(frame0, frame_k, id_map, instances, self.distractor_cfg, k)
 
     def verify(
