@@ -14,8 +14,9 @@ from fastapi import APIRouter, Depends, FastAPI, Request
 from fastapi.responses import JSONResponse
 
 from gateway.flow import ReoiFlow
+from gateway.metrics import GatewayMetrics
 from gateway.records import DecisionRecorder
-from gateway.stages import HttpStages, Stages
+from gateway.stages import HttpStages, InstrumentedStages, Stages
 from shared.client import StageError
 from shared.contracts import (
     ErrorDetail, ErrorResponse, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest, SelectResponse,
@@ -27,7 +28,8 @@ _ERRORS = {413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"
 
 
 def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) -> ReoiFlow:
-    return ReoiFlow(stages, request.app.state.settings)
+    state = request.app.state
+    return ReoiFlow(InstrumentedStages(stages, state.gateway_metrics, state.tracer_provider), state.settings)
 
 
 FlowDep = Annotated[ReoiFlow, Depends(get_flow)]
@@ -39,6 +41,7 @@ async def create_selection(body: SelectRequest, request: Request, flow: FlowDep)
     """Which of the K plans to execute, or escalate. Stage failures escalate (200), never execute."""
     answer = await flow.select(body)
     await asyncio.to_thread(request.app.state.recorder.record, body, answer, await request.body())
+    request.app.state.gateway_metrics.count_decision(body.mode, answer, getattr(request.state, "client_name", "anonymous"))
     return answer
 
 
@@ -77,6 +80,7 @@ def create_app(settings: Settings | None = None, stages: Stages | None = None, i
     if stages is not None:
         app.state.backend = stages
     app.state.recorder = DecisionRecorder(settings.record_dir)
+    app.state.gateway_metrics = GatewayMetrics(app.state.metrics.registry)
     return app
 
 

@@ -13,6 +13,7 @@ import httpx
 from pydantic import BaseModel, ValidationError
 
 from shared.logs import REQUEST_ID_HEADER, current_request_id
+from shared.tracing import inject_trace_context
 
 ResponseT = TypeVar("ResponseT", bound=BaseModel)
 
@@ -41,6 +42,7 @@ class ServiceClient:
         headers = {"content-type": "application/json"}
         if (rid := current_request_id()) is not None:
             headers[REQUEST_ID_HEADER] = rid
+        inject_trace_context(headers)  # traceparent, when tracing is on
         start = time.perf_counter()
         try:
             response = await self._client.post(path, content=request.model_dump_json(), headers=headers)

@@ -1,4 +1,8 @@
-"""Logging with a request id carried across every hop (header `X-Request-ID`)."""
+"""Logging with a request id carried across every hop (header `X-Request-ID`).
+
+Two line formats (settings.log_format): `text`, `time level service [request id] logger: message`, and
+`json`, one JSON object per line (python-json-logger) with the same fields as keys, for a log shipper.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,7 @@ import logging
 import uuid
 
 REQUEST_ID_HEADER = "X-Request-ID"
+LOG_FORMATS = ("text", "json")
 _request_id: contextvars.ContextVar[str | None] = contextvars.ContextVar("request_id", default=None)
 
 
@@ -32,16 +37,29 @@ class _RequestIdFilter(logging.Filter):
         return True
 
 
-def configure_logging(service: str, level: str = "info") -> logging.Logger:
-    """Root handler printing `time level service [request id] message`; idempotent."""
+def _formatter(service: str, fmt: str) -> logging.Formatter:
+    if fmt == "json":
+        from pythonjsonlogger.json import JsonFormatter
+
+        return JsonFormatter(
+            ["asctime", "levelname", "name", "request_id", "message"], static_fields={"service": service},
+            rename_fields={"asctime": "time", "levelname": "level", "name": "logger"},
+        )
+    if fmt != "text":
+        raise ValueError(f"unknown log format {fmt!r}; known: {', '.join(LOG_FORMATS)}")
+    return logging.Formatter(f"%(asctime)s %(levelname)s {service} [%(request_id)s] %(name)s: %(message)s")
+
+
+def configure_logging(service: str, level: str = "info", fmt: str = "text") -> logging.Logger:
+    """One root handler printing every line with the request id, in `fmt` (text | json); idempotent
+    (a second call with another format or service switches the handler's formatter)."""
     root = logging.getLogger()
-    if not any(getattr(h, "_reoi", False) for h in root.handlers):
+    handler = next((h for h in root.handlers if getattr(h, "_reoi", False)), None)
+    if handler is None:
         handler = logging.StreamHandler()
         handler._reoi = True  # type: ignore[attr-defined]
         handler.addFilter(_RequestIdFilter())
-        handler.setFormatter(
-            logging.Formatter(f"%(asctime)s %(levelname)s {service} [%(request_id)s] %(name)s: %(message)s")
-        )
         root.addHandler(handler)
+    handler.setFormatter(_formatter(service, fmt))
     root.setLevel(level.upper())
     return logging.getLogger(f"reoi.{service}")

@@ -17,7 +17,9 @@ from typing import Any, Callable, Protocol
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
-from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
+from prometheus_client import (
+    CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, PlatformCollector, ProcessCollector, generate_latest,
+)
 from starlette.datastructures import Headers, MutableHeaders
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -25,6 +27,7 @@ from shared.contracts import ErrorDetail, ErrorResponse, Readiness
 from shared.logs import REQUEST_ID_HEADER, configure_logging, new_request_id, reset_request_id, set_request_id
 from shared.settings import Settings
 from shared.tensors import TensorDecodeError
+from shared.tracing import configure_tracing
 
 
 # The error answers every stage route documents in its OpenAPI (`responses=` of its route).
@@ -75,11 +78,16 @@ def install_error_handlers(app: FastAPI) -> None:
 
 
 class ServiceMetrics:
-    """Prometheus metrics in a registry of the app's own (several apps may live in one test process)."""
+    """Prometheus metrics in a registry of the app's own (several apps may live in one test process):
+    every answer by route and status (4xx and 5xx included: a 413 or 422 is counted under its status),
+    request latency, and the process (CPU, memory, open files) and platform (Python version)."""
 
     def __init__(self, service: str):
         self.registry = CollectorRegistry()
-        self.requests = Counter("reoi_requests", "HTTP requests", ["service", "path", "status"], registry=self.registry)
+        ProcessCollector(registry=self.registry)
+        PlatformCollector(registry=self.registry)
+        self.requests = Counter("reoi_requests", "HTTP answers by route and status", ["service", "path", "status"],
+                                registry=self.registry)
         self.latency = Histogram(
             "reoi_request_seconds", "HTTP request latency", ["service", "path"], registry=self.registry,
             buckets=(0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10),
@@ -146,7 +154,7 @@ def create_service_app(
     router: APIRouter,
     description: str = "",
 ) -> FastAPI:
-    log = configure_logging(name, settings.log_level)
+    log = configure_logging(name, settings.log_level, settings.log_format)
     metrics = ServiceMetrics(name)
 
     def _load(app: FastAPI) -> None:
@@ -165,6 +173,8 @@ def create_service_app(
         if app.state.backend is None:
             threading.Thread(target=_load, args=(app,), name=f"{name}-load", daemon=True).start()
         yield
+        if app.state.tracer_provider is not None:
+            app.state.tracer_provider.shutdown()  # flushes the batched spans
         backend = app.state.backend
         if callable(aclose := getattr(backend, "aclose", None)):
             await aclose()
@@ -176,6 +186,7 @@ def create_service_app(
     app.state.metrics = metrics
     install_error_handlers(app)
     app.add_middleware(RequestContext, service=name, max_body_bytes=int(settings.max_body_mb * 2**20), metrics=metrics)
+    app.state.tracer_provider = configure_tracing(app, name, settings)
 
     @app.get("/healthz", tags=["ops"])
     def read_health() -> dict:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -28,6 +29,15 @@ class Settings(BaseSettings):
     host: str = Field("127.0.0.1", description="interface a service binds to")
     port: int | None = Field(None, description="port a service binds to; default: its DEFAULT_PORTS entry")
     log_level: str = "info"
+    log_format: Literal["text", "json"] = Field(
+        "text", description="log lines: text (time level service [request id] logger: message) or json (one "
+        "object per line with the same fields, for a log shipper)")
+    otel_exporter: Literal["none", "console", "otlp"] = Field(
+        "none", description="OpenTelemetry tracing (needs the `otel` extra): none (off), console (spans printed "
+        "to stdout) or otlp (OTLP/HTTP to otel_endpoint); spans per request and, in the gateway, per stage call")
+    otel_endpoint: str | None = Field(
+        None, description="otlp exporter: the collector's traces URL, e.g. http://collector:4318/v1/traces "
+        "(default: the exporter's own, OTEL_EXPORTER_OTLP_TRACES_ENDPOINT or localhost:4318)")
 
     gateway_url: str = _url("gateway")
     world_model_url: str = _url("world_model")
