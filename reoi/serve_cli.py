@@ -28,7 +28,10 @@ def serve(
         raise typer.BadParameter(str(exc), param_hint="NAME") from None
     settings = get_settings()
     port = port or settings.port or configured_port(settings, spec.name)
-    uvicorn.run(spec.factory, factory=True, host=host or settings.host, port=port, log_level=settings.log_level)
+    # JSON logs: uvicorn's own lines go through the root handler too (shared.logs), not uvicorn's text handlers
+    log_config = None if settings.log_format == "json" else uvicorn.config.LOGGING_CONFIG
+    uvicorn.run(spec.factory, factory=True, host=host or settings.host, port=port, log_level=settings.log_level,
+                log_config=log_config)
 
 
 def _interrupt(signum: int, frame: object) -> None:

@@ -127,6 +127,20 @@ def test_json_logs_carry_the_request_id():
     assert "time" in line
 
 
+def test_the_app_logs_in_the_format_its_settings_name(tmp_path):
+    from pythonjsonlogger.json import JsonFormatter
+
+    def formatter():
+        return next(h for h in logging.getLogger().handlers if getattr(h, "_reoi", False)).formatter
+
+    try:
+        create_app(Settings(record_dir=tmp_path, log_format="json"), stages=FakeStages())
+        assert isinstance(formatter(), JsonFormatter)
+    finally:
+        create_app(Settings(record_dir=tmp_path), stages=FakeStages())
+    assert not isinstance(formatter(), JsonFormatter)
+
+
 def test_an_unknown_log_format_is_refused():
     with pytest.raises(ValueError, match="json"):
         Settings(log_format="xml")
