@@ -2,9 +2,10 @@
 
 Each app runs in process (ASGI): the gateway over FakeStages, each service with its real embedded
 default backend (the shipped checkpoints). schemathesis generates every operation's requests from the
-app's /openapi.json; `bodies.reshape` rewrites most bodies' tensors and images so that they decode and
-reach the service's own checks and backend. Examples per operation are bounded and derandomized (the
-same run in CI every time); REOI_SCHEMATHESIS_EXAMPLES raises the bound for a longer hunt.
+app's /openapi.json, bodies that fit the schema and bodies that break it; `bodies.reshape` rewrites most
+bodies' tensors and images so that they decode and reach the service's own checks and backend.
+Examples per operation are bounded and derandomized (the same run in CI every time);
+REOI_SCHEMATHESIS_EXAMPLES raises the bound for a longer hunt.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import pytest
 
 schemathesis = pytest.importorskip("schemathesis")
 from hypothesis import HealthCheck, Phase, given, settings, strategies as st  # noqa: E402  (comes with schemathesis)
+from schemathesis.generation.modes import GenerationMode  # noqa: E402
 
 from shared import contracts  # noqa: E402
 from shared.settings import Settings  # noqa: E402
@@ -81,7 +83,11 @@ def server_errors(app, examples: int) -> tuple[list[str], dict[str, int]]:
         operation = result.ok()
         sent[operation.label] = 0
 
-        @given(case=operation.as_strategy(), data=st.data())
+        strategy = operation.as_strategy()
+        if operation.path in REQUEST_MODELS:  # bodies that break the schema too (wrong types, missing fields)
+            strategy = st.one_of(strategy, operation.as_strategy(GenerationMode.NEGATIVE))
+
+        @given(case=strategy, data=st.data())
         @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
                   phases=[Phase.explicit, Phase.generate], suppress_health_check=list(HealthCheck))
         def check(case, data) -> None:
