@@ -2,18 +2,29 @@
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
+LOCK   := requirements/dev.lock
+# pip-compile's flags for `make lock` (add --upgrade to move every pin to the newest release)
+LOCK_FLAGS ?= --quiet --generate-hashes --strip-extras --allow-unsafe --no-emit-find-links --no-emit-index-url --no-emit-options
 
-.PHONY: install demo test test-fast up bench lint clean
+.PHONY: install lock demo test test-fast up bench lint clean
 
-# torch is pinned exactly (torch==2.13.0): on this machine that installs the CPU build from local
-# disk; any range would pull a multi-GB CUDA build.
-$(STAMP): pyproject.toml
+# Every dependency comes from the hash-checked lock (runtime + dev + otel + the CPU build of
+# torch==2.13.0, pinned exactly: a range pulls a multi-GB CUDA build); the project itself is installed
+# last, editable and without dependencies. README: Reproducible installs.
+$(STAMP): pyproject.toml $(LOCK)
 	python3 -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q torch==2.13.0 -e '.[dev]'
+	$(PY) -m pip install -q --require-hashes -r $(LOCK)
+	$(PY) -m pip install -q --no-deps -e .
 	touch $(STAMP)
 
 install: $(STAMP)
+
+# Re-resolve the three locks after changing pyproject.toml's dependencies (reads the package indexes):
+# dev.lock first, then runtime.lock (the Docker images) and pytorch-cpu.lock within its pins.
+lock: install
+	$(VENV)/bin/pip-compile $(LOCK_FLAGS) --extra dev --extra otel --extra torch -o $(LOCK) pyproject.toml
+	$(VENV)/bin/pip-compile $(LOCK_FLAGS) -c $(LOCK) -o requirements/runtime.lock pyproject.toml
+	$(VENV)/bin/pip-compile $(LOCK_FLAGS) -c $(LOCK) -o requirements/pytorch-cpu.lock requirements/pytorch-cpu.in
 
 demo: install
 	$(VENV)/bin/reoi demo

@@ -2,8 +2,12 @@
 # the gateway starts once every stage is ready. The world model runs as several replicas behind
 # one name (Docker's DNS spreads connections); any stage can be scaled the same way:
 #   docker compose up --scale segmentation=2
-# GPU backends: uncomment a `deploy.resources.reservations.devices` block and select the backend
-# and model folder through REOI_* settings (see docs/BACKENDS.md).
+# GPU backends: build the torch image with CUDA wheels (TORCH_VARIANT=cu128 docker compose build),
+# uncomment a `deploy.resources.reservations.devices` block and select the backend and model folder
+# through REOI_* settings (see docs/BACKENDS.md).
+# Resource limits per container (deploy.resources.limits) are 3-6x the resident memory measured with
+# the embedded backends (README: Latency and memory) and room for K=32, T=32 requests; raise them for
+# learned backends.
 x-healthcheck: &readyz
   interval: 5s
   timeout: 3s
@@ -16,9 +20,16 @@ x-light: &light
   restart: unless-stopped
 
 x-torch: &torch
-  build: {context: ., dockerfile: docker/Dockerfile, target: torch}
+  build:
+    context: .
+    dockerfile: docker/Dockerfile
+    target: torch
+    args: {TORCH_VARIANT: "${TORCH_VARIANT:-cpu}"}  # cpu, or cu126 / cu128 / ... (docker/Dockerfile)
   image: reoi:torch
   restart: unless-stopped
+
+x-small: &small {cpus: "1", memory: 1g}     # gateway and the OpenCV stages
+x-large: &large {cpus: "2", memory: 2g}     # the torch stages
 
 services:
   gateway:
@@ -33,6 +44,7 @@ services:
       REOI_DEPTH_URL: http://depth:8004
       REOI_VERIFIER_URL: http://verifier:8005
     volumes: ["./out/decisions:/app/out/decisions"]
+    deploy: {resources: {limits: *small}}
     healthcheck:
       <<: *readyz
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz')"]
@@ -63,9 +75,10 @@ services:
     #           "/srv/models/torch_hub:/models/torch_hub:ro"]
     deploy:
       replicas: 2
-      # resources:
-      #   reservations:
-      #     devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]
+      resources:
+        limits: *large
+        # reservations:
+        #   devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]
     healthcheck:
       <<: *readyz
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8001/readyz')"]
@@ -84,7 +97,10 @@ services:
       # REOI_SEGMENTATION_DETECTOR_PATH: /models/grounding-dino-base
       # REOI_TORCH_DEVICE: cuda
     # volumes: ["/srv/models/sam2:/models/sam2:ro", "/srv/models/grounding-dino-base:/models/grounding-dino-base:ro"]
-    # deploy: {resources: {reservations: {devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]}}}
+    deploy:
+      resources:
+        limits: *small
+        # reservations: {devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]}
     healthcheck:
       <<: *readyz
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8002/readyz')"]
@@ -101,7 +117,10 @@ services:
       # REOI_INPAINTING_MODEL_PATH: /models/lama/big-lama.pt
       # REOI_TORCH_DEVICE: cuda
     # volumes: ["/srv/models/lama:/models/lama:ro"]
-    # deploy: {resources: {reservations: {devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]}}}
+    deploy:
+      resources:
+        limits: *small
+        # reservations: {devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]}
     healthcheck:
       <<: *readyz
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8003/readyz')"]
@@ -118,7 +137,10 @@ services:
       # REOI_DEPTH_ANYTHING_PATH: /models/depth-anything-v2-small
       # REOI_TORCH_DEVICE: cuda
     # volumes: ["/srv/models/depth-anything-v2-small:/models/depth-anything-v2-small:ro"]
-    # deploy: {resources: {reservations: {devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]}}}
+    deploy:
+      resources:
+        limits: *large
+        # reservations: {devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]}
     healthcheck:
       <<: *readyz
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8004/readyz')"]
@@ -130,6 +152,7 @@ services:
     environment:
       REOI_PORT: "8005"
       REOI_VERIFIER_BACKEND: geometric
+    deploy: {resources: {limits: *small}}
     healthcheck:
       <<: *readyz
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8005/readyz')"]

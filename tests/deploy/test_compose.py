@@ -64,6 +64,31 @@ def test_dockerfile_has_both_targets_and_pins_torch():
     text = (ROOT / "docker" / "Dockerfile").read_text()
     assert re.search(r"^FROM .* AS light$", text, re.M) and re.search(r"^FROM .* AS torch$", text, re.M)
     installs = [line for line in text.splitlines() if "pip install" in line and "torch" in line.split("pip install")[1]]
-    assert installs, "the torch target installs torch"
-    for line in installs:
-        assert "torch==2.13.0" in line
+    assert len(installs) == 2, "the torch target installs torch, its CPU or its CUDA build"
+    for line in installs:  # pinned on the line, or installed from a hash-checked lock that pins it exactly
+        lock = re.search(r"--require-hashes .*-r (requirements/\S+\.lock)", line)
+        assert "torch==2.13.0" in line or (lock and "\ntorch==2.13.0+cpu \\\n" in (ROOT / lock.group(1)).read_text())
+
+
+@pytest.mark.parametrize("name", list(SERVICES))
+def test_every_service_has_cpu_and_memory_limits(name):
+    limits = COMPOSE[compose_name(name)]["deploy"]["resources"]["limits"]
+    assert float(limits["cpus"]) > 0 and re.fullmatch(r"\d+(\.\d+)?[mg]", limits["memory"]), limits
+
+
+def test_the_torch_image_builds_cpu_wheels_unless_asked():
+    for name in TORCH_SERVICES:
+        assert COMPOSE[compose_name(name)]["build"]["args"]["TORCH_VARIANT"] == "${TORCH_VARIANT:-cpu}"
+
+
+def test_docker_compose_validates_the_file():
+    """Debian's docker-compose checks the file against the compose schema (no engine needed)."""
+    import shutil
+    import subprocess
+
+    tool = shutil.which("docker-compose")
+    if tool is None:
+        pytest.skip("docker-compose is not installed (apt-get install docker-compose)")
+    result = subprocess.run([tool, "-f", str(ROOT / "compose.yaml"), "config", "-q"], capture_output=True, text=True,
+                            timeout=60, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
