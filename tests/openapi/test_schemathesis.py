@@ -25,9 +25,6 @@ from shared.settings import Settings  # noqa: E402
 from tests.openapi.bodies import reshape  # noqa: E402
 
 EXAMPLES = int(os.environ.get("REOI_SCHEMATHESIS_EXAMPLES", "25"))
-# Every generated request carries these headers: the one place for credentials
-# (e.g. {"Authorization": "Bearer <key>"}) once the apps require them.
-AUTH_HEADERS: dict[str, str] = {}
 REQUEST_MODELS = {
     "/v1/select": contracts.SelectRequest, "/v1/reimagine": contracts.ReimagineRequest,
     "/v1/rollout": contracts.RolloutRequest, "/v1/segment": contracts.SegmentRequest,
@@ -36,16 +33,24 @@ REQUEST_MODELS = {
 }
 
 
-def _gateway(tmp_path):
+def credentials(name: str, tmp_path) -> tuple[dict, dict[str, str]]:
+    """The one place for credentials: (Settings fields, headers every generated request carries) that let
+    schemathesis in at app `name`. None are needed yet; with authentication, the keys files go in the
+    fields and `{"Authorization": "Bearer <key>"}` in the headers (a robot key at the gateway, the
+    service token at a stage)."""
+    return {}, {}
+
+
+def _gateway(tmp_path, **fields):
     from gateway.app import create_app
     from tests.gateway.fakes import FakeStages
 
-    return create_app(Settings(record_dir=tmp_path / "records"), stages=FakeStages())
+    return create_app(Settings(record_dir=tmp_path / "records", **fields), stages=FakeStages())
 
 
 def _service(name: str) -> Callable:
-    def build(tmp_path):
-        settings_ = Settings()
+    def build(tmp_path, **fields):
+        settings_ = Settings(**fields)
         app = importlib.import_module(f"services.{name}.app").create_app(settings_)
         app.state.backend = importlib.import_module(f"services.{name}.backends").load_backend(settings_)
         return app
@@ -58,10 +63,11 @@ APPS = {"gateway": _gateway, **{name: _service(name) for name in (
 
 
 @pytest.fixture(params=list(APPS))
-def api(request, tmp_path) -> Iterator[tuple[str, object]]:
+def api(request, tmp_path) -> Iterator[tuple[str, object, dict[str, str]]]:
     from schemathesis.python import asgi
 
-    yield request.param, APPS[request.param](tmp_path)
+    fields, headers = credentials(request.param, tmp_path)
+    yield request.param, APPS[request.param](tmp_path, **fields), headers
     asgi.shutdown_lifespans()  # schemathesis keeps each app's lifespan running until told
 
 
@@ -74,7 +80,7 @@ def _short(body) -> str:
     return repr(body)[:80]
 
 
-def server_errors(app, examples: int) -> tuple[list[str], dict[str, int]]:
+def server_errors(app, examples: int, headers: dict[str, str] | None = None) -> tuple[list[str], dict[str, int]]:
     """Run every operation of `app`'s schema: -> (a line per 5xx answer, operation -> requests sent)."""
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
     failures: list[str] = []
@@ -95,7 +101,7 @@ def server_errors(app, examples: int) -> tuple[list[str], dict[str, int]]:
                 case.body = reshape(data.draw, case.body, REQUEST_MODELS[operation.path], {})
             sent[operation.label] += 1
             try:  # in process, an exception that escapes the app is what a server answers with 500
-                status, text = (response := case.call(headers=AUTH_HEADERS)).status_code, response.text
+                status, text = (response := case.call(headers=headers or {})).status_code, response.text
             except Exception as exc:  # noqa: BLE001
                 status, text = 500, f"{type(exc).__name__}: {exc}"
             if status >= 500:
@@ -107,8 +113,8 @@ def server_errors(app, examples: int) -> tuple[list[str], dict[str, int]]:
 
 @pytest.mark.slow
 def test_no_operation_answers_5xx(api):
-    name, app = api
-    failures, sent = server_errors(app, EXAMPLES)
+    name, app, headers = api
+    failures, sent = server_errors(app, EXAMPLES, headers)
     assert len(sent) >= 4 and all(sent.values()), f"{name}: operations not exercised: {sent}"
     assert not failures, f"{name}: {len(failures)} 5xx answers:\n" + "\n".join(failures[:8])
 
