@@ -39,11 +39,13 @@ class _RequestIdFilter(logging.Filter):
 
 def _formatter(service: str, fmt: str) -> logging.Formatter:
     if fmt == "json":
+        from pythonjsonlogger.core import RESERVED_ATTRS
         from pythonjsonlogger.json import JsonFormatter
 
         return JsonFormatter(
             ["asctime", "levelname", "name", "request_id", "message"], static_fields={"service": service},
             rename_fields={"asctime": "time", "levelname": "level", "name": "logger"},
+            reserved_attrs=[*RESERVED_ATTRS, "color_message"],  # uvicorn's ANSI-coloured copy of the message
         )
     if fmt != "text":
         raise ValueError(f"unknown log format {fmt!r}; known: {', '.join(LOG_FORMATS)}")

@@ -52,8 +52,9 @@ def configure_tracing(app: Any, service: str, settings: Settings, exporter: Any 
     provider = TracerProvider(resource=Resource.create({"service.name": f"reoi-{service}"}))
     provider.add_span_processor(SimpleSpanProcessor(exporter) if exporter is not None
                                 else BatchSpanProcessor(_exporter(settings)))
-    FastAPIInstrumentor.instrument_app(
-        app, tracer_provider=provider, excluded_urls=UNTRACED, server_request_hook=_request_id_hook)
+    FastAPIInstrumentor.instrument_app(  # one span per request, without the ASGI receive/send sub-spans
+        app, tracer_provider=provider, excluded_urls=UNTRACED, server_request_hook=_request_id_hook,
+        exclude_spans=["receive", "send"])
     return provider
 
 
