@@ -1,36 +1,23 @@
-"""What an operator sees of the gateway, beyond every app's request metrics (shared.service):
+"""What an operator sees of the gateway, beyond every app's request metrics (shared.service) and the
+breakers' gauges (gateway.breakers):
 
-  reoi_decisions_total{mode, decision, reason, client}   every answer of /v1/select
+  reoi_decisions_total{mode, decision, reason, client}   every answer of /v1/select; reason is its reason
+                                                         code (shared.contracts.ReasonCode)
   reoi_stage_seconds{stage, operation}                   each stage call's latency, failed calls included
-  reoi_stage_errors_total{stage, operation}              stage calls that raised (unreachable, timeout,
-                                                         non-2xx, a body the contract rejects)
+  reoi_stage_errors_total{stage, operation, code}        stage calls that raised, by reason code (stage_failed,
+                                                         stage_unavailable, deadline, ...)
 
-All live in the app's own registry (`ServiceMetrics.registry`), served at /metrics. `reason` is a
-short code with few values (never the free-text reason the robot reads): see `decision_reason`.
+All live in the app's own registry (`ServiceMetrics.registry`), served at /metrics.
 """
 
 from __future__ import annotations
-
-import re
 
 from prometheus_client import CollectorRegistry, Counter, Histogram
 
 from shared.contracts import SelectResponse
 
-_STAGE_FAILED = re.compile(r"^stage ([a-z_]+) failed")
 STAGE_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 20, 60)
-
-
-def decision_reason(answer: SelectResponse) -> str:
-    """-> "selected" (execute), "stage_failed:<stage>" (an escalation because a stage failed, or the gateway
-    itself) or "no_safe_plan" (the verifier found no plan safe and completing the task)."""
-    if answer.decision == "execute":
-        return "selected"
-    reasons = {p.reason for p in answer.plans}
-    failed = {m.group(1) for r in reasons if (m := _STAGE_FAILED.match(r))}
-    if len(failed) == 1 and len(reasons) == 1:
-        return f"stage_failed:{failed.pop()}"
-    return "no_safe_plan"
+ANONYMOUS = "anonymous"  # the client label of a request no key identified
 
 
 class GatewayMetrics:
@@ -42,7 +29,8 @@ class GatewayMetrics:
             "reoi_stage_seconds", "latency of the gateway's stage calls", ["stage", "operation"],
             registry=registry, buckets=STAGE_BUCKETS)
         self.stage_errors = Counter(
-            "reoi_stage_errors", "gateway stage calls that failed", ["stage", "operation"], registry=registry)
+            "reoi_stage_errors", "gateway stage calls that failed, by reason code", ["stage", "operation", "code"],
+            registry=registry)
 
-    def count_decision(self, mode: str, answer: SelectResponse, client: str) -> None:
-        self.decisions.labels(mode, answer.decision, decision_reason(answer), client).inc()
+    def count_decision(self, mode: str, answer: SelectResponse, client: str | None) -> None:
+        self.decisions.labels(mode, answer.decision, answer.reason_code, client or ANONYMOUS).inc()

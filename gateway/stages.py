@@ -15,16 +15,20 @@ from typing import Any, Protocol
 
 import httpx
 
+from shared.auth import read_service_token
+from gateway.breakers import Breaker
 from gateway.metrics import GatewayMetrics
 from shared.client import ServiceClient
 from shared.contracts import (
     DepthRequest, DepthResponse, DistractorRequest, DistractorResponse, InpaintRequest, InpaintResponse,
-    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, VerifyRequest, VerifyResponse,
+    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, StageHealth, VerifyRequest,
+    VerifyResponse,
 )
 from shared.settings import Settings
 from shared.tracing import stage_span
 
 STAGE_SERVICES = ("world_model", "segmentation", "inpainting", "depth", "verifier")
+READYZ_TIMEOUT_S = 1.0  # a stage that cannot say whether it is ready within this is not
 
 
 class Stages(Protocol):
@@ -51,7 +55,10 @@ class Stages(Protocol):
 
 
 class HttpStages:
-    """The stages over HTTP at settings.<service>_url, each call bounded by settings.stage_timeout_s."""
+    """The stages over HTTP at settings.<service>_url, each call bounded by settings.stage_timeout_s and the
+    request's deadline, behind a circuit breaker per service (`gateway.breakers`), and authenticated with the
+    service token of settings.service_token_file (read once, here: a missing or unusable file raises
+    CredentialError, which the gateway's /readyz reports)."""
 
     name = "http"
     model = None
@@ -61,39 +68,68 @@ class HttpStages:
         unknown = set(transports) - set(STAGE_SERVICES)
         if unknown:
             raise ValueError(f"transports for unknown services {sorted(unknown)}; known: {', '.join(STAGE_SERVICES)}")
+        token = read_service_token(settings.service_token_file)
         self.clients = {
-            service: ServiceClient(service, settings.url_of(service), settings.stage_timeout_s, transports.get(service))
+            service: ServiceClient(service, settings.url_of(service), settings.stage_timeout_s, transports.get(service),
+                                   token=token)
             for service in STAGE_SERVICES
         }
+        for client in self.clients.values():
+            client.max_answer_bytes = int(settings.max_answer_mb * 2**20)
+        self.breakers = {s: Breaker(s, settings.breaker_failures, settings.breaker_open_s) for s in STAGE_SERVICES}
+        self.readiness_cache_s = settings.readiness_cache_s
+        self._readiness: tuple[float, dict[str, Readiness]] | None = None
+
+    def check_available(self, services: tuple[str, ...]) -> None:
+        """StageUnavailable at once if any of `services` has its breaker open: a request that needs it
+        escalates before calling anything."""
+        for service in services:
+            self.breakers[service].refuse_if_open()
+
+    async def _post(self, service: str, path: str, request, response_model):
+        async with self.breakers[service].guard():
+            return await self.clients[service].post(path, request, response_model)
 
     async def rollout(self, request: RolloutRequest) -> RolloutResponse:
-        return await self.clients["world_model"].post("/v1/rollout", request, RolloutResponse)
+        return await self._post("world_model", "/v1/rollout", request, RolloutResponse)
 
     async def segment(self, request: SegmentRequest) -> SegmentResponse:
-        return await self.clients["segmentation"].post("/v1/segment", request, SegmentResponse)
+        return await self._post("segmentation", "/v1/segment", request, SegmentResponse)
 
     async def inpaint(self, request: InpaintRequest) -> InpaintResponse:
-        return await self.clients["inpainting"].post("/v1/inpaint", request, InpaintResponse)
+        return await self._post("inpainting", "/v1/inpaint", request, InpaintResponse)
 
     async def depth(self, request: DepthRequest) -> DepthResponse:
-        return await self.clients["depth"].post("/v1/depth", request, DepthResponse)
+        return await self._post("depth", "/v1/depth", request, DepthResponse)
 
     async def distractors(self, request: DistractorRequest) -> DistractorResponse:
-        return await self.clients["verifier"].post("/v1/distractors", request, DistractorResponse)
+        return await self._post("verifier", "/v1/distractors", request, DistractorResponse)
 
     async def verify(self, request: VerifyRequest) -> VerifyResponse:
-        return await self.clients["verifier"].post("/v1/verify", request, VerifyResponse)
+        return await self._post("verifier", "/v1/verify", request, VerifyResponse)
 
-    async def readiness(self) -> dict[str, Readiness]:
+    async def readiness(self, max_age_s: float = 0.0) -> dict[str, Readiness]:
+        """Each stage's /readyz (1 s timeout each, asked concurrently); an answer younger than `max_age_s`
+        is reused, so a polled gateway /readyz does not multiply the load on the stages."""
+        now = time.monotonic()
+        if self._readiness is not None and now - self._readiness[0] < max_age_s:
+            return self._readiness[1]
+
         async def one(service: str) -> Readiness:
             try:
-                answer = await self.clients[service].get_json("/readyz")
+                answer = await asyncio.wait_for(self.clients[service].get_json("/readyz"), READYZ_TIMEOUT_S)
                 return Readiness.model_validate(answer["body"])
             except Exception as exc:  # noqa: BLE001 - unreachable or garbage: reported, not raised
-                return Readiness(service=service, ready=False, error=f"{type(exc).__name__}: {exc}")
+                return Readiness(service=service, ready=False, error=f"{type(exc).__name__}: {exc}"[:300])
 
-        answers = await asyncio.gather(*(one(s) for s in STAGE_SERVICES))
-        return dict(zip(STAGE_SERVICES, answers))
+        answers = dict(zip(STAGE_SERVICES, await asyncio.gather(*(one(s) for s in STAGE_SERVICES))))
+        self._readiness = (time.monotonic(), answers)
+        return answers
+
+    async def health(self) -> dict[str, StageHealth]:
+        """Readiness (cached for settings.readiness_cache_s) and breaker of every stage."""
+        answers = await self.readiness(self.readiness_cache_s)
+        return {s: self.breakers[s].health(answers[s].ready, answers[s].error) for s in STAGE_SERVICES}
 
     async def aclose(self) -> None:
         await asyncio.gather(*(client.aclose() for client in self.clients.values()))
@@ -105,12 +141,15 @@ OPERATIONS = {"rollout": "world_model", "segment": "segmentation", "inpaint": "i
 
 
 class InstrumentedStages:
-    """Any Stages, each call timed (`reoi_stage_seconds`), its failures counted (`reoi_stage_errors_total`)
-    and, with tracing on, wrapped in a span carrying the request id (`shared.tracing.stage_span`)."""
+    """Any Stages, each call timed (`reoi_stage_seconds`), its failures counted by reason code
+    (`reoi_stage_errors_total`) and, with tracing on, wrapped in a span carrying the request id
+    (`shared.tracing.stage_span`). Everything else (readiness, health, breakers, ...) is the wrapped one's."""
 
     def __init__(self, stages: Stages, metrics: GatewayMetrics, tracer_provider: Any = None):
         self.stages, self.metrics, self.tracer_provider = stages, metrics, tracer_provider
-        self.name, self.model = stages.name, stages.model
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stages, name)
 
     async def _call(self, operation: str, request: Any) -> Any:
         stage = OPERATIONS[operation]
@@ -118,8 +157,8 @@ class InstrumentedStages:
         try:
             with stage_span(self.tracer_provider, stage, operation):
                 return await getattr(self.stages, operation)(request)
-        except Exception:  # a cancelled call (another stage failed first) is not this stage's error
-            self.metrics.stage_errors.labels(stage, operation).inc()
+        except Exception as exc:  # a cancelled call (another stage failed first) is not this stage's error
+            self.metrics.stage_errors.labels(stage, operation, getattr(exc, "code", "gateway_error")).inc()
             raise
         finally:
             self.metrics.stage_latency.labels(stage, operation).observe(time.perf_counter() - start)
@@ -141,6 +180,3 @@ class InstrumentedStages:
 
     async def verify(self, request: VerifyRequest) -> VerifyResponse:
         return await self._call("verify", request)
-
-    async def readiness(self) -> dict[str, Readiness]:
-        return await self.stages.readiness()

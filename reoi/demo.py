@@ -1,6 +1,7 @@
 """`reoi demo`: the whole stack on this machine, one decision, and an HTML report.
 
-Starts the six processes (reoi.stack.Stack, embedded backends, free loopback ports), waits for
+Starts the six processes (reoi.stack.Stack, embedded backends, free loopback ports, a robot key and
+service token of its own that live only as long as the stack), waits for
 /readyz, builds a simulator scene with novel distractors (sim/distractors/default.json) and K=8
 plans of T=8 steps from the plan sampler, sends one POST /v1/select (return_frames=true) and
 writes, under out/demo/:
@@ -23,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import typer
 
 from shared.settings import REPO_ROOT
 
@@ -73,7 +75,10 @@ def make_scene(seed: int = DEMO_SEED, plans: int = DEMO_PLANS, steps: int = DEMO
 def _post(client, path: str, body: dict) -> dict:
     response = client.post(path, json=body)
     if response.status_code != 200:
-        raise RuntimeError(f"{path} answered {response.status_code}: {response.text[:500]}")
+        from reoi.errors import CliError
+
+        raise CliError(f"{path} answered {response.status_code}: {response.text[:300]} (each service's log is in "
+                       f"the demo's logs/ folder)")
     return response.json()
 
 
@@ -99,7 +104,8 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
     ports = {name: free_port() for name in SERVICES}
     print(f"starting {', '.join(SERVICES)} (logs in {out_dir / 'logs'}) ...", flush=True)
     with Stack(SERVICES, ports=ports, log_dir=out_dir / "logs", env=env, ready_timeout_s=ready_timeout_s) as stack:
-        with httpx.Client(base_url=stack.urls["gateway"], timeout=600, trust_env=False) as client:
+        with httpx.Client(base_url=stack.urls["gateway"], timeout=600, trust_env=False,
+                          headers=stack.robot_headers) as client:
             body = scene.select_body(mode="reoi", return_frames=True)
             (out_dir / "request.json").write_text(json.dumps(body))
             decision = _post(client, "/v1/select", body)
@@ -109,6 +115,7 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
             direct_frames = _post(client, "/v1/reimagine", {**reimagine, "mode": "direct"})
             reoi_frames = _post(client, "/v1/reimagine", {**reimagine, "mode": "reoi"})
             baseline = _post(client, "/v1/select", {**body, "mode": "direct", "return_frames": False})
+            client.headers.update(stack.service_headers)  # a stage's route needs the service token, not a robot key
             segmented = _post(client, stack.urls["segmentation"] + "/v1/segment",
                               {"images": encode_array(scene.observation[None]).model_dump(), "return_overlay": True})
     path = write_report(out_dir, scene, decision, baseline, direct_frames, reoi_frames, segmented)
@@ -117,8 +124,8 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
 
 
 def demo(
-    seed: int = DEMO_SEED,
-    out: Path = OUT_DIR,
+    seed: int = typer.Option(DEMO_SEED, help="simulator scene seed (the default scene's distractor is detected)"),
+    out: Path = typer.Option(OUT_DIR, help="folder for request.json, decision.json, report.html, images/ and logs/"),
 ) -> None:
     """Run the six services locally, send one /v1/select for a sim scene with novel distractors, write an HTML report."""
     run_demo(seed=seed, out_dir=out)

@@ -13,6 +13,7 @@ from gateway.stages import HttpStages
 from shared.contracts import SelectResponse
 from shared.settings import Settings
 from shared.tensors import encode_png
+from tests.auth_fixtures import ROBOT_HEADERS
 from tests.contracts.hops import MODES, RECORDINGS, fault, load_hops, load_select, replay_transports
 
 REOI_KEYS = {"rollout_safety", "segment_obs", "depth_obs", "distractors", "rollout_plans", "segment_frames",
@@ -23,7 +24,7 @@ DIRECT_KEYS = {"rollout_plans", "segment_frames", "depth_frames", "verify", "tot
 def _gateway(tmp_path, mode: str, faults=None) -> TestClient:
     settings = Settings(record_dir=tmp_path, stage_timeout_s=5.0)
     stages = HttpStages(settings, transports=replay_transports(load_hops(mode), faults))
-    return TestClient(create_app(settings, stages=stages))
+    return TestClient(create_app(settings, stages=stages), headers=ROBOT_HEADERS)
 
 
 def _post(tmp_path, mode: str, body: dict | None = None, faults=None):
@@ -37,11 +38,13 @@ def _manifest() -> dict:
 
 @pytest.mark.parametrize("mode", MODES)
 def test_replay_gives_the_recorded_decision(tmp_path, mode):
-    recorded = load_select(mode)["response"]
+    recorded = SelectResponse.model_validate(load_select(mode)["response"]).model_dump()  # + reason codes
     response = _post(tmp_path, mode)
     assert response.status_code == 200, response.text
     answer = SelectResponse.model_validate(response.json()).model_dump()
-    assert set(response.json()) == {"decision", "selected", "plans", "distractors", "timings_ms", "request_id"}
+    assert set(response.json()) == {"decision", "selected", "reason_code", "plans", "distractors", "timings_ms",
+                                    "request_id", "decision_id"}
+    assert answer["reason_code"] == "verified"
     for key in ("decision", "selected", "plans", "distractors"):
         assert answer[key] == recorded[key], key
     assert set(answer["timings_ms"]) == set(recorded["timings_ms"])
@@ -70,7 +73,8 @@ def test_a_failing_stage_escalates(tmp_path, service, path, kind):
     assert response.status_code == 200
     answer = response.json()
     assert answer["decision"] == "escalate" and answer["selected"] is None
-    assert all(p["status"] == "unsafe" and p["reason"].startswith(f"stage {service} failed") for p in answer["plans"])
+    assert all(p["status"] == "unsafe" and p["reason"] == f"stage {service} failed" for p in answer["plans"])
+    assert answer["reason_code"] == "stage_failed"
     assert len(answer["plans"]) == len(load_select("reoi")["request"]["plans"])
 
 
@@ -81,7 +85,7 @@ def test_a_stage_answer_of_the_wrong_shape_escalates(tmp_path):
             frames = hop.response["frames"]
             frames["shape"] = [frames["shape"][0] + 1, *frames["shape"][1:]]  # claims one plan too many
     settings = Settings(record_dir=tmp_path)
-    with TestClient(create_app(settings, stages=HttpStages(settings, replay_transports(hops)))) as client:
+    with TestClient(create_app(settings, stages=HttpStages(settings, replay_transports(hops))), headers=ROBOT_HEADERS) as client:
         answer = client.post("/v1/select", json=load_select("reoi")["request"]).json()
     assert answer["decision"] == "escalate" and answer["plans"][0]["reason"].startswith("stage world_model failed")
 

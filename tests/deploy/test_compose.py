@@ -93,3 +93,15 @@ def test_docker_compose_validates_the_file():
     result = subprocess.run([tool, "-f", str(ROOT / "compose.yaml"), "config", "-q"], capture_output=True, text=True,
                             timeout=60, cwd=ROOT)
     assert result.returncode == 0, result.stderr
+
+
+def test_credentials_come_from_docker_secrets_and_only_the_gateway_holds_robot_keys():
+    secrets = yaml.safe_load((ROOT / "compose.yaml").read_text())["secrets"]
+    defaults = {name: Settings.model_fields[f"{name}_file"].default for name in ("api_keys", "service_token")}
+    assert {name: ROOT / s["file"] for name, s in secrets.items()} == defaults, "where `reoi keys init` writes them"
+    for name in SERVICES:
+        svc = COMPOSE[compose_name(name)]
+        assert svc["environment"]["REOI_SERVICE_TOKEN_FILE"] == "/run/secrets/service_token"
+        robot = name == "gateway"
+        assert set(svc["secrets"]) == ({"api_keys", "service_token"} if robot else {"service_token"})
+        assert ("REOI_API_KEYS_FILE" in svc["environment"]) is robot

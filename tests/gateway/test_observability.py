@@ -11,11 +11,10 @@ import pytest
 from fastapi.testclient import TestClient
 
 from gateway.app import create_app
-from gateway.metrics import decision_reason
 from gateway.stages import HttpStages
-from shared.contracts import PlanResult, SelectResponse
 from shared.logs import configure_logging, reset_request_id, set_request_id
 from shared.settings import Settings
+from tests.auth_fixtures import ROBOT_HEADERS, ROBOT_NAME
 from tests.gateway.fakes import FakeStages, observation_png
 
 PLANS = [[[0.0, 0.0, 0.3, 0.0]] * 6] * 2
@@ -34,79 +33,48 @@ def _sample(metrics: str, name: str, **labels) -> float | None:
     return None
 
 
-class NamedClient:
-    """Stands in for the auth middleware: sets request.state.client_name."""
-
-    def __init__(self, app, name: str):
-        self.app, self.name = app, name
-
-    async def __call__(self, scope, receive, send):
-        if scope["type"] == "http":
-            scope.setdefault("state", {})["client_name"] = self.name
-        await self.app(scope, receive, send)
-
-
-def test_decisions_are_counted_by_mode_decision_reason_and_client(tmp_path):
+def test_decisions_are_counted_by_mode_decision_reason_code_and_client(tmp_path):
+    """client: the name of the robot key that authenticated the request."""
     app = create_app(Settings(record_dir=tmp_path), stages=FakeStages())
-    with TestClient(app) as client:
+    with TestClient(app, headers=ROBOT_HEADERS) as client:
         assert client.post("/v1/select", json=_body()).json()["decision"] == "execute"
         assert client.post("/v1/select", json=_body(mode="direct")).status_code == 200
         metrics = client.get("/metrics").text
-    assert _sample(metrics, "reoi_decisions_total", mode="reoi", decision="execute", reason="selected",
-                   client="anonymous") == 1.0
-    assert _sample(metrics, "reoi_decisions_total", mode="direct", decision="execute", reason="selected",
-                   client="anonymous") == 1.0
-
-
-def test_the_client_name_set_by_authentication_is_the_client_label(tmp_path):
-    app = create_app(Settings(record_dir=tmp_path), stages=FakeStages())
-    app.add_middleware(NamedClient, name="robot-7")
-    with TestClient(app) as client:
-        client.post("/v1/select", json=_body())
-        metrics = client.get("/metrics").text
-    assert _sample(metrics, "reoi_decisions_total", mode="reoi", decision="execute", reason="selected",
-                   client="robot-7") == 1.0
+    assert _sample(metrics, "reoi_decisions_total", mode="reoi", decision="execute", reason="verified",
+                   client=ROBOT_NAME) == 1.0
+    assert _sample(metrics, "reoi_decisions_total", mode="direct", decision="execute", reason="verified",
+                   client=ROBOT_NAME) == 1.0
 
 
 def test_stage_latency_and_errors_are_measured_around_each_call(tmp_path):
     app = create_app(Settings(record_dir=tmp_path), stages=FakeStages(fail="depth"))
-    with TestClient(app) as client:
+    with TestClient(app, headers=ROBOT_HEADERS) as client:
         answer = client.post("/v1/select", json=_body()).json()
         metrics = client.get("/metrics").text
     assert answer["decision"] == "escalate"
-    assert _sample(metrics, "reoi_decisions_total", mode="reoi", decision="escalate", reason="stage_failed:depth",
-                   client="anonymous") == 1.0
-    assert _sample(metrics, "reoi_stage_errors_total", stage="depth", operation="depth") == 1.0
+    assert _sample(metrics, "reoi_decisions_total", mode="reoi", decision="escalate", reason="stage_failed",
+                   client=ROBOT_NAME) == 1.0
+    assert _sample(metrics, "reoi_stage_errors_total", stage="depth", operation="depth", code="stage_failed") == 1.0
     assert _sample(metrics, "reoi_stage_seconds_count", stage="world_model", operation="rollout") >= 1.0
     assert _sample(metrics, "reoi_stage_seconds_count", stage="depth", operation="depth") == 1.0
-    assert _sample(metrics, "reoi_stage_errors_total", stage="world_model", operation="rollout") is None
-
-
-@pytest.mark.parametrize("reasons, code", [
-    (["stage depth failed: timed out"] * 3, "stage_failed:depth"),
-    (["stage gateway failed: KeyError: 3"] * 2, "stage_failed:gateway"),
-    (["collides with #6 at step 3", "fails the task"], "no_safe_plan"),
-])
-def test_escalation_reason_codes_are_few(reasons, code):
-    answer = SelectResponse(
-        decision="escalate", selected=None, distractors=[], timings_ms={}, request_id="r",
-        plans=[PlanResult(index=i, status="unsafe", reason=r, score=0.0) for i, r in enumerate(reasons)])
-    assert decision_reason(answer) == code
+    assert _sample(metrics, "reoi_stage_errors_total", stage="world_model", operation="rollout",
+                   code="stage_failed") is None
 
 
 def test_4xx_answers_and_process_metrics_are_served(tmp_path):
     app = create_app(Settings(record_dir=tmp_path, max_body_mb=0.5), stages=FakeStages())
-    with TestClient(app) as client:
+    with TestClient(app, headers=ROBOT_HEADERS) as client:
         assert client.post("/v1/select", json=_body(mode="dream")).status_code == 422
+        assert client.post("/v1/select", json=_body(), headers={"Authorization": "Bearer wrong"}).status_code == 401
         big = b"{" + b" " * 2**20 + b"}"
         assert client.post("/v1/select", content=big, headers={"content-type": "application/json"}).status_code == 413
         metrics = client.get("/metrics").text
     assert _sample(metrics, "reoi_requests_total", service="gateway", path="/v1/select", status="422") == 1.0
+    assert _sample(metrics, "reoi_requests_total", service="gateway", path="unmatched", status="401") == 1.0
     assert _sample(metrics, "reoi_requests_total", service="gateway", path="unmatched", status="413") == 1.0
     assert _sample(metrics, "process_resident_memory_bytes") > 0
     assert re.search(r"^python_info\{", metrics, re.M)
-    assert _sample(metrics, "reoi_decisions_total", mode="dream", decision="escalate", reason="no_safe_plan",
-                   client="anonymous") is None, "a rejected request is no decision"
+    assert "reoi_decisions_total{" not in metrics, "a rejected request is no decision"
 
 
 def test_json_logs_carry_the_request_id():
@@ -164,7 +132,7 @@ def test_a_span_per_stage_call_with_the_request_id(tmp_path, spans):
 
     app = create_app(Settings(record_dir=tmp_path), stages=FakeStages(fail="verifier"))
     app.state.tracer_provider = configure_tracing(app, "gateway", app.state.settings, exporter=spans)
-    with TestClient(app) as client:
+    with TestClient(app, headers=ROBOT_HEADERS) as client:
         client.post("/v1/select", json=_body(), headers={"X-Request-ID": "trace-me-1"})
         client.get("/healthz")
     finished = spans.get_finished_spans()
@@ -191,7 +159,7 @@ def test_stage_calls_carry_the_trace_context(tmp_path, spans):
     stages = HttpStages(settings, transports={"world_model": httpx.MockTransport(answer)})
     app = create_app(settings, stages=stages)
     app.state.tracer_provider = configure_tracing(app, "gateway", settings, exporter=spans)
-    with TestClient(app) as client:
+    with TestClient(app, headers=ROBOT_HEADERS) as client:
         client.post("/v1/select", json=_body(mode="direct"))
     assert seen, "the stage was called"
     match = re.fullmatch(r"00-([0-9a-f]{32})-([0-9a-f]{16})-[0-9a-f]{2}", seen[0]["traceparent"])

@@ -22,6 +22,7 @@ from schemathesis.generation.modes import GenerationMode  # noqa: E402
 
 from shared import contracts  # noqa: E402
 from shared.settings import Settings  # noqa: E402
+from tests.auth_fixtures import ROBOT_HEADERS, SERVICE_HEADERS  # noqa: E402
 from tests.openapi.bodies import reshape  # noqa: E402
 
 EXAMPLES = int(os.environ.get("REOI_SCHEMATHESIS_EXAMPLES", "25"))
@@ -34,11 +35,10 @@ REQUEST_MODELS = {
 
 
 def credentials(name: str, tmp_path) -> tuple[dict, dict[str, str]]:
-    """The one place for credentials: (Settings fields, headers every generated request carries) that let
-    schemathesis in at app `name`. None are needed yet; with authentication, the keys files go in the
-    fields and `{"Authorization": "Bearer <key>"}` in the headers (a robot key at the gateway, the
-    service token at a stage)."""
-    return {}, {}
+    """The one place for credentials: (Settings fields, headers every generated request and the schema's
+    own fetch carry) that let schemathesis in at app `name`: the session's robot key at the gateway, its
+    service token at a stage (tests/auth_fixtures.py; the keys files are already in the environment)."""
+    return {}, ROBOT_HEADERS if name == "gateway" else SERVICE_HEADERS
 
 
 def _gateway(tmp_path, **fields):
@@ -82,7 +82,7 @@ def _short(body) -> str:
 
 def server_errors(app, examples: int, headers: dict[str, str] | None = None) -> tuple[list[str], dict[str, int]]:
     """Run every operation of `app`'s schema: -> (a line per 5xx answer, operation -> requests sent)."""
-    schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+    schema = schemathesis.openapi.from_asgi("/openapi.json", app, headers=headers or {})
     failures: list[str] = []
     sent: dict[str, int] = {}
     for result in schema.get_all_operations():
