@@ -99,9 +99,10 @@ def server_errors(app, examples: int, headers: dict[str, str] | None = None) -> 
         def check(case, data) -> None:
             if operation.path in REQUEST_MODELS:
                 case.body = reshape(data.draw, case.body, REQUEST_MODELS[operation.path], {})
+            case.headers = {**(case.headers or {}), **(headers or {})}  # ours over a generated Authorization
             sent[operation.label] += 1
             try:  # in process, an exception that escapes the app is what a server answers with 500
-                status, text = (response := case.call(headers=headers or {})).status_code, response.text
+                status, text = (response := case.call()).status_code, response.text
             except Exception as exc:  # noqa: BLE001
                 status, text = 500, f"{type(exc).__name__}: {exc}"
             if status >= 500:
