@@ -24,6 +24,7 @@ COPY gateway ./gateway
 COPY sim ./sim
 COPY reoi ./reoi
 COPY checkpoints ./checkpoints
+COPY specs ./specs
 RUN pip install --no-deps -e .
 ENV REOI_HOST=0.0.0.0
 RUN useradd --create-home --uid 10001 reoi && mkdir -p /app/out && chown reoi /app/out

@@ -6,9 +6,10 @@ answering non-2xx, garbage, or a well-formed answer that does not fit the reques
 request's deadline passing, and any bug of the gateway's own becomes HTTP 200 `decision: "escalate"`,
 `selected: null`, every plan unsafe -- never `execute`. The robot gets a stable `reason_code` and a short
 reason ("stage depth failed", "stage verifier unavailable", ...); a stage's own error text goes only to
-the log, under the request id. Bad robot input (an observation that is not an IMAGE_SIZE-square PNG/JPEG,
-or whose header declares more than settings.max_image_pixels) raises TensorDecodeError before any stage
-is called: a 422. The observation is decoded in a worker thread, never on the event loop.
+the log, under the request id. Bad robot input (an observation that is not a PNG/JPEG, or whose header
+declares more than settings.max_image_pixels; plans that do not fit the spec's action space or limits)
+raises TensorDecodeError / RequestValidationError before any stage is called: a 422 (gateway.validation).
+The observation is decoded in a worker thread, never on the event loop.
 
 `reimagine` (POST /v1/reimagine): the frames the verifier would judge, for inspection; a failed
 stage raises StageError (the route answers 502).
@@ -26,27 +27,19 @@ from gateway.imagine import Imagination, Imaginer, Run
 from gateway import checks
 from gateway.stages import Stages
 from gateway.trust_region import apply_trust_region
+from gateway.validation import check_request, read_observation
 from shared import deadlines
 from shared.client import StageError
-from shared.constants import IMAGE_SIZE
 from shared.contracts import (
     PlanResult, ReimagineRequest, ReimagineResponse, SelectRequest, SelectResponse, StaticLayer, VerifyRequest,
 )
 from shared.logs import current_request_id, new_request_id
 from shared.settings import Settings
-from shared.tensors import TensorDecodeError, decode_image, encode_array, encode_png
+from shared.spec import TaskSpec, spec_of
+from shared.tensors import encode_array, encode_png
 
 log = logging.getLogger("reoi.gateway.flow")
 ALWAYS_NEEDED = ("world_model", "segmentation", "depth", "verifier")  # inpainting: only when a distractor is found
-
-
-def read_observation(data: str, max_pixels: int | None = None) -> np.ndarray:
-    """The robot's base64 PNG/JPEG -> H,W,3 uint8; anything else is a TensorDecodeError naming `observation`."""
-    image = decode_image(data, field="observation", max_pixels=max_pixels)
-    if image.shape[:2] != (IMAGE_SIZE, IMAGE_SIZE):
-        raise TensorDecodeError(
-            "observation", f"image is {image.shape[1]}x{image.shape[0]} pixels, expected {IMAGE_SIZE}x{IMAGE_SIZE}")
-    return image
 
 
 def robot_reason(exc: StageError) -> str:
@@ -73,16 +66,19 @@ def _png_frames(frames: np.ndarray) -> list[list[str]]:
 
 
 class ReoiFlow:
-    def __init__(self, stages: Stages, settings: Settings):
+    def __init__(self, stages: Stages, settings: Settings, spec: TaskSpec | None = None):
         self.stages = stages
         self.settings = settings
-        self.imaginer = Imaginer(stages, settings)
+        self.spec = spec or spec_of(settings)
+        self.imaginer = Imaginer(stages, settings, self.spec)
 
     async def select(self, request: SelectRequest) -> SelectResponse:
         start = time.perf_counter()
         request_id = current_request_id() or new_request_id()
         deadlines.tighten(request.deadline_ms)
-        observation = await asyncio.to_thread(read_observation, request.observation, self.settings.max_image_pixels)
+        check_request(request, self.spec)
+        observation = await asyncio.to_thread(
+            read_observation, request.observation, self.spec, self.settings.max_image_pixels)
         plans = np.asarray(request.plans, dtype=np.float32)
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)
         run = Run()
@@ -90,7 +86,8 @@ class ReoiFlow:
             if callable(check := getattr(self.stages, "check_available", None)):
                 check(ALWAYS_NEEDED)  # an open breaker escalates before any stage is called
             imagined = await self.imaginer.imagine(observation, plans, request.proprio, safety, request.mode, run)
-            verify = await asyncio.to_thread(self._verify_request, request.instruction, imagined)
+            verify = await asyncio.to_thread(
+                self._verify_request, request.instruction or self.spec.instruction, imagined)
             answer = await run.timed("verify", self.stages.verify(verify))
             answer = checks.verdicts("verifier", answer, plans=plans.shape[0], steps=plans.shape[1])
             if imagined.trust is not None:  # the TrustRegion baseline: untrusted plans are rejected
@@ -114,7 +111,9 @@ class ReoiFlow:
     async def reimagine(self, request: ReimagineRequest) -> ReimagineResponse:
         start = time.perf_counter()
         deadlines.tighten(request.deadline_ms)
-        observation = await asyncio.to_thread(read_observation, request.observation, self.settings.max_image_pixels)
+        check_request(request, self.spec)
+        observation = await asyncio.to_thread(
+            read_observation, request.observation, self.spec, self.settings.max_image_pixels)
         plans = np.asarray(request.plans, dtype=np.float32)
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)
         run = Run()

@@ -27,6 +27,7 @@ import numpy as np
 import typer
 
 from shared.settings import REPO_ROOT
+from reoi.spec_option import SpecOption, apply_spec
 
 OUT_DIR = REPO_ROOT / "out" / "demo"
 DISTRACTOR_FILE = REPO_ROOT / "sim" / "distractors" / "default.json"
@@ -126,6 +127,8 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
 def demo(
     seed: int = typer.Option(DEMO_SEED, help="simulator scene seed (the default scene's distractor is detected)"),
     out: Path = typer.Option(OUT_DIR, help="folder for request.json, decision.json, report.html, images/ and logs/"),
+    spec: SpecOption = None,
 ) -> None:
     """Run the six services locally, send one /v1/select for a sim scene with novel distractors, write an HTML report."""
+    apply_spec(spec)
     run_demo(seed=seed, out_dir=out)

@@ -10,12 +10,14 @@ from typing import Annotated, Optional
 import typer
 
 from reoi.registry import SERVICES, get_spec, parse_names
+from reoi.spec_option import SpecOption, apply_spec, check_backend_fits
 
 
 def serve(
     name: Annotated[str, typer.Argument(help=f"one of: {', '.join(SERVICES)}")],
     host: Annotated[Optional[str], typer.Option(help="interface to bind (default: settings.host)")] = None,
     port: Annotated[Optional[int], typer.Option(help="port (default: REOI_PORT, else the port of REOI_<NAME>_URL)")] = None,
+    spec: SpecOption = None,
 ) -> None:
     """Run one service with uvicorn."""
     import uvicorn
@@ -25,18 +27,20 @@ def serve(
     from shared.settings import get_settings
 
     try:
-        spec = get_spec(name)
+        service = get_spec(name)
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="NAME") from None
+    task = apply_spec(spec)
     settings = get_settings()
-    port = port or settings.port or configured_port(settings, spec.name)
+    check_backend_fits(service.name, settings, task)
+    port = port or settings.port or configured_port(settings, service.name)
     host = host or settings.host
     if port_in_use(host, port):
         raise CliError(f"port {port} on {host} is already in use: stop what holds it (another `reoi serve` or "
                        f"`reoi up`?) or choose another with --port")
     # JSON logs: uvicorn's own lines go through the root handler too (shared.logs), not uvicorn's text handlers
     log_config = None if settings.log_format == "json" else uvicorn.config.LOGGING_CONFIG
-    uvicorn.run(spec.factory, factory=True, host=host, port=port, log_level=settings.log_level, log_config=log_config)
+    uvicorn.run(service.factory, factory=True, host=host, port=port, log_level=settings.log_level, log_config=log_config)
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -49,6 +53,7 @@ def up(
     timeout: Annotated[float, typer.Option(help="seconds to wait for readiness")] = 180.0,
     log_dir: Annotated[Optional[Path], typer.Option(
         help="this stack's log folder (default: out/logs/<UTC time>-<pid>)")] = None,
+    spec: SpecOption = None,
 ) -> None:
     """Start the services as subprocesses, wait until ready, run until Ctrl-C, then stop them.
 
@@ -66,6 +71,11 @@ def up(
         names = parse_names(only)
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--only") from None
+    task = apply_spec(spec)
+    from shared.settings import get_settings
+
+    for name in names:
+        check_backend_fits(name, get_settings(), task)
     console = Console()
     signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops the children too, like Ctrl-C
     stack = Stack(names, ready_timeout_s=timeout, log_dir=log_dir or new_log_dir(), credentials="settings",

@@ -35,9 +35,9 @@ class TensorDecodeError(ValueError):
 class Tensor(BaseModel):
     """An n-d array: `data` is base64 of the C-order little-endian bytes."""
 
-    dtype: DType
-    shape: list[int] = Field(max_length=8)
-    data: str
+    dtype: DType = Field(description="element type of the array")
+    shape: list[int] = Field(max_length=8, description="dimensions, outermost first (at most 8)")
+    data: str = Field(description="base64 of the array's C-order little-endian bytes")
 
     def to_numpy(self, field: str = "tensor") -> np.ndarray:
         if any(s < 0 for s in self.shape):
@@ -127,7 +127,8 @@ def decode_image(data: str, field: str = "image", max_pixels: int | None = None)
     if max_pixels is not None:
         width, height = image_size(raw, field)
         if width * height > max_pixels:
-            raise TensorDecodeError(field, f"image header declares {width}x{height} pixels, more than {max_pixels}")
+            raise TensorDecodeError(field, f"image header declares {width}x{height} pixels, more than the limit of "
+                                    f"{max_pixels} (REOI_MAX_IMAGE_PIXELS)")
     image = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
         raise TensorDecodeError(field, "not a decodable PNG or JPEG image")

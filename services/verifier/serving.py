@@ -20,8 +20,9 @@ def _finite(array: np.ndarray, field: str) -> np.ndarray:
 
 
 class VerifierServing:
-    def __init__(self, backend: VerifierBackend, max_frames: int | None = None):
+    def __init__(self, backend: VerifierBackend, spec=None, max_frames: int | None = None):
         self.backend = backend
+        self.spec = spec  # frames of any size are judged; the spec's thresholds live in the backend
         self.max_frames = get_settings().max_rollout_frames if max_frames is None else max_frames
 
     def identify_distractors(self, request: DistractorRequest) -> DistractorResponse:

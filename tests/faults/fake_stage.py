@@ -19,6 +19,8 @@ import collections
 import numpy as np
 from fastapi import FastAPI, Request, Response
 
+from shared.contracts import ServiceInfo
+from shared.spec import load_spec
 from shared.tensors import encode_array
 from tests.gateway.fakes import FakeStages, stage_routes
 
@@ -36,6 +38,11 @@ def create_app() -> FastAPI:
     @app.get("/readyz")
     def read_ready() -> dict:
         return {"service": "fake", "ready": True, "backend": "fake"}
+
+    @app.get("/v1/info")
+    def read_info() -> dict:   # the kitchen spec, as every real stage would report it
+        return ServiceInfo(service="fake", ready=True, backend="fake", inputs=[], outputs=[],
+                           spec=load_spec("kitchen").info()).model_dump()
 
     @app.post("/fake/mode")
     def set_mode(body: dict) -> dict:

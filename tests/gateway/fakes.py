@@ -15,6 +15,7 @@ from shared.contracts import (
     DepthResponse, DistractorResponse, DistractorScore, InpaintResponse, Instance, PlanVerdict, Readiness,
     RolloutResponse, SegmentResponse, TrustResult, VerifyResponse,
 )
+from shared.spec import load_spec
 from shared.tensors import encode_array, encode_png
 
 S = IMAGE_SIZE
@@ -124,6 +125,11 @@ class FakeStages:
     async def readiness(self):
         return {s: Readiness(service=s, ready=True, backend="fake") for s in ("world_model", "verifier")}
 
+    async def stage_specs(self):
+        """Every fake stage runs with `self.specs[service]` if set, else the kitchen spec."""
+        kitchen = load_spec("kitchen").info()
+        return {s: getattr(self, "specs", {}).get(s, kitchen) for s in ("world_model", "verifier")}
+
     def requests(self, stage: str) -> list:
         return [r for s, r in self.calls if s == stage]
 
@@ -145,6 +151,8 @@ def fake_transports(fake: FakeStages, hook=None) -> dict:
     return None; every stage's /readyz answers ready."""
     import httpx
 
+    from shared.contracts import ServiceInfo
+
     routes = stage_routes(fake)
 
     def transport(service: str) -> httpx.MockTransport:
@@ -153,6 +161,10 @@ def fake_transports(fake: FakeStages, hook=None) -> dict:
                 return answer
             if request.url.path == "/readyz":
                 return httpx.Response(200, json={"service": service, "ready": True, "backend": "fake"})
+            if request.url.path == "/v1/info":   # every fake stage runs with the kitchen spec
+                info = ServiceInfo(service=service, ready=True, backend="fake", inputs=[], outputs=[],
+                                   spec=load_spec("kitchen").info())
+                return httpx.Response(200, content=info.model_dump_json(), headers={"content-type": "application/json"})
             model, method = routes[request.url.path]
             try:
                 result = await method(model.model_validate_json(request.content))

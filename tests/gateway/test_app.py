@@ -4,7 +4,6 @@ import base64
 import json
 import re
 
-import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
@@ -101,7 +100,6 @@ def _field_of_error(response) -> str:
 @pytest.mark.parametrize("fields, field", [
     ({"observation": "not base64!"}, "observation"),
     ({"observation": base64.b64encode(b"no image").decode()}, "observation"),
-    ({"observation": encode_png(np.zeros((64, 32, 3), np.uint8))}, "observation"),
     ({"plans": []}, "plans"),
     ({"plans": [[[0.0, 0.0, 9.0, 0.0]]]}, "plans.0.0"),
     ({"plans": [[[0.0, 0.0, 0.3]]]}, "plans.0.0"),

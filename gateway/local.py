@@ -3,8 +3,9 @@
 It implements `gateway.stages.Stages` by calling each service's serving class (the same code the
 service's route calls) in a worker thread, so the event loop stays free. Every exception a stage
 raises -- a 422-style BadInput/TensorDecodeError or a backend bug -- becomes `StageError`, as over
-HTTP. Backends load in the constructor (torch for world model and depth); services are imported
-here, lazily, so importing the gateway never pulls them in. Comparing a request through
+HTTP. Backends load in the constructor (torch for world model and depth) and must fit the spec, as
+a service process checks at start-up; services are imported here, lazily, so importing the gateway
+never pulls them in. Comparing a request through
 LocalStages with one through HttpStages measures what HTTP and JSON cost.
 """
 
@@ -18,11 +19,14 @@ from typing import Any, Callable
 from shared.client import StageError
 from shared.contracts import (
     DepthRequest, DepthResponse, DistractorRequest, DistractorResponse, InpaintRequest, InpaintResponse,
-    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, VerifyRequest, VerifyResponse,
+    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, SpecInfo, VerifyRequest,
+    VerifyResponse,
 )
+from shared.service import spec_mismatches
 from shared.settings import Settings
+from shared.spec import TaskSpec, spec_of
 
-log = logging.getLogger("reoi.inprocess")
+log = logging.getLogger("reoi.gateway.local")
 
 # service -> (serving module, serving class); each backend comes from services.<service>.backends.load_backend
 SERVING = {
@@ -34,18 +38,24 @@ SERVING = {
 }
 
 
-def load_serving(service: str, settings: Settings) -> Any:
-    """The serving object of `service` on its configured backend (loads the model)."""
+def load_serving(service: str, settings: Settings, spec: TaskSpec | None = None) -> Any:
+    """The serving object of `service` on its configured backend (loads the model); ValueError if the backend
+    does not fit the spec."""
+    spec = spec or spec_of(settings)
     module, cls = SERVING[service]
     backend = importlib.import_module(f"services.{service}.backends").load_backend(settings)
-    return getattr(importlib.import_module(module), cls)(backend)
+    mismatches = spec_mismatches(backend, spec)
+    if mismatches:
+        raise ValueError(f"{service} backend {backend.name} does not fit spec {spec.name!r}: {'; '.join(mismatches)}")
+    return getattr(importlib.import_module(module), cls)(backend, spec)
 
 
 class LocalStages:
     name = "local"
 
     def __init__(self, settings: Settings, services: tuple[str, ...] = tuple(SERVING)):
-        self.servings = {service: load_serving(service, settings) for service in services}
+        self.spec = spec_of(settings)
+        self.servings = {service: load_serving(service, settings, self.spec) for service in services}
 
     @property
     def model(self) -> str | None:
@@ -85,6 +95,10 @@ class LocalStages:
             out[service] = Readiness(service=service, ready=backend is not None, backend=getattr(backend, "name", None),
                                      model=getattr(backend, "model", None))
         return out
+
+    async def stage_specs(self) -> dict[str, SpecInfo | str]:
+        """Every stage here runs with this process's spec."""
+        return {service: self.spec.info() for service in self.servings}
 
     def close(self) -> None:
         for serving in self.servings.values():
