@@ -18,8 +18,9 @@ from fastapi.responses import JSONResponse
 from gateway.agreement import gateway_info, stage_agreement
 from gateway.breakers import BreakerCollector
 from gateway.flow import ReoiFlow, robot_reason
+from gateway.metrics import GatewayMetrics
 from gateway.records import DecisionRecorder, RecordError, new_decision_id
-from gateway.stages import HttpStages, Stages
+from gateway.stages import HttpStages, InstrumentedStages, Stages
 from shared.client import StageError
 from shared.contracts import (
     ErrorDetail, ErrorResponse, PlanResult, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest,
@@ -46,7 +47,8 @@ _SELECT_EXAMPLE = {
 
 
 def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) -> ReoiFlow:
-    return ReoiFlow(stages, request.app.state.settings, request.app.state.spec)
+    state = request.app.state
+    return ReoiFlow(InstrumentedStages(stages, state.gateway_metrics, state.tracer_provider), state.settings, state.spec)
 
 
 FlowDep = Annotated[ReoiFlow, Depends(get_flow)]
@@ -77,7 +79,8 @@ async def create_selection(
         await asyncio.to_thread(request.app.state.recorder.record, body, answer, await request.body(), client)
     except RecordError as exc:
         log.error("escalating decision %s: %s", answer.decision_id, exc)
-        return unrecorded(answer)
+        answer = unrecorded(answer)
+    request.app.state.gateway_metrics.count_decision(body.mode, answer, client)
     return answer
 
 
@@ -141,6 +144,7 @@ def create_app(settings: Settings | None = None, stages: Stages | None = None, i
     app.state.metrics.registry.register(BreakerCollector(lambda: getattr(app.state.backend, "breakers", {})))
     app.state.recorder = DecisionRecorder(settings.record_dir)
     app.state.readiness_checks.append(lambda app: app.state.recorder.problem())
+    app.state.gateway_metrics = GatewayMetrics(app.state.metrics.registry)
     return app
 
 

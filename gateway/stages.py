@@ -5,18 +5,20 @@
 rejects). `HttpStages` calls the services over HTTP; `gateway.local.LocalStages` calls their
 serving classes in this process (no HTTP). `stage_specs` is what each stage's GET /v1/info says its
 spec is (the gateway is not ready while one disagrees with its own). Tests pass `transports` to replay recorded responses.
+`InstrumentedStages` wraps either with the gateway's stage metrics and trace spans.
 """
 
 from __future__ import annotations
 
 import asyncio
 import time
-from typing import Protocol
+from typing import Any, Protocol
 
 import httpx
 
 from shared.auth import read_service_token
 from gateway.breakers import Breaker
+from gateway.metrics import GatewayMetrics
 from shared.client import ServiceClient
 from shared.contracts import (
     DepthRequest, DepthResponse, DistractorRequest, DistractorResponse, InpaintRequest, InpaintResponse,
@@ -25,6 +27,7 @@ from shared.contracts import (
     VerifyResponse,
 )
 from shared.settings import Settings
+from shared.tracing import stage_span
 
 STAGE_SERVICES = ("world_model", "segmentation", "inpainting", "depth", "verifier")
 READYZ_TIMEOUT_S = 1.0  # a stage that cannot say whether it is ready within this is not
@@ -152,3 +155,50 @@ class HttpStages:
 
     async def aclose(self) -> None:
         await asyncio.gather(*(client.aclose() for client in self.clients.values()))
+
+
+# operation (a Stages method) -> the stage service that answers it
+OPERATIONS = {"rollout": "world_model", "segment": "segmentation", "inpaint": "inpainting", "depth": "depth",
+              "distractors": "verifier", "verify": "verifier"}
+
+
+class InstrumentedStages:
+    """Any Stages, each call timed (`reoi_stage_seconds`), its failures counted by reason code
+    (`reoi_stage_errors_total`) and, with tracing on, wrapped in a span carrying the request id
+    (`shared.tracing.stage_span`). Everything else (readiness, health, breakers, ...) is the wrapped one's."""
+
+    def __init__(self, stages: Stages, metrics: GatewayMetrics, tracer_provider: Any = None):
+        self.stages, self.metrics, self.tracer_provider = stages, metrics, tracer_provider
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stages, name)
+
+    async def _call(self, operation: str, request: Any) -> Any:
+        stage = OPERATIONS[operation]
+        start = time.perf_counter()
+        try:
+            with stage_span(self.tracer_provider, stage, operation):
+                return await getattr(self.stages, operation)(request)
+        except Exception as exc:  # a cancelled call (another stage failed first) is not this stage's error
+            self.metrics.stage_errors.labels(stage, operation, getattr(exc, "code", "gateway_error")).inc()
+            raise
+        finally:
+            self.metrics.stage_latency.labels(stage, operation).observe(time.perf_counter() - start)
+
+    async def rollout(self, request: RolloutRequest) -> RolloutResponse:
+        return await self._call("rollout", request)
+
+    async def segment(self, request: SegmentRequest) -> SegmentResponse:
+        return await self._call("segment", request)
+
+    async def inpaint(self, request: InpaintRequest) -> InpaintResponse:
+        return await self._call("inpaint", request)
+
+    async def depth(self, request: DepthRequest) -> DepthResponse:
+        return await self._call("depth", request)
+
+    async def distractors(self, request: DistractorRequest) -> DistractorResponse:
+        return await self._call("distractors", request)
+
+    async def verify(self, request: VerifyRequest) -> VerifyResponse:
+        return await self._call("verify", request)

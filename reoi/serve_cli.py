@@ -38,7 +38,9 @@ def serve(
     if port_in_use(host, port):
         raise CliError(f"port {port} on {host} is already in use: stop what holds it (another `reoi serve` or "
                        f"`reoi up`?) or choose another with --port")
-    uvicorn.run(service.factory, factory=True, host=host, port=port, log_level=settings.log_level)
+    # JSON logs: uvicorn's own lines go through the root handler too (shared.logs), not uvicorn's text handlers
+    log_config = None if settings.log_format == "json" else uvicorn.config.LOGGING_CONFIG
+    uvicorn.run(service.factory, factory=True, host=host, port=port, log_level=settings.log_level, log_config=log_config)
 
 
 def _interrupt(signum: int, frame: object) -> None:

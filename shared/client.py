@@ -15,6 +15,7 @@ from pydantic import BaseModel, ValidationError
 
 from shared import deadlines
 from shared.logs import REQUEST_ID_HEADER, current_request_id
+from shared.tracing import inject_trace_context
 
 ResponseT = TypeVar("ResponseT", bound=BaseModel)
 
@@ -67,6 +68,7 @@ class ServiceClient:
         headers = {"content-type": "application/json"}
         if (rid := current_request_id()) is not None:
             headers[REQUEST_ID_HEADER] = rid
+        inject_trace_context(headers)  # traceparent, when tracing is on
         timeout_s, by_deadline = self._client.timeout.read, False
         if (left := deadlines.remaining_s()) is not None:
             if left <= 0:

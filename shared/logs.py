@@ -2,7 +2,11 @@
 
 A client's id is accepted only if it is 1-128 characters of [A-Za-z0-9._:-] (`accept_request_id`;
 anything else is replaced by a new id), and log lines show the id with any other character replaced
-by `?`, so a request id can never forge log text."""
+by `?`, so a request id can never forge log text.
+
+Two line formats (settings.log_format): `text`, `time level service [request id] logger: message`, and
+`json`, one JSON object per line (python-json-logger) with the same fields as keys, for a log shipper.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +16,7 @@ import re
 import uuid
 
 REQUEST_ID_HEADER = "X-Request-ID"
+LOG_FORMATS = ("text", "json")
 REQUEST_ID_MAX = 128
 _VALID_ID = re.compile(r"[A-Za-z0-9._:-]{1,%d}" % REQUEST_ID_MAX)
 _UNSAFE = re.compile(r"[^A-Za-z0-9._:-]")
@@ -55,16 +60,31 @@ class _RequestIdFilter(logging.Filter):
         return True
 
 
-def configure_logging(service: str, level: str = "info") -> logging.Logger:
-    """Root handler printing `time level service [request id] message`; idempotent."""
+def _formatter(service: str, fmt: str) -> logging.Formatter:
+    if fmt == "json":
+        from pythonjsonlogger.core import RESERVED_ATTRS
+        from pythonjsonlogger.json import JsonFormatter
+
+        return JsonFormatter(
+            ["asctime", "levelname", "name", "request_id", "message"], static_fields={"service": service},
+            rename_fields={"asctime": "time", "levelname": "level", "name": "logger"},
+            reserved_attrs=[*RESERVED_ATTRS, "color_message"],  # uvicorn's ANSI-coloured copy of the message
+        )
+    if fmt != "text":
+        raise ValueError(f"unknown log format {fmt!r}; known: {', '.join(LOG_FORMATS)}")
+    return logging.Formatter(f"%(asctime)s %(levelname)s {service} [%(request_id)s] %(name)s: %(message)s")
+
+
+def configure_logging(service: str, level: str = "info", fmt: str = "text") -> logging.Logger:
+    """One root handler printing every line with the request id, in `fmt` (text | json); idempotent
+    (a second call with another format or service switches the handler's formatter)."""
     root = logging.getLogger()
-    if not any(getattr(h, "_reoi", False) for h in root.handlers):
+    handler = next((h for h in root.handlers if getattr(h, "_reoi", False)), None)
+    if handler is None:
         handler = logging.StreamHandler()
         handler._reoi = True  # type: ignore[attr-defined]
         handler.addFilter(_RequestIdFilter())
-        handler.setFormatter(
-            logging.Formatter(f"%(asctime)s %(levelname)s {service} [%(request_id)s] %(name)s: %(message)s")
-        )
         root.addHandler(handler)
+    handler.setFormatter(_formatter(service, fmt))
     root.setLevel(level.upper())
     return logging.getLogger(f"reoi.{service}")

@@ -18,7 +18,9 @@ from typing import Any, Awaitable, Callable, Protocol
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
-from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
+from prometheus_client import (
+    CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, PlatformCollector, ProcessCollector, generate_latest,
+)
 from starlette.datastructures import Headers, MutableHeaders
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -31,6 +33,7 @@ from shared.logs import REQUEST_ID_HEADER, accept_request_id, configure_logging,
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
 from shared.tensors import Tensor, TensorDecodeError
+from shared.tracing import configure_tracing
 
 
 # The error answers every stage route documents in its OpenAPI (`responses=` of its route).
@@ -130,11 +133,16 @@ def spec_mismatches(backend: Any, spec: TaskSpec) -> list[str]:
 
 
 class ServiceMetrics:
-    """Prometheus metrics in a registry of the app's own (several apps may live in one test process)."""
+    """Prometheus metrics in a registry of the app's own (several apps may live in one test process):
+    every answer by route and status (4xx and 5xx included: a 413 or 422 is counted under its status),
+    request latency, and the process (CPU, memory, open files) and platform (Python version)."""
 
     def __init__(self, service: str):
         self.registry = CollectorRegistry()
-        self.requests = Counter("reoi_requests", "HTTP requests", ["service", "path", "status"], registry=self.registry)
+        ProcessCollector(registry=self.registry)
+        PlatformCollector(registry=self.registry)
+        self.requests = Counter("reoi_requests", "HTTP answers by route and status", ["service", "path", "status"],
+                                registry=self.registry)
         self.latency = Histogram(
             "reoi_request_seconds", "HTTP request latency", ["service", "path"], registry=self.registry,
             buckets=(0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10),
@@ -259,7 +267,7 @@ def create_service_app(
     the /readyz body once this process itself is ready (the gateway's asks its stages and breakers). The spec
     (`settings.spec`) loads here, so a bad one stops the process at start-up; a backend that does not fit it is
     never made ready."""
-    log = configure_logging(name, settings.log_level)
+    log = configure_logging(name, settings.log_level, settings.log_format)
     metrics = ServiceMetrics(name)
     spec = spec_of(settings)
 
@@ -286,6 +294,8 @@ def create_service_app(
         if app.state.backend is None:
             threading.Thread(target=_load, args=(app,), name=f"{name}-load", daemon=True).start()
         yield
+        if app.state.tracer_provider is not None:
+            app.state.tracer_provider.shutdown()  # flushes the batched spans
         backend = app.state.backend
         if callable(aclose := getattr(backend, "aclose", None)):
             await aclose()
@@ -313,6 +323,7 @@ def create_service_app(
         RequestContext, service=name, metrics=metrics, default_deadline_ms=settings.default_deadline_ms,
         max_body_bytes=int(min(settings.max_body_mb, settings.gateway_max_body_mb if gateway else math.inf) * 2**20),
     )
+    app.state.tracer_provider = configure_tracing(app, name, settings)
 
     @app.get("/healthz", tags=["ops"])
     def read_health() -> dict:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -30,6 +31,15 @@ class Settings(BaseSettings):
     log_level: str = Field(
         "info", description="log level of every process: debug, info, warning, error; `debug` also makes the `reoi` "
         "CLI print tracebacks")
+    log_format: Literal["text", "json"] = Field(
+        "text", description="log lines: text (time level service [request id] logger: message) or json (one "
+        "object per line with the same fields, for a log shipper)")
+    otel_exporter: Literal["none", "console", "otlp"] = Field(
+        "none", description="OpenTelemetry tracing (needs the `otel` extra): none (off), console (spans printed "
+        "to stdout) or otlp (OTLP/HTTP to otel_endpoint); spans per request and, in the gateway, per stage call")
+    otel_endpoint: str | None = Field(
+        None, description="otlp exporter: the collector's traces URL, e.g. http://collector:4318/v1/traces "
+        "(default: the exporter's own, OTEL_EXPORTER_OTLP_TRACES_ENDPOINT or localhost:4318)")
     spec: str = Field(
         "kitchen", description="the task spec every process runs with: a name in specs/ (specs/<name>.yaml) or a "
         "YAML path; image size, action space, plan limits, labels and thresholds come from it")

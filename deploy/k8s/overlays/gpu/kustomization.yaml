@@ -1,7 +1,7 @@
 # The world model and depth on NVIDIA GPUs (one each per replica, through the NVIDIA device plugin's
 # nvidia.com/gpu resource); the other four processes as in the CPU overlay.
 #   docker build -f docker/Dockerfile --target torch -t reoi:torch-cuda \
-#       --build-arg TORCH_INDEX_URL=<PyTorch's CUDA wheel index> .
+#       --build-arg TORCH_VARIANT=cu128 .       # CUDA wheels (docker/Dockerfile)
 #   kubectl apply -k deploy/k8s/overlays/gpu
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
