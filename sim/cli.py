@@ -79,6 +79,24 @@ def check_distractors(path: Path = typer.Argument(..., help="distractor JSON fil
     typer.echo(f"{path}: {len(specs)} distractors: {', '.join(s.name for s in specs)}")
 
 
+@app.command("distractors")
+def distractors_command(
+    seed: int = typer.Option(..., min=0, help="generator seed: < 1000 calibration sets, >= 1000 report sets "
+                             "(protocol: sim/README.md)"),
+    count: int = typer.Option(6, min=1, help="distractor entries in the file"),
+    out: Path = typer.Option(..., help="distractor JSON file to write"),
+) -> None:
+    """Write a procedurally generated distractor file (shapes, sizes, colours near known ones, patterns)."""
+    from sim.generator import dumps_distractors, generate_distractors, is_report_seed
+
+    data = generate_distractors(seed, count)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(dumps_distractors(data))
+    role = "report set: never tune on it" if is_report_seed(seed) else "calibration set"
+    typer.echo(f"wrote {count} distractors (seed {seed}, {role}) to {out}: "
+               + ", ".join(d["name"] for d in data["distractors"]))
+
+
 # The evaluation lives with the world model (it needs torch); its module imports torch lazily.
 from services.world_model.evaluate import eval_world_model  # noqa: E402
 

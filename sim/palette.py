@@ -1,7 +1,8 @@
 """Colours of every known (in-distribution) class, and the label each class carries.
 
 One place defines them: the renderer draws with these, and a colour-prototype segmenter can be
-built from them. Novel distractors (sim/distractors/*.json) must use colours far from all of these.
+built from them. The shipped distractor files (sim/distractors/*.json) use colours far from all of these;
+generated ones (sim/generator.py) may come as close as real objects do.
 
 The rendered colour of a surface is `PALETTE[name] * shade`, shade in about [0.55, 1.05]
 (Lambertian light + ambient), so prototypes should compare chromaticity rather than raw RGB.
