@@ -99,7 +99,8 @@ class Imaginer:
         obs = encode_array(observation[None])
         rollout, segmented, depth = await gather_or_cancel(
             run.timed("rollout_safety", self.stages.rollout(
-                RolloutRequest(observations=obs, proprio=proprio, plans=encode_array(safety_plan[None])))),
+                RolloutRequest(observations=obs, proprio=proprio, plans=encode_array(safety_plan[None]),
+                               return_novelty=self.settings.reoi_novelty))),
             run.timed("segment_obs", self.stages.segment(SegmentRequest(images=obs, return_overlay=True))),
             run.timed("depth_obs", self.stages.depth(DepthRequest(images=obs))),
         )
@@ -110,10 +111,14 @@ class Imaginer:
         id_map, instances = id_map[0], segmented.instances[0]
         obs_depth = checks.decode("depth", depth.depth, "depth", (1, S, S), "float32")[0]
 
+        novelty = None   # H_p,W_p float32, when the world model ships a novelty bank
+        if self.settings.reoi_novelty and rollout.novelty is not None:
+            novelty = encode_array(checks.decode("world_model", rollout.novelty, "novelty", (None, None), "float32"))
+
         k = min(self.settings.distractor_frame_k, steps)
         flagged = await run.timed("distractors", self.stages.distractors(DistractorRequest(
             frame0=encode_array(observation), frame_k=encode_array(safety_frames[k - 1]), id_map=encode_array(id_map),
-            instances=instances, overlay=(segmented.overlays or [None])[0], k=k,
+            instances=instances, overlay=(segmented.overlays or [None])[0], k=k, novelty=novelty,
         )))
         ids = checks.distractor_ids("verifier", flagged.distractor_ids, instances)
         scores = {s.id: s.score for s in flagged.scores}

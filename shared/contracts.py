@@ -72,6 +72,8 @@ class RolloutRequest(BaseModel):
     plans: Tensor = Field(description="B,T,4 float32 action plans, rolled out in one batch")
     return_latents: bool = False
     return_trust: bool = Field(False, description="also check each (observation, plan) against the trust region")
+    return_novelty: bool = Field(False, description="also score the last observation's encoder patches against the "
+                                 "world model's clean-scene novelty bank (novelty is null if it has none)")
 
 
 class TrustResult(BaseModel):
@@ -88,6 +90,8 @@ class RolloutResponse(BaseModel):
     latents: Tensor | None = Field(None, description="B,T,P,D float32 predicted patch latents")
     obs_latent: Tensor | None = Field(None, description="P,D float32 latent of the last observation")
     trust: list[TrustResult] | None = Field(None, description="per plan, when return_trust (503 if no region)")
+    novelty: Tensor | None = Field(None, description="H_p,W_p float32, when return_novelty and a bank is shipped: each "
+                                   "patch's distance to its nearest clean-scene latent / the bank's threshold (> 1: novel)")
     model: str
 
 
@@ -159,6 +163,8 @@ class DistractorRequest(BaseModel):
     instances: list[Instance]
     overlay: str | None = Field(None, description="base64 PNG numbered mask overlay (for VLM backends)")
     k: int = Field(5, ge=1)
+    novelty: Tensor | None = Field(None, description="H_p,W_p float32: the world model's patch novelty of frame0 "
+                                   "(RolloutResponse.novelty; > 1: farther from its clean scenes than they go)")
 
 
 class DistractorScore(BaseModel):

@@ -93,6 +93,10 @@ class Settings(BaseSettings):
     reoi_observed_obstacles: bool = Field(
         True, description="reoi: the observation's unflagged `object` instances also go to the verifier as static "
         "obstacles (a missed distractor fades in the predictions)")
+    reoi_novelty: bool = Field(
+        True, description="reoi: ask the world model for the observation's patch-novelty map (its clean-scene bank, "
+        "`reoi train novelty-bank`) and pass it to the verifier's distractor identification; false or no bank shipped: "
+        "persistence cues only")
     record_dir: Path = Field(REPO_ROOT / "out" / "decisions", description="gateway: JSONL record of every answer")
 
     @field_validator("gateway_url", "world_model_url", "segmentation_url", "inpainting_url", "depth_url", "verifier_url")

@@ -49,6 +49,12 @@ class DistractorConfig:
     ring_px: int = 3  # width of the ring around R whose background pixels give the local table colour
     min_area_px: int = 4  # smaller regions are too small to judge: reported, never flagged
     reference_blur_sigmas: tuple[float, ...] = (0.0, 0.5, 0.8, 1.1, 1.5, 2.0)  # px, Gaussian
+    # Patch novelty (DistractorRequest.novelty: the world model's kNN distance of frame0's encoder patches to its
+    # clean-scene bank, / the bank's threshold). The map is upsampled to H,W (bilinear); a region's novelty is the
+    # novelty_quantile of it over the region; novelty alone flags a region at novelty_ratio or more:
+    # score = max(persistence score, threshold * region novelty / novelty_ratio). Calibrated on generator seeds < 1000.
+    novelty_ratio: float = 1.0
+    novelty_quantile: float = 0.9
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
@@ -56,7 +62,9 @@ class DistractorConfig:
         for name in ("w_structure", "w_table"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
-        for name in ("colour_full_delta_e", "table_delta_e", "ssim_sigma"):
+        if not 0.0 <= self.novelty_quantile <= 1.0:
+            raise ValueError(f"novelty_quantile must be in [0, 1], got {self.novelty_quantile}")
+        for name in ("colour_full_delta_e", "table_delta_e", "ssim_sigma", "novelty_ratio"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not self.reference_blur_sigmas or min(self.reference_blur_sigmas) < 0:

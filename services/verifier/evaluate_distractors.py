@@ -2,8 +2,11 @@
 
     python -m services.verifier.evaluate_distractors [--scenes 30] [--seed 5000] [--source auto]
                                                     [--segmentation auto] [--dump out/verifier/cues.json]
+                                                    [--distractors FILE ...] [--generated SEED ...]
+                                                    [--novelty auto|on|off] [--bank FOLDER]
 
-Per scene (1-3 novel distractors from sim/distractors/default.json, usually a spoon): frame 0 is
+Per file (default sim/distractors/default.json; --generated S: sim.generator's file of seed S, and only
+seeds < 1000 may be calibrated on) and scene (1-3 novel distractors, usually a spoon): frame 0 is
 the observation; frame k (settings.distractor_frame_k) comes from
   world_model - the world-model checkpoint's rollout of the gateway's safety-check plan, or
   standin     - the simulator's render of that plan in the same scene WITHOUT its distractors, blurred:
@@ -86,18 +89,50 @@ def _frame_source(source: str, k: int):
     raise typer.BadParameter(f"unknown source {source!r}; known: auto, world_model, standin")
 
 
+def _novelty_source(novelty: str, bank: Path | None):
+    """-> (name, f(obs0 rgb) -> H_p,W_p ratio map) or (name, None) for persistence only."""
+    if novelty == "off":
+        return "off", None
+    from services.world_model.backends.embedded import EmbeddedWorldModel
+    from services.world_model.novelty import has_bank
+    from services.world_model.serving import novelty_map
+
+    folder = bank or get_settings().world_model_checkpoint
+    if not has_bank(folder):
+        if novelty == "on":
+            raise typer.BadParameter(f"no novelty bank in {folder} (build one: `reoi train novelty-bank`)")
+        return f"off (no bank in {folder})", None
+    model = EmbeddedWorldModel(get_settings().world_model_checkpoint, torch_threads=1)
+    return f"bank {folder}", lambda rgb: novelty_map(model, folder, rgb)
+
+
+def _files(distractors: list[Path], generated: list[int]) -> list[tuple[str, list]]:
+    from sim.distractor_spec import DEFAULT_FILE, load_distractors
+    from sim.generator import generated_specs
+
+    files = [(str(p), load_distractors(p)) for p in distractors]
+    files += [(f"generated seed {g} (6)", generated_specs(g, 6)) for g in generated]
+    return files or [(str(DEFAULT_FILE), load_distractors(DEFAULT_FILE))]
+
+
 @app.command()
 def main(
     scenes: int = typer.Option(30, min=1), seed: int = 5000, source: str = "auto",
     segmentation: str = typer.Option("auto", help="auto | backend | gt"),
+    distractors: list[Path] = typer.Option([], help="distractor file(s) (default: sim/distractors/default.json)"),
+    generated: list[int] = typer.Option([], help="generator seed(s) of 6-entry files (sim.generator; calibrate on "
+                                        "seeds < 1000 only, sim/README.md)"),
+    novelty: str = typer.Option("auto", help="auto | on | off: fuse the world model's patch novelty (its bank)"),
+    bank: Path | None = typer.Option(None, help="novelty bank folder (default: the world-model checkpoint)"),
     dump: Path | None = typer.Option(None, help="write every candidate's cues and truth here (JSON)"),
 ) -> None:
-    from sim.distractor_spec import DEFAULT_FILE, load_distractors
+    from services.verifier.persistence import identify_distractors, novelty_pixels, region_novelty
     from sim.simulator import Simulator
 
     settings = get_settings()
     k = settings.distractor_frame_k
     name, predict = _frame_source(source, k)
+    nov_name, score_novelty = _novelty_source(novelty, bank)
     segment = None
     if segmentation in ("auto", "backend"):
         try:
@@ -108,31 +143,48 @@ def main(
             if segmentation == "backend":
                 raise
     backend = GeometricBackend()
-    specs = load_distractors(DEFAULT_FILE)
-    rows, gt_found, gt_total = [], 0, 0
-    for i in range(scenes):
-        sim = Simulator.from_seed(seed + i, specs)
-        obs0 = sim.reset()
-        frame_k = predict(sim, obs0)
-        if segment is not None:
-            id_maps, instance_lists = segment.segment(obs0.rgb[None])
-            id_map, instances = id_maps[0], instance_lists[0]
-        else:
-            id_map, instances = obs0.instances, gt_instances(obs0.instances, sim.instance_table)
-        scores = backend.identify_distractors(obs0.rgb, frame_k, id_map, instances, None, k)
-        flagged = np.isin(id_map, [s.id for s in scores if s.flagged])
-        for s in scores:
-            rows.append({"scene": seed + i, "id": s.id, "truth": _truth(id_map == s.id, obs0.instances),
-                         "score": s.score, "flagged": s.flagged, "reason": s.reason})
-        for gid in np.unique(obs0.instances[obs0.instances >= FIRST_DISTRACTOR_ID]):
-            gt = obs0.instances == gid
-            if gt.sum() >= MIN_GT_PX:
-                gt_total += 1
-                gt_found += int(flagged[gt].mean() >= 0.5)
-    _report(name, "gt ids" if segment is None else f"{segment.name} backend", rows, gt_found, gt_total, backend)
+    cfg = backend.distractor_cfg
+    all_rows = []
+    for file_name, specs in _files(distractors, generated):
+        rows, gt_found, gt_total, not_candidate = [], 0, 0, 0
+        for i in range(scenes):
+            sim = Simulator.from_seed(seed + i, specs)
+            obs0 = sim.reset()
+            frame_k = predict(sim, obs0)
+            if segment is not None:
+                id_maps, instance_lists = segment.segment(obs0.rgb[None])
+                id_map, instances = id_maps[0], instance_lists[0]
+            else:
+                id_map, instances = obs0.instances, gt_instances(obs0.instances, sim.instance_table)
+            nov = None if score_novelty is None else score_novelty(obs0.rgb)
+            scores = identify_distractors(obs0.rgb, frame_k, id_map, instances, cfg, k, novelty=nov)
+            plain = {s.id: s.score for s in identify_distractors(obs0.rgb, frame_k, id_map, instances, cfg, k)}
+            nov_px = None if nov is None else novelty_pixels(nov, id_map.shape)
+            flagged = np.isin(id_map, [s.id for s in scores if s.flagged])
+            candidates = np.isin(id_map, [s.id for s in scores])
+            for s in scores:
+                region = id_map == s.id
+                row = {"file": file_name, "scene": seed + i, "id": s.id, "truth": _truth(region, obs0.instances),
+                       "score": s.score, "persistence": plain[s.id], "flagged": s.flagged, "area": int(region.sum()),
+                       "reason": s.reason}
+                if nov_px is not None and region.any():
+                    row["novelty"] = {str(q): round(region_novelty(nov_px, region, dataclasses.replace(
+                        cfg, novelty_quantile=q)), 4) for q in (0.5, 0.75, 0.9, 1.0)}
+                rows.append(row)
+            for gid in np.unique(obs0.instances[obs0.instances >= FIRST_DISTRACTOR_ID]):
+                gt = obs0.instances == gid
+                if gt.sum() >= MIN_GT_PX:
+                    gt_total += 1
+                    gt_found += int(flagged[gt].mean() >= 0.5)
+                    not_candidate += int(candidates[gt].mean() < 0.5)
+        typer.echo(f"== {file_name} ({scenes} scenes from seed {seed}; novelty: {nov_name})")
+        _report(name, "gt ids" if segment is None else f"{segment.name} backend", rows, gt_found, gt_total, backend)
+        typer.echo(f"ground-truth distractors not a candidate (segmented as another label, or missed): "
+                   f"{not_candidate}/{gt_total}")
+        all_rows += rows
     if dump is not None:
         dump.parent.mkdir(parents=True, exist_ok=True)
-        dump.write_text(json.dumps(rows, indent=1) + "\n")
+        dump.write_text(json.dumps(all_rows, indent=1) + "\n")
 
 
 def _report(source: str, seg: str, rows: list[dict], gt_found: int, gt_total: int, backend: GeometricBackend) -> None:
@@ -153,6 +205,10 @@ def _report(source: str, seg: str, rows: list[dict], gt_found: int, gt_total: in
                    f"= {gt_found / gt_total:.0%}")
     negatives = by["spoon"] + by["other"]
     fp = sum(r["flagged"] for r in negatives)
+    flagged = [r for r in rows if r["flagged"]]
+    if flagged:
+        typer.echo(f"precision: {len(by['distractor']) and sum(r['flagged'] for r in by['distractor'])}/{len(flagged)} "
+                   f"flagged candidates are distractors = {sum(r['flagged'] for r in by['distractor']) / len(flagged):.0%}")
     if negatives:
         typer.echo(f"false positives: {fp}/{len(negatives)} non-distractor candidates = {fp / len(negatives):.0%} "
                    f"(spoon {sum(r['flagged'] for r in by['spoon'])}/{len(by['spoon'])})")

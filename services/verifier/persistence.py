@@ -106,11 +106,29 @@ def combine(cues: RegionCues, cfg: DistractorConfig) -> float:
     return float(np.clip(max(cfg.w_table * cues.tableness, blend), 0.0, 1.0))
 
 
+def novelty_pixels(novelty: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """novelty: H_p,W_p float32 patch grid -> H,W float32, bilinear (patch centres at pixel-block centres)."""
+    return cv2.resize(np.asarray(novelty, np.float32), (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+
+
+def region_novelty(novelty_px: np.ndarray, region: np.ndarray, cfg: DistractorConfig) -> float:
+    return float(np.quantile(novelty_px[region], cfg.novelty_quantile))
+
+
+def fuse(persistence: float, novelty: float | None, cfg: DistractorConfig) -> float:
+    """The region's 0..1 score: persistence, raised to threshold * novelty / novelty_ratio when that is higher."""
+    if novelty is None:
+        return persistence
+    return float(np.clip(max(persistence, cfg.threshold * novelty / cfg.novelty_ratio), 0.0, 1.0))
+
+
 def identify_distractors(
     frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
-    cfg: DistractorConfig, k: int = 5,
+    cfg: DistractorConfig, k: int = 5, novelty: np.ndarray | None = None,
 ) -> list[DistractorScore]:
-    """One DistractorScore per candidate instance (label in CANDIDATE_LABELS), in instance order."""
+    """One DistractorScore per candidate instance (label in CANDIDATE_LABELS), in instance order.
+    novelty: H_p,W_p float32 patch novelty of frame0 (> 1 novel), fused as `fuse` says; None: persistence only."""
+    novelty_px = None if novelty is None else novelty_pixels(novelty, id_map.shape)
     reference, sigma = blur_matched_reference(frame0, frame_k, _reference_mask(id_map, instances, cfg), cfg)
     lab0, labk = rgb2lab(reference), rgb2lab(frame_k)
     ssim = ssim_map(reference, frame_k, cfg)
@@ -127,15 +145,18 @@ def identify_distractors(
             ))
             continue
         cues = region_cues(lab0, labk, ssim, id_map, region, cfg)
-        score = combine(cues, cfg)
+        persistence = combine(cues, cfg)
+        nov = None if novelty_px is None else region_novelty(novelty_px, region, cfg)
+        score = fuse(persistence, nov, cfg)
         flagged = score >= cfg.threshold
         verdict = "degraded" if flagged else "persists"
         scores.append(DistractorScore(
             id=inst.id, score=round(score, 4), flagged=flagged,
             reason=(
                 f"#{inst.id} ({inst.name}) {verdict} by frame {k}: SSIM {cues.ssim:.2f}, "
-                f"colour change dE {cues.delta_e:.1f}, {cues.tableness:.0%} now looks like table "
-                f"(score {score:.2f}, threshold {cfg.threshold:.2f}; frame 0 blurred by sigma {sigma:g} px to match)"
+                f"colour change dE {cues.delta_e:.1f}, {cues.tableness:.0%} now looks like table"
+                + ("" if nov is None else f", patch novelty {nov:.2f} (flags at {cfg.novelty_ratio:g})")
+                + f" (score {score:.2f}, threshold {cfg.threshold:.2f}; frame 0 blurred by sigma {sigma:g} px to match)"
             ),
         ))
     return scores

@@ -31,7 +31,14 @@ class VerifierServing:
         ids = [i.id for i in request.instances]
         if len(set(ids)) != len(ids):
             raise BadInput("instances", f"instance ids must be unique, got {ids}")
-        scores = self.backend.identify_distractors(frame0, frame_k, id_map, request.instances, request.overlay, request.k)
+        novelty = None
+        if request.novelty is not None:
+            novelty = _finite(expect_shape(request.novelty.to_numpy("novelty"), "novelty", (None, None), "float32"), "novelty")
+            if min(novelty.shape) < 1 or novelty.shape[0] > h or novelty.shape[1] > w or (novelty < 0).any():
+                raise BadInput("novelty", f"must be a non-negative H_p,W_p grid no larger than {h}x{w}, "
+                                          f"got shape {tuple(novelty.shape)}")
+        scores = self.backend.identify_distractors(frame0, frame_k, id_map, request.instances, request.overlay, request.k,
+                                                   novelty=novelty)
         return DistractorResponse(
             distractor_ids=[s.id for s in scores if s.flagged], scores=scores, backend=self.backend.name,
         )

@@ -55,3 +55,28 @@ def train_world_model(
             shutil.copy2(f, export / f.name)
         typer.echo(f"exported checkpoint to {export}")
     typer.echo(f"done: {record}")
+
+
+@train_app.command("novelty-bank")
+def build_novelty_bank(
+    out: Path = typer.Option(Path("out/train/novelty_bank"), help="folder for novelty_bank.safetensors + .json; the "
+                             "shipped one is checkpoints/world_model (only written when --out names it)"),
+    scenes: int = typer.Option(200, min=1, help="clean scenes whose patches form the bank"),
+    seed: int = typer.Option(20000, help="first scene seed of the bank's scenes"),
+    calib_scenes: int = typer.Option(60, min=1, help="other clean scenes that set the threshold"),
+    calib_seed: int = typer.Option(21000, help="first scene seed of the threshold's scenes"),
+    size: int = typer.Option(8000, min=1, help="coreset size (latents kept)"),
+    quantile: float = typer.Option(0.95, help="threshold = this quantile of the highest patch distance per clean frame"),
+) -> None:
+    """Build the patch-novelty memory bank of the world model named by the settings (REOI_WORLD_MODEL_*)."""
+    from services.world_model.backends import load_backend
+    from services.world_model.novelty_build import BankConfig, build_bank
+    from shared.settings import get_settings
+
+    try:
+        cfg = BankConfig(scenes=scenes, seed=seed, calib_scenes=calib_scenes, calib_seed=calib_seed, size=size,
+                         quantile=quantile)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    bank = build_bank(load_backend(get_settings()), cfg, log=typer.echo)
+    typer.echo(f"wrote {bank.save(out)} ({len(bank.bank)} x {bank.dim}, threshold {bank.threshold:.4f})")

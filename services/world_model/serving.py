@@ -62,6 +62,28 @@ def trust_results(folder: Path, obs_latent: np.ndarray, plans: np.ndarray) -> li
             for inside, d in region.check(obs_latent, plans)]
 
 
+@lru_cache(maxsize=4)
+def _load_bank(folder: Path, stamp: float):
+    from services.world_model.novelty import NoveltyBank
+
+    return NoveltyBank.load(folder)
+
+
+def novelty_map(backend: WorldModelBackend, folder: Path | None, observation: np.ndarray) -> np.ndarray | None:
+    """observation: H,W,3 uint8 -> H_p,W_p float32 ratio map from the bank stored in `folder`, or None if none is."""
+    from services.world_model.novelty import BANK_FILE, has_bank
+
+    if not has_bank(folder):
+        return None
+    bank = _load_bank(Path(folder), (Path(folder) / BANK_FILE).stat().st_mtime)
+    patches = backend.encode_patches(observation[None])[0]
+    if tuple(patches.shape[:2]) != tuple(bank.grid) or patches.shape[-1] != bank.dim:
+        raise HTTPException(status_code=503, detail=f"the novelty bank in {folder} is {bank.grid[0]}x{bank.grid[1]}x"
+                            f"{bank.dim}, the encoder gives {'x'.join(map(str, patches.shape))}: rebuild it "
+                            "(`reoi train novelty-bank`)")
+    return bank.ratio_map(patches)
+
+
 class WorldModelServing:
     def __init__(self, backend: WorldModelBackend):
         self.backend = backend
@@ -86,5 +108,10 @@ class WorldModelServing:
         if request.return_trust:  # the region lives beside the checkpoint (reoi train trust-region)
             folder = getattr(self.backend, "checkpoint", None) or get_settings().world_model_checkpoint
             trust = trust_results(folder, out["obs_latent"], plans)
+        novelty = None
+        if request.return_novelty:  # the bank lives beside the checkpoint (reoi train novelty-bank --out ...)
+            folder = getattr(self.backend, "checkpoint", None) or get_settings().world_model_checkpoint
+            ratio = novelty_map(self.backend, folder, observations[-1])
+            novelty = None if ratio is None else encode_array(ratio)
         return RolloutResponse(frames=encode_array(out["frames"]), latents=latents, obs_latent=obs_latent, trust=trust,
-                               model=self.backend.model or self.backend.name)
+                               novelty=novelty, model=self.backend.model or self.backend.name)

@@ -35,9 +35,10 @@ class VerifierBackend(ABC):
     @abstractmethod
     def identify_distractors(
         self, frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
-        overlay: str | None, k: int,
+        overlay: str | None, k: int, novelty: np.ndarray | None = None,
     ) -> list[DistractorScore]:
-        """One score per candidate instance; `flagged` ones are novel distractors."""
+        """One score per candidate instance; `flagged` ones are novel distractors. novelty: H_p,W_p float32, the world
+        model's patch novelty of frame0 (> 1 novel) when it has a bank; backends may ignore it."""
 
     @abstractmethod
     def verify(

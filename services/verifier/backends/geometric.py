@@ -28,9 +28,9 @@ class GeometricBackend(VerifierBackend):
 
     def identify_distractors(
         self, frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
-        overlay: str | None, k: int,
+        overlay: str | None, k: int, novelty: np.ndarray | None = None,
     ) -> list[DistractorScore]:
-        return identify_distractors(frame0, frame_k, id_map, instances, self.distractor_cfg, k)
+        return identify_distractors(frame0, frame_k, id_map, instances, self.distractor_cfg, k, novelty=novelty)
 
     def verify(
         self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],

@@ -144,8 +144,9 @@ class OpenAIVLMBackend(VerifierBackend):
 
     def identify_distractors(
         self, frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
-        overlay: str | None, k: int,
+        overlay: str | None, k: int, novelty: np.ndarray | None = None,
     ) -> list[DistractorScore]:
+        # the VLM answers the paper's question from the images; the novelty map is not shown to it
         if overlay is None:
             raise BadInput("overlay", "the openai verifier backend needs the numbered mask overlay "
                                       "(segment with return_overlay=true)")

@@ -20,3 +20,8 @@ class WorldModelBackend(abc.ABC):
         """observations: N_h,H,W,3 uint8 (oldest first), plans: B,T,4 float32, proprio: (4,) float32 or None
         -> dict(frames: B,T,H,W,3 uint8 (frame t after action t), latents: B,T,P,D float32,
                 obs_latent: P,D float32 latent of the last observation)."""
+
+    def encode_patches(self, observations: np.ndarray) -> np.ndarray:
+        """observations: N,H,W,3 uint8 -> N,Hp,Wp,D float32: the encoder's patch latents of each frame (what
+        the novelty bank, services/world_model/novelty.py, is built from and scored against)."""
+        raise NotImplementedError(f"the {self.name} world-model backend does not expose its encoder's patches")

@@ -158,3 +158,18 @@ class DinoWMWorldModel(WorldModelBackend):
                 "latents": latents[:, n:].float().cpu().numpy(),                     # B,T,P,D
                 "obs_latent": latents[0, n - 1].float().cpu().numpy(),               # P,D
             }
+
+    def encode_patches(self, observations: np.ndarray) -> np.ndarray:
+        """The encoder's patches of each frame (DINOv2: 14x14 grid of 384-d tokens at 196 px), through
+        VWorldModel's own encoder_transform when it has one (dino_wm resizes to img_size // 16 * 14)."""
+        torch = self._torch
+        n = len(observations)
+        with torch.inference_mode():
+            x = self.to_visual(observations, 1)[0]                                  # N,3,S,S in [-1,1]
+            transform = getattr(self.wm, "encoder_transform", None)
+            z = self.wm.encoder(transform(x) if callable(transform) else x)          # N,P,D
+        p = z.shape[1]
+        side = int(round(p ** 0.5))
+        if side * side != p:
+            raise RuntimeError(f"the DINO-WM encoder gave {p} patches, not a square grid")
+        return z.reshape(n, side, side, -1).float().cpu().numpy()

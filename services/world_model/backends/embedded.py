@@ -45,3 +45,13 @@ class EmbeddedWorldModel(WorldModelBackend):
             "latents": out["latents"].astype(np.float32, copy=False),   # B,T,P,D
             "obs_latent": out["obs_latent"][0].astype(np.float32),      # P,D (shared history: same for all b)
         }
+
+    def encode_patches(self, observations: np.ndarray) -> np.ndarray:
+        import torch
+
+        rt = self.runtime
+        with torch.inference_mode():
+            x = torch.from_numpy(np.ascontiguousarray(observations)).to(rt.device).movedim(-1, -3).float() / 127.5 - 1
+            z = rt.model.encode(x[:, None])[:, 0]                         # N,P,D (WorldModel.encode: B,T,P,D)
+        g = rt.cfg.grid
+        return z.reshape(len(observations), g, g, -1).float().cpu().numpy()
