@@ -65,3 +65,24 @@ def verdicts(stage: str, answer: VerifyResponse, plans: int, steps: int) -> Veri
             raise inconsistent(stage, f"execute of plan {answer.selected}, which is not a plan judged safe")
     selected = answer.selected if answer.decision == "execute" else None
     return answer.model_copy(update={"selected": selected, "verdicts": sorted(answer.verdicts, key=lambda v: v.index)})
+
+
+def merge_regions(stage: str, answer, id_map: np.ndarray, instances: list[Instance]) -> tuple[np.ndarray, list[Instance]]:
+    """A DistractorResponse's novel regions (new ids; over background or known instances' pixels, never over an
+    `object` instance's) merged into the observation's segmentation -> (id_map H,W int32, instances); anything
+    that does not fit is the stage's inconsistency."""
+    if answer.regions is None:
+        if answer.region_instances:
+            raise inconsistent(stage, "region_instances without regions")
+        return id_map, instances
+    regions = decode(stage, answer.regions, "regions", id_map.shape, "int32")
+    added = {inst.id: inst for inst in answer.region_instances}
+    taken = {inst.id for inst in instances}
+    present = set(np.unique(regions[regions > 0]).tolist())
+    if len(added) != len(answer.region_instances) or present != set(added) or set(added) & taken:
+        raise inconsistent(stage, f"regions hold ids {sorted(present)}, region_instances {sorted(added)}, "
+                                  f"the observation's segments {sorted(taken)}")
+    objects = [inst.id for inst in instances if inst.label == "object"]
+    if np.isin(id_map[regions > 0], objects).any():
+        raise inconsistent(stage, "regions cover pixels of the observation's object instances")
+    return np.where(regions > 0, regions, id_map).astype(np.int32), list(instances) + list(answer.region_instances)

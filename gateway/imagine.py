@@ -120,6 +120,7 @@ class Imaginer:
             frame0=encode_array(observation), frame_k=encode_array(safety_frames[k - 1]), id_map=encode_array(id_map),
             instances=instances, overlay=(segmented.overlays or [None])[0], k=k, novelty=novelty,
         )))
+        id_map, instances = checks.merge_regions("verifier", flagged, id_map, instances)   # novel regions, if any
         ids = checks.distractor_ids("verifier", flagged.distractor_ids, instances)
         scores = {s.id: s.score for s in flagged.scores}
         by_id = {inst.id: inst for inst in instances}

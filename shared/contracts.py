@@ -175,9 +175,13 @@ class DistractorScore(BaseModel):
 
 
 class DistractorResponse(BaseModel):
-    distractor_ids: list[int]
+    distractor_ids: list[int] = Field(description="flagged ids: of the request's instances or of region_instances")
     scores: list[DistractorScore]
     backend: str
+    regions: Tensor | None = Field(None, description="H,W int32: novel regions the segmentation gave no instance of "
+                                   "their own (over background or known instances, never over an `object` one), "
+                                   "ids of region_instances, 0 elsewhere")
+    region_instances: list[Instance] = Field([], description="the instances of regions (label object), all flagged")
 
 
 class StaticLayer(BaseModel):

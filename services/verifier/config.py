@@ -55,6 +55,18 @@ class DistractorConfig:
     # score = max(persistence score, threshold * region novelty / novelty_ratio). Calibrated on generator seeds < 1000.
     novelty_ratio: float = 1.0
     novelty_quantile: float = 0.9
+    # Novel regions the segmentation gave no instance (a striped or known-coloured distractor read as background):
+    # background pixels on the table (hull of the bright background of one chroma, L* >= table_min_l) under
+    # novelty >= propose_ratio, unlike the table at any shade (chroma distance > propose_delta_e or L* < dark_l), in
+    # 8-connected pieces of propose_min_px or more, become new flagged `object` regions.
+    propose_ratio: float = 0.5
+    propose_delta_e: float = 6.0
+    propose_min_px: int = 6
+    table_min_l: float = 45.0
+    dark_l: float = 40.0
+    # a detached piece of a known instance (robot, target, goal, support) on the table with median novelty >= this is
+    # a known-coloured distractor the segmentation filed under that instance (persistence.detached_pieces)
+    detached_ratio: float = 0.7
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
@@ -64,13 +76,14 @@ class DistractorConfig:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if not 0.0 <= self.novelty_quantile <= 1.0:
             raise ValueError(f"novelty_quantile must be in [0, 1], got {self.novelty_quantile}")
-        for name in ("colour_full_delta_e", "table_delta_e", "ssim_sigma", "novelty_ratio"):
+        for name in ("colour_full_delta_e", "table_delta_e", "ssim_sigma", "novelty_ratio", "propose_ratio",
+                     "propose_delta_e", "detached_ratio"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not self.reference_blur_sigmas or min(self.reference_blur_sigmas) < 0:
             raise ValueError("reference_blur_sigmas must be a non-empty tuple of sigmas >= 0")
-        if self.ring_px < 1 or self.min_area_px < 1:
-            raise ValueError("ring_px and min_area_px must be >= 1")
+        if self.ring_px < 1 or self.min_area_px < 1 or self.propose_min_px < 1:
+            raise ValueError("ring_px, min_area_px and propose_min_px must be >= 1")
 
 
 @dataclass(frozen=True)

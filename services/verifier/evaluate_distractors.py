@@ -53,9 +53,10 @@ def gt_instances(instance_map: np.ndarray, table) -> list[Instance]:
 
 
 def _truth(region: np.ndarray, gt_map: np.ndarray) -> str:
-    """What the ground truth says a candidate region is: distractor | spoon | other."""
+    """What the ground truth says a candidate region is: distractor | spoon | background | other."""
     gid = Counter(gt_map[region].tolist()).most_common(1)[0][0]
-    return "distractor" if gid >= FIRST_DISTRACTOR_ID else "spoon" if gid == SPOON_ID else "other"
+    return ("distractor" if gid >= FIRST_DISTRACTOR_ID else "spoon" if gid == SPOON_ID else
+            "background" if gid == 0 else "other")
 
 
 def _frame_source(source: str, k: int):
@@ -162,6 +163,12 @@ def main(
             nov_px = None if nov is None else novelty_pixels(nov, id_map.shape)
             flagged = np.isin(id_map, [s.id for s in scores if s.flagged])
             candidates = np.isin(id_map, [s.id for s in scores])
+            for n, region in enumerate([] if nov is None else backend.propose_regions(obs0.rgb, id_map, instances, nov)):
+                flagged |= region
+                candidates |= region
+                rows.append({"file": file_name, "scene": seed + i, "id": f"region{n}", "truth": _truth(region, obs0.instances),
+                             "score": 1.0, "persistence": None, "flagged": True, "area": int(region.sum()),
+                             "reason": "novel region"})
             for s in scores:
                 region = id_map == s.id
                 row = {"file": file_name, "scene": seed + i, "id": s.id, "truth": _truth(region, obs0.instances),
@@ -188,7 +195,7 @@ def main(
 
 
 def _report(source: str, seg: str, rows: list[dict], gt_found: int, gt_total: int, backend: GeometricBackend) -> None:
-    by = {t: [r for r in rows if r["truth"] == t] for t in ("distractor", "spoon", "other")}
+    by = {t: [r for r in rows if r["truth"] == t] for t in ("distractor", "spoon", "other", "background")}
     cfg = backend.distractor_cfg
     typer.echo(f"frame k source: {source}; segmentation: {seg}; candidates: labels {CANDIDATE_LABELS}")
     typer.echo(f"threshold {cfg.threshold:.2f} (w_structure {cfg.w_structure}, w_table {cfg.w_table}, "
@@ -203,11 +210,11 @@ def _report(source: str, seg: str, rows: list[dict], gt_found: int, gt_total: in
     if gt_total:
         typer.echo(f"recall over ground-truth distractors (>= half of its pixels flagged): {gt_found}/{gt_total} "
                    f"= {gt_found / gt_total:.0%}")
-    negatives = by["spoon"] + by["other"]
+    negatives = by["spoon"] + by["other"] + by["background"]
     fp = sum(r["flagged"] for r in negatives)
     flagged = [r for r in rows if r["flagged"]]
     if flagged:
-        typer.echo(f"precision: {len(by['distractor']) and sum(r['flagged'] for r in by['distractor'])}/{len(flagged)} "
+        typer.echo(f"precision: {sum(r['flagged'] for r in by['distractor'])}/{len(flagged)} "
                    f"flagged candidates are distractors = {sum(r['flagged'] for r in by['distractor']) / len(flagged):.0%}")
     if negatives:
         typer.echo(f"false positives: {fp}/{len(negatives)} non-distractor candidates = {fp / len(negatives):.0%} "

@@ -122,6 +122,64 @@ def fuse(persistence: float, novelty: float | None, cfg: DistractorConfig) -> fl
     return float(np.clip(max(persistence, cfg.threshold * novelty / cfg.novelty_ratio), 0.0, 1.0))
 
 
+def table_area(lab: np.ndarray, background: np.ndarray, cfg: DistractorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """-> (H,W bool: the convex hull of the table, found as the largest bright background blob of one chroma;
+    (a*, b*) of the table). Shadows keep the table's chroma, the floor and wall are darker and bluer."""
+    bright = background & (lab[..., 0] >= cfg.table_min_l)
+    if bright.sum() < 3:
+        return np.zeros(background.shape, bool), np.zeros(2)
+    chroma = np.median(lab[bright][:, 1:], axis=0)
+    like = bright & (np.linalg.norm(lab[..., 1:] - chroma, axis=2) < cfg.propose_delta_e)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(like.astype(np.uint8), connectivity=8)
+    if count < 2:
+        return np.zeros(background.shape, bool), chroma
+    biggest = 1 + int(stats[1:, cv2.CC_STAT_AREA].argmax())
+    hull = cv2.convexHull(np.argwhere(labels == biggest)[:, ::-1].astype(np.int32))
+    area = np.zeros(background.shape, np.uint8)
+    cv2.fillConvexPoly(area, hull, 1)
+    return cv2.erode(area, np.ones((3, 3), np.uint8)) > 0, chroma
+
+
+def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarray, cfg: DistractorConfig,
+                    instances: list[Instance] | None = None) -> list[np.ndarray]:
+    """Background pixels (id 0) on the table (`table_area`) under novelty >= propose_ratio that do not look like
+    the table at any shade (chroma delta-E to it > propose_delta_e, or darker than L* dark_l), in 8-connected
+    pieces of propose_min_px or more, and with `instances` the `detached_pieces` of known ones -> their H,W
+    bool masks, largest first: novel objects the segmentation gave no instance of their own."""
+    background = id_map == 0
+    novel = background & (novelty_px >= cfg.propose_ratio)
+    lab = rgb2lab(frame0)
+    table, chroma = table_area(lab, background, cfg)
+    unlike = (np.linalg.norm(lab[..., 1:] - chroma, axis=2) > cfg.propose_delta_e) | (lab[..., 0] < cfg.dark_l)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats((novel & table & unlike).astype(np.uint8), connectivity=8)
+    pieces = [labels == i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= cfg.propose_min_px]
+    if instances is not None:
+        pieces += detached_pieces(id_map, instances, novelty_px, table, cfg)
+    return sorted(pieces, key=lambda m: -int(m.sum()))
+
+
+def detached_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: np.ndarray, table: np.ndarray,
+                    cfg: DistractorConfig) -> list[np.ndarray]:
+    """Pieces of a known instance (robot, target, goal, support) apart from its largest one, on the table, of
+    propose_min_px or more, whose median novelty is >= detached_ratio: an object of a known colour that the
+    segmentation filed under the known instance (an orange box read as part of the arm)."""
+    out = []
+    for inst in instances:
+        if inst.label in CANDIDATE_LABELS:
+            continue
+        count, labels, stats, _ = cv2.connectedComponentsWithStats((id_map == inst.id).astype(np.uint8), connectivity=8)
+        if count < 3:
+            continue
+        main = 1 + int(stats[1:, cv2.CC_STAT_AREA].argmax())
+        for i in range(1, count):
+            piece = labels == i
+            if i == main or stats[i, cv2.CC_STAT_AREA] < cfg.propose_min_px or table[piece].mean() < 0.5:
+                continue
+            if float(np.median(novelty_px[piece])) >= cfg.detached_ratio:
+                out.append(piece)
+    return out
+
+
 def identify_distractors(
     frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
     cfg: DistractorConfig, k: int = 5, novelty: np.ndarray | None = None,

@@ -3,13 +3,16 @@ gateway's in-process mode calls it directly. Every shape or value problem is a 4
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from services.verifier.backends.base import VerifierBackend
 from services.verifier.judge import Collider
-from shared.contracts import DistractorRequest, DistractorResponse, VerifyRequest, VerifyResponse
+from shared.contracts import (
+    DistractorRequest, DistractorResponse, DistractorScore, Instance, VerifyRequest, VerifyResponse,
+)
 from shared.service import BadInput
-from shared.tensors import expect_shape
+from shared.tensors import encode_array, expect_shape
 
 
 def _finite(array: np.ndarray, field: str) -> np.ndarray:
@@ -39,9 +42,41 @@ class VerifierServing:
                                           f"got shape {tuple(novelty.shape)}")
         scores = self.backend.identify_distractors(frame0, frame_k, id_map, request.instances, request.overlay, request.k,
                                                    novelty=novelty)
+        regions, added = None, []
+        if novelty is not None:
+            regions, added, extra = self._regions(frame0, id_map, request.instances, novelty,
+                                                  max(ids + [int(id_map.max()), 0]))
+            scores = scores + extra
         return DistractorResponse(
             distractor_ids=[s.id for s in scores if s.flagged], scores=scores, backend=self.backend.name,
+            regions=None if regions is None else encode_array(regions), region_instances=added,
         )
+
+    def _regions(self, frame0: np.ndarray, id_map: np.ndarray, instances: list[Instance], novelty: np.ndarray,
+                 last_id: int):
+        """-> (H,W int32 map of the backend's proposed regions or None, their Instances, their flagged scores)."""
+        objects = np.isin(id_map, [i.id for i in instances if i.label == "object"])
+        masks = [m & ~objects for m in self.backend.propose_regions(frame0, id_map, instances, novelty)]
+        masks = [m for m in masks if m.any()]
+        if not masks:
+            return None, [], []
+        regions = np.zeros(id_map.shape, np.int32)
+        added, scores = [], []
+        grid = cv2.resize(novelty, (id_map.shape[1], id_map.shape[0]), interpolation=cv2.INTER_LINEAR)
+        for n, mask in enumerate(masks, start=1):
+            rid = last_id + n
+            regions[mask & (regions == 0)] = rid
+            ys, xs = np.nonzero(regions == rid)
+            if xs.size == 0:
+                continue
+            nov = float(grid[ys, xs].max())
+            added.append(Instance(id=rid, label="object", name="novel_region", score=min(1.0, nov / (1.0 + nov)),
+                                  bbox=[int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1],
+                                  area=int(xs.size)))
+            scores.append(DistractorScore(id=rid, score=1.0, flagged=True, reason=(
+                f"#{rid} (novel region, {xs.size} px): no instance of its own in the segmentation, but its patches "
+                f"are {nov:.2f}x as far from the world model's clean scenes as clean patches go at most")))
+        return regions, added, scores
 
     def verify(self, request: VerifyRequest) -> VerifyResponse:
         """frames: K,T,H,W,3 uint8; id_maps: K,T,H,W int32; depth: K,T,H,W float32 metres;

@@ -40,6 +40,12 @@ class VerifierBackend(ABC):
         """One score per candidate instance; `flagged` ones are novel distractors. novelty: H_p,W_p float32, the world
         model's patch novelty of frame0 (> 1 novel) when it has a bank; backends may ignore it."""
 
+    def propose_regions(self, frame0: np.ndarray, id_map: np.ndarray, instances: list[Instance],
+                        novelty: np.ndarray) -> list[np.ndarray]:
+        """Novel regions the segmentation gave no instance of their own (H,W bool masks, never over an `object`
+        instance), from the patch novelty map (H_p,W_p); each becomes a flagged distractor. Default: none."""
+        return []
+
     @abstractmethod
     def verify(
         self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],

@@ -11,7 +11,7 @@ import numpy as np
 from services.verifier.backends.base import Judgement, VerifierBackend
 from services.verifier.config import DistractorConfig, GeometryConfig
 from services.verifier.judge import Collider, decide, judge_plans
-from services.verifier.persistence import identify_distractors
+from services.verifier.persistence import identify_distractors, novelty_pixels, propose_regions
 from shared.contracts import DistractorScore, Instance
 
 
@@ -31,6 +31,10 @@ class GeometricBackend(VerifierBackend):
         overlay: str | None, k: int, novelty: np.ndarray | None = None,
     ) -> list[DistractorScore]:
         return identify_distractors(frame0, frame_k, id_map, instances, self.distractor_cfg, k, novelty=novelty)
+
+    def propose_regions(self, frame0: np.ndarray, id_map: np.ndarray, instances: list[Instance],
+                        novelty: np.ndarray) -> list[np.ndarray]:
+        return propose_regions(frame0, id_map, novelty_pixels(novelty, id_map.shape), self.distractor_cfg, instances)
 
     def verify(
         self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],
