@@ -251,3 +251,21 @@ def test_real_checkpoint():
     out = backend.rollout(obs, np.full((2, 3, 4), 0.1, np.float32), np.zeros(4, np.float32))
     assert out["frames"].shape == (2, 3, IMAGE_SIZE, IMAGE_SIZE, 3)
     assert out["latents"].shape[:2] == (2, 3) and out["obs_latent"].shape == out["latents"].shape[2:]
+
+
+# ---- patch novelty (its own bank, built the same way) -------------------------------------------
+def test_encode_patches_gives_the_encoder_grid_and_a_bank_builds_on_it(dino_folder, dino_src, tmp_path):
+    from services.world_model.novelty import NoveltyBank
+    from services.world_model.novelty_build import BankConfig, build_bank
+    from services.world_model.serving import novelty_map
+
+    backend = load_backend(settings_for(dino_folder, dino_src, dino_folder))
+    frames = np.random.default_rng(0).integers(0, 256, (3, IMAGE_SIZE, IMAGE_SIZE, 3), dtype=np.uint8)
+    patches = backend.encode_patches(frames)
+    assert patches.shape == (3, 2, 2, 8) and patches.dtype == np.float32       # the stand-in: 2x2 patches, 8-d
+    bank = build_bank(backend, BankConfig(scenes=2, seed=0, calib_scenes=2, calib_seed=100, size=10), log=lambda *_: None)
+    assert bank.grid == (2, 2) and bank.dim == 8 and bank.meta["backend"] == "dino_wm"
+    bank.save(dino_folder)
+    assert isinstance(NoveltyBank.load(dino_folder), NoveltyBank)
+    grid = novelty_map(backend, dino_folder, frames[0])
+    assert grid.shape == (2, 2) and np.isfinite(grid).all()

@@ -1,0 +1,124 @@
+"""Patch novelty in distractor identification: fusion with persistence, novel regions the segmentation gave no
+instance of their own, the serving contract and the gateway's merge of those regions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gateway import checks
+from services.verifier.backends.geometric import GeometricBackend
+from services.verifier.config import DistractorConfig
+from services.verifier.persistence import fuse, identify_distractors, novelty_pixels, propose_regions
+from services.verifier.serving import VerifierServing
+from shared.client import StageError
+from shared.contracts import DistractorRequest, DistractorResponse, Instance
+from shared.service import BadInput
+from shared.tensors import TensorDecodeError, encode_array
+from tests.verifier.test_persistence import BOX, ROBOT, TABLE, _instance, scene
+
+CFG = DistractorConfig()
+
+
+def _grid(high: list[tuple[int, int]], value: float = 2.0, low: float = 0.2) -> np.ndarray:
+    """8x8 novelty with `value` at the given (row, col) patches."""
+    grid = np.full((8, 8), low, np.float32)
+    for r, c in high:
+        grid[r, c] = value
+    return grid
+
+
+def test_fusion_raises_a_persisting_region_only_when_it_is_novel():
+    assert fuse(0.1, None, CFG) == 0.1
+    assert fuse(0.1, 0.2, CFG) == 0.1
+    assert fuse(0.1, CFG.novelty_ratio, CFG) >= CFG.threshold
+    frame0, id_map, instances = scene()
+    same = frame0.copy()                                     # nothing degrades: persistence flags nothing
+    plain = {s.id: s for s in identify_distractors(frame0, same, id_map, instances, CFG)}
+    novel = _grid([(r, c) for r in range(2, 5) for c in range(3, 5)])    # the box's patches (rows 20-33, cols 24-39)
+    fused = {s.id: s for s in identify_distractors(frame0, same, id_map, instances, CFG, novelty=novel)}
+    assert not plain[BOX].flagged and fused[BOX].flagged and "patch novelty" in fused[BOX].reason
+    assert not fused[6].flagged                              # the spoon's patches are not novel
+
+
+def _table_scene():
+    frame0 = np.empty((64, 64, 3), np.uint8)
+    frame0[:] = TABLE
+    frame0[:8] = (88, 92, 104)                               # wall above the table
+    id_map = np.zeros((64, 64), np.int32)
+    return frame0, id_map
+
+
+def test_an_unsegmented_object_under_novel_patches_becomes_a_region_and_a_shadow_does_not():
+    frame0, id_map = _table_scene()
+    frame0[34:42, 18:26] = (150, 60, 200)                     # an object the segmentation missed
+    frame0[34:42, 42:50] = (139, 138, 132)                    # a shadow: the table's chroma, darker
+    novel = _grid([(4, 2), (4, 3), (4, 5), (4, 6), (5, 2), (5, 3), (5, 5), (5, 6)])
+    regions = propose_regions(frame0, id_map, novelty_pixels(novel, id_map.shape), CFG)
+    assert len(regions) == 1 and regions[0][34:42, 18:26].mean() > 0.8 and not regions[0][:, 40:].any()
+    calm = propose_regions(frame0, id_map, novelty_pixels(_grid([]), id_map.shape), CFG)
+    assert calm == []                                         # the same object in familiar patches: nothing
+
+
+def test_a_detached_piece_of_the_robot_on_the_table_is_a_region_when_novel():
+    frame0, id_map = _table_scene()
+    frame0[2:14, 40:50] = (236, 122, 30)
+    id_map[2:14, 40:50] = ROBOT                               # the arm
+    frame0[36:44, 20:28] = (232, 122, 52)                     # an orange box, filed under the robot
+    id_map[36:44, 20:28] = ROBOT
+    instances = [_instance(ROBOT, "robot", "robot", id_map)]
+    novel = _grid([(4, 2), (4, 3), (5, 2), (5, 3)])
+    regions = propose_regions(frame0, id_map, novelty_pixels(novel, id_map.shape), CFG, instances)
+    assert len(regions) == 1 and regions[0][36:44, 20:28].all() and not regions[0][2:14].any()
+    assert propose_regions(frame0, id_map, novelty_pixels(_grid([]), id_map.shape), CFG, instances) == []
+
+
+def _request(frame0, id_map, instances, novelty=None) -> DistractorRequest:
+    return DistractorRequest(frame0=encode_array(frame0), frame_k=encode_array(frame0), id_map=encode_array(id_map),
+                             instances=instances, novelty=None if novelty is None else encode_array(novelty))
+
+
+def test_serving_answers_regions_with_new_flagged_ids_and_the_gateway_merges_them():
+    frame0, id_map = _table_scene()
+    frame0[2:14, 40:50] = (236, 122, 30)
+    id_map[2:14, 40:50] = ROBOT
+    frame0[34:42, 18:26] = (150, 60, 200)
+    instances = [_instance(ROBOT, "robot", "robot", id_map)]
+    serving = VerifierServing(GeometricBackend())
+    answer = serving.identify_distractors(_request(frame0, id_map, instances, _grid([(4, 2), (4, 3), (5, 2), (5, 3)])))
+    assert [i.name for i in answer.region_instances] == ["novel_region"]
+    new = answer.region_instances[0].id
+    assert new > ROBOT and answer.distractor_ids == [new]
+    merged, merged_instances = checks.merge_regions("verifier", answer, id_map, instances)
+    assert (merged[34:42, 18:26] == new).mean() > 0.8 and (merged[2:14, 40:50] == ROBOT).all()
+    assert checks.distractor_ids("verifier", answer.distractor_ids, merged_instances) == [new]
+    without = serving.identify_distractors(_request(frame0, id_map, instances))
+    assert without.regions is None and without.region_instances == [] and without.distractor_ids == []
+
+
+def test_the_gateway_refuses_regions_that_do_not_fit():
+    frame0, id_map, instances = scene()
+    box = next(i for i in instances if i.id == BOX)
+    regions = np.zeros_like(id_map)
+    regions[20:24, 24:28] = 50                                # over the box, an `object` instance
+    extra = Instance(id=50, label="object", name="novel_region", score=1.0, bbox=[24, 20, 28, 24], area=16)
+    bad = DistractorResponse(distractor_ids=[50], scores=[], backend="x", regions=encode_array(regions),
+                             region_instances=[extra])
+    with pytest.raises(StageError, match="object instances"):
+        checks.merge_regions("verifier", bad, id_map, instances)
+    clash = bad.model_copy(update={"region_instances": [extra.model_copy(update={"id": box.id})]})
+    with pytest.raises(StageError, match="region_instances"):
+        checks.merge_regions("verifier", clash, id_map, instances)
+
+
+@pytest.mark.parametrize("novelty, message", [
+    (np.full((8, 8, 2), 0.1, np.float32), "novelty"),
+    (np.full((8, 8), np.nan, np.float32), "novelty"),
+    (np.full((8, 8), -1.0, np.float32), "novelty"),
+    (np.full((128, 128), 0.1, np.float32), "novelty"),
+])
+def test_a_bad_novelty_map_is_bad_input_naming_the_field(novelty, message):
+    frame0, id_map, instances = scene()
+    with pytest.raises((BadInput, TensorDecodeError)) as err:      # both are a 422 naming the field
+        VerifierServing(GeometricBackend()).identify_distractors(_request(frame0, id_map, instances, novelty))
+    assert err.value.field == message
