@@ -51,7 +51,7 @@ class EmbeddedWorldModel(WorldModelBackend):
 
         rt = self.runtime
         with torch.inference_mode():
-            x = torch.from_numpy(np.ascontiguousarray(observations)).to(rt.device).movedim(-1, -3).float() / 127.5 - 1
+            x = torch.from_numpy(np.array(observations, np.uint8)).to(rt.device).movedim(-1, -3).float() / 127.5 - 1
             z = rt.model.encode(x[:, None])[:, 0]                         # N,P,D (WorldModel.encode: B,T,P,D)
         g = rt.cfg.grid
         return z.reshape(len(observations), g, g, -1).float().cpu().numpy()
