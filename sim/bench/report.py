@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from sim.bench.metrics import TRUE_LABELS, VERDICT_STATUSES
+from sim.bench.per_name import markdown_rows
 from sim.bench.runner import PREDICTORS
 
 STRIP_STEPS = 8   # predicted/true frames shown per strip
@@ -41,6 +42,7 @@ def markdown_tables(s: dict) -> str:
               f"| inpainting | MAE on distractor pixels {inp['mae_distractor_region']:.1f} (raw observation: {inp['raw_mae_distractor_region']:.1f}) |",
               f"| compositing | pixel accuracy {comp['accuracy']:.3f}, occluded pixels {comp['occluded_accuracy']:.3f} |",
               f"| trials with a good plan | {d['trials_with_a_good_plan']:.2f} |", ""]
+    lines += markdown_rows(s)
     for m in ("reoi", "oracle"):
         lines += [f"Verifier confusion ({m}; rows: simulator, columns: verdict)", "",
                   "| | " + " | ".join(VERDICT_STATUSES) + " |", "|---|" + "---|" * len(VERDICT_STATUSES)]

@@ -18,6 +18,7 @@ import numpy as np
 from shared.tensors import decode_image
 from sim.bench import metrics as M
 from sim.bench.methods import METHODS, Choice, Methods, select_body
+from sim.bench.per_name import detection_by_name, lost_collision, summarize_by_name
 from sim.bench.trials import Trial, make_trial
 from sim.scene import FIRST_DISTRACTOR_ID
 
@@ -62,7 +63,9 @@ def _diagnostics(trial: Trial, reoi: Choice, composited: np.ndarray, inpainted: 
     det = M.detection_counts([d["bbox"] for d in reoi.distractors], [M.mask_bbox(trial.obs_instances == i) for i in ids])
     mask = trial.distractor_mask
     after = trial.observation if inpainted is None else inpainted
-    out = {"detection": det, "inpainted": inpainted is not None,
+    by_name = detection_by_name(trial, [d["bbox"] for d in reoi.distractors])
+    out = {"detection": det, "inpainted": inpainted is not None, "by_name": by_name,
+           "lost_collision": lost_collision(trial, reoi.selected, by_name["matched_names"]),
            "inpaint_mae_distractor": M.masked_abs_error(after, trial.clean_observation, mask),
            "raw_mae_distractor": M.masked_abs_error(trial.observation, trial.clean_observation, mask),
            "timings_ms": reoi.timings_ms}
@@ -143,6 +146,7 @@ def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, ho
                        "raw_mae_distractor_region": _mean([d["raw_mae_distractor"] for d in diag])},
         "compositing": {**occl, "accuracy": occl["correct"] / occl["pixels"] if occl["pixels"] else float("nan"),
                         "occluded_accuracy": occl["occluded_correct"] / occl["occluded"] if occl["occluded"] else float("nan")},
+        **summarize_by_name(diag),
         "trials_with_a_good_plan": _mean([r["any_good"] for r in rows]),
         "mean_timings_ms": {k: _mean([d["timings_ms"].get(k) for d in diag]) for k in sorted({k for d in diag for k in d["timings_ms"]})},
     }
