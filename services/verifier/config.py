@@ -67,6 +67,10 @@ class DistractorConfig:
     # a detached piece of a known instance (robot, target, goal, support) on the table with median novelty >= this is
     # a known-coloured distractor the segmentation filed under that instance (persistence.detached_pieces)
     detached_ratio: float = 0.7
+    main_piece_labels: tuple[str, ...] = ("target",)   # labels whose largest piece may be the novel one too (a green
+    # box bigger than the pepper)
+    split_labels: tuple[str, ...] = ("robot",)   # instances whose novel pixels on the table are split off (split_pieces)
+    split_ratio: float = 0.9
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
@@ -77,7 +81,7 @@ class DistractorConfig:
         if not 0.0 <= self.novelty_quantile <= 1.0:
             raise ValueError(f"novelty_quantile must be in [0, 1], got {self.novelty_quantile}")
         for name in ("colour_full_delta_e", "table_delta_e", "ssim_sigma", "novelty_ratio", "propose_ratio",
-                     "propose_delta_e", "detached_ratio"):
+                     "propose_delta_e", "detached_ratio", "split_ratio"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not self.reference_blur_sigmas or min(self.reference_blur_sigmas) < 0:

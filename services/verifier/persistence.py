@@ -144,7 +144,8 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
                     instances: list[Instance] | None = None) -> list[np.ndarray]:
     """Background pixels (id 0) on the table (`table_area`) under novelty >= propose_ratio that do not look like
     the table at any shade (chroma delta-E to it > propose_delta_e, or darker than L* dark_l), in 8-connected
-    pieces of propose_min_px or more, and with `instances` the `detached_pieces` of known ones -> their H,W
+    pieces of propose_min_px or more, and with `instances` the `detached_pieces` of known ones and the
+    `split_pieces` of the robot -> their H,W
     bool masks, largest first: novel objects the segmentation gave no instance of their own."""
     background = id_map == 0
     novel = background & (novelty_px >= cfg.propose_ratio)
@@ -155,6 +156,10 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
     pieces = [labels == i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= cfg.propose_min_px]
     if instances is not None:
         pieces += detached_pieces(id_map, instances, novelty_px, table, cfg)
+        taken = np.zeros(id_map.shape, bool)
+        for piece in pieces:
+            taken |= piece
+        pieces += [p & ~taken for p in split_pieces(id_map, instances, novelty_px, table, cfg) if (p & ~taken).sum() >= cfg.propose_min_px]
     return sorted(pieces, key=lambda m: -int(m.sum()))
 
 
@@ -171,12 +176,32 @@ def detached_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: n
         if count < 3:
             continue
         main = 1 + int(stats[1:, cv2.CC_STAT_AREA].argmax())
+        found = []
         for i in range(1, count):
             piece = labels == i
-            if i == main or stats[i, cv2.CC_STAT_AREA] < cfg.propose_min_px or table[piece].mean() < 0.5:
+            if i == main and inst.label not in cfg.main_piece_labels:
+                continue
+            if stats[i, cv2.CC_STAT_AREA] < cfg.propose_min_px or table[piece].mean() < 0.5:
                 continue
             if float(np.median(novelty_px[piece])) >= cfg.detached_ratio:
-                out.append(piece)
+                found.append(piece)
+        if len(found) < count - 1:            # never the whole instance: some piece of it stays what it was
+            out += found
+    return out
+
+
+def split_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: np.ndarray, table: np.ndarray,
+                 cfg: DistractorConfig) -> list[np.ndarray]:
+    """Pixels of a split_labels instance (the robot) on the table under novelty >= split_ratio, in 8-connected
+    pieces of propose_min_px or more: an object touching the arm that the segmentation joined to it (issue 14
+    item 4: two checker crates against the robot's base)."""
+    out = []
+    for inst in instances:
+        if inst.label not in cfg.split_labels:
+            continue
+        cut = (id_map == inst.id) & table & (novelty_px >= cfg.split_ratio)
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(cut.astype(np.uint8), connectivity=8)
+        out += [labels == i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= cfg.propose_min_px]
     return out
 
 

@@ -122,3 +122,31 @@ def test_a_bad_novelty_map_is_bad_input_naming_the_field(novelty, message):
     with pytest.raises((BadInput, TensorDecodeError)) as err:      # both are a 422 naming the field
         VerifierServing(GeometricBackend()).identify_distractors(_request(frame0, id_map, instances, novelty))
     assert err.value.field == message
+
+
+def test_an_object_joined_to_the_arm_is_split_off_where_it_is_novel_and_on_the_table():
+    frame0, id_map = _table_scene()
+    frame0[2:30, 40:48] = (236, 122, 30)
+    id_map[2:30, 40:48] = ROBOT                               # the arm, reaching down onto the table
+    frame0[30:38, 36:52] = (40, 80, 212)                      # a blue crate touching it, read as gripper
+    id_map[30:38, 36:52] = ROBOT
+    instances = [_instance(ROBOT, "robot", "robot", id_map)]
+    novel = _grid([(4, 4), (4, 5), (4, 6)], value=1.5)
+    regions = propose_regions(frame0, id_map, novelty_pixels(novel, id_map.shape), CFG, instances)
+    assert len(regions) == 1
+    crate = np.zeros_like(id_map, bool)
+    crate[30:38, 36:52] = True
+    assert (regions[0] & crate).sum() > 0.6 * crate.sum() and not regions[0][:24].any()
+    assert propose_regions(frame0, id_map, novelty_pixels(_grid([]), id_map.shape), CFG, instances) == []
+
+
+def test_a_green_object_bigger_than_the_pepper_is_not_taken_for_the_pepper():
+    frame0, id_map = _table_scene()
+    frame0[36:40, 12:16] = (40, 168, 52)                      # the pepper
+    frame0[30:44, 36:50] = (44, 160, 56)                      # a bigger green box, both labelled target
+    id_map[36:40, 12:16] = 2
+    id_map[30:44, 36:50] = 2
+    instances = [_instance(2, "target", "pepper", id_map)]
+    novel = _grid([(3, 4), (3, 5), (3, 6), (4, 4), (4, 5), (4, 6), (5, 4), (5, 5), (5, 6)], value=1.5)
+    regions = propose_regions(frame0, id_map, novelty_pixels(novel, id_map.shape), CFG, instances)
+    assert len(regions) == 1 and regions[0][30:44, 36:50].all() and not regions[0][36:40, 12:16].any()
