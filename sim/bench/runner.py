@@ -147,6 +147,8 @@ def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, ho
         "compositing": {**occl, "accuracy": occl["correct"] / occl["pixels"] if occl["pixels"] else float("nan"),
                         "occluded_accuracy": occl["occluded_correct"] / occl["occluded"] if occl["occluded"] else float("nan")},
         **summarize_by_name(diag),
+        "false_escalations": sum(bool(r["any_good"] and r["methods"]["reoi"]["escalated"]) for r in rows
+                                 if "reoi" in r["methods"]),   # reoi escalated although some plan was good
         "trials_with_a_good_plan": _mean([r["any_good"] for r in rows]),
         "mean_timings_ms": {k: _mean([d["timings_ms"].get(k) for d in diag]) for k in sorted({k for d in diag for k in d["timings_ms"]})},
     }
