@@ -76,7 +76,10 @@ def novelty_map(backend: WorldModelBackend, folder: Path | None, observation: np
     if not has_bank(folder):
         return None
     bank = _load_bank(Path(folder), (Path(folder) / BANK_FILE).stat().st_mtime)
-    patches = backend.encode_patches(observation[None])[0]
+    try:
+        patches = backend.encode_patches(observation[None])[0]
+    except NotImplementedError:       # a backend that does not expose its encoder: no novelty, as without a bank
+        return None
     if tuple(patches.shape[:2]) != tuple(bank.grid) or patches.shape[-1] != bank.dim:
         raise HTTPException(status_code=503, detail=f"the novelty bank in {folder} is {bank.grid[0]}x{bank.grid[1]}x"
                             f"{bank.dim}, the encoder gives {'x'.join(map(str, patches.shape))}: rebuild it "
