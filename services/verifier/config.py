@@ -71,6 +71,7 @@ class DistractorConfig:
     # box bigger than the pepper)
     split_labels: tuple[str, ...] = ("robot",)   # instances whose novel pixels on the table are split off (split_pieces)
     split_ratio: float = 0.9
+    merge_px: int = 2            # proposed pieces this close to each other are one region (fragments of one object)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:

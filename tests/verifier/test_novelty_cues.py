@@ -150,3 +150,13 @@ def test_a_green_object_bigger_than_the_pepper_is_not_taken_for_the_pepper():
     novel = _grid([(3, 4), (3, 5), (3, 6), (4, 4), (4, 5), (4, 6), (5, 4), (5, 5), (5, 6)], value=1.5)
     regions = propose_regions(frame0, id_map, novelty_pixels(novel, id_map.shape), CFG, instances)
     assert len(regions) == 1 and regions[0][30:44, 36:50].all() and not regions[0][36:40, 12:16].any()
+
+
+def test_fragments_of_one_object_are_one_region():
+    from services.verifier.persistence import merge_touching
+
+    a, b, far = (np.zeros((64, 64), bool) for _ in range(3))
+    a[30:34, 20:24], b[30:34, 25:29], far[50:54, 50:54] = True, True, True
+    merged = merge_touching([a, b, far], gap_px=2)
+    assert sorted(int(m.sum()) for m in merged) == [16, 32]
+    assert merge_touching([a, b], gap_px=0) == [a, b]
