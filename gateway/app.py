@@ -8,22 +8,27 @@ async: the gateway only awaits I/O and does light numpy (compositing runs in a t
 from __future__ import annotations
 
 import asyncio
+import logging
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, FastAPI, Request
 from fastapi.responses import JSONResponse
 
-from gateway.flow import ReoiFlow
-from gateway.records import DecisionRecorder
+from gateway.breakers import BreakerCollector
+from gateway.flow import ReoiFlow, robot_reason
+from gateway.records import DecisionRecorder, RecordError, new_decision_id
 from gateway.stages import HttpStages, Stages
 from shared.client import StageError
 from shared.contracts import (
-    ErrorDetail, ErrorResponse, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest, SelectResponse,
+    ErrorDetail, ErrorResponse, PlanResult, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest,
+    SelectResponse, StageHealth,
 )
 from shared.service import create_service_app, error_response, get_backend
 from shared.settings import Settings, get_settings
+from shared.tensors import warm_image_codecs
 
-_ERRORS = {413: {"model": ErrorResponse}, 422: {"model": ErrorResponse}, 503: {"description": "gateway starting"}}
+_ERRORS = {401: {"model": ErrorResponse}, 413: {"model": ErrorResponse}, 422: {"model": ErrorResponse},
+           503: {"description": "gateway starting"}}
 
 
 def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) -> ReoiFlow:
@@ -31,14 +36,32 @@ def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) 
 
 
 FlowDep = Annotated[ReoiFlow, Depends(get_flow)]
+log = logging.getLogger("reoi.gateway.app")
+UNRECORDED = "decision record could not be written"  # the robot's reason; the detail goes to the log
+
+
+def unrecorded(answer: SelectResponse) -> SelectResponse:
+    """What the robot gets when its decision could not be recorded: escalate, every plan unsafe."""
+    plans = [PlanResult(index=p.index, status="unsafe", reason=UNRECORDED, score=0.0, reason_code="record_failed")
+             for p in answer.plans]
+    return answer.model_copy(update={"decision": "escalate", "selected": None, "plans": plans,
+                                     "reason_code": "record_failed"})
+
+
 router = APIRouter(prefix="/v1", tags=["gateway"])
 
 
 @router.post("/select", response_model=SelectResponse, responses=_ERRORS)
 async def create_selection(body: SelectRequest, request: Request, flow: FlowDep) -> SelectResponse:
-    """Which of the K plans to execute, or escalate. Stage failures escalate (200), never execute."""
-    answer = await flow.select(body)
-    await asyncio.to_thread(request.app.state.recorder.record, body, answer, await request.body())
+    """Which of the K plans to execute, or escalate. Stage failures escalate (200), never execute; so does
+    a decision that could not be recorded (fsynced) before the answer leaves."""
+    answer = (await flow.select(body)).model_copy(update={"decision_id": new_decision_id()})
+    client = getattr(request.state, "client_name", None)
+    try:
+        await asyncio.to_thread(request.app.state.recorder.record, body, answer, await request.body(), client)
+    except RecordError as exc:
+        log.error("escalating decision %s: %s", answer.decision_id, exc)
+        return unrecorded(answer)
     return answer
 
 
@@ -48,7 +71,21 @@ async def create_reimagination(body: ReimagineRequest, request: Request, flow: F
     try:
         return await flow.reimagine(body)
     except StageError as exc:
-        return error_response(502, f"stage {exc.stage} failed", [ErrorDetail(field=exc.stage, message=exc.message)], request)
+        log.warning("reimagine failed (%s): stage %s: %s", exc.code, exc.stage, exc.message)
+        return error_response(502, robot_reason(exc), [ErrorDetail(field=exc.stage, message=exc.code)], request)
+
+
+async def read_gateway_readiness(request: Request) -> Readiness:
+    """Ready only while every stage answers its /readyz 200 (cached: settings.readiness_cache_s) and no
+    breaker is open. A half-open breaker counts as ready: its probe is how the stage gets back in."""
+    stages = request.app.state.backend
+    if callable(health := getattr(stages, "health", None)):
+        states = await health()
+    else:  # in-process or test stages: no breakers
+        states = {name: StageHealth(ready=r.ready, error=r.error) for name, r in (await stages.readiness()).items()}
+    down = [name for name, h in states.items() if not h.ready or h.breaker == "open"]
+    # `error` stays None: it means "this process failed to load" (reoi.stack gives up on it); `stages` says why
+    return Readiness(service="gateway", ready=not down, backend=stages.name, model=stages.model, stages=states)
 
 
 @router.get("/stages", response_model=dict[str, Readiness])
@@ -70,13 +107,17 @@ def _load_local(settings: Settings) -> Stages:
 def create_app(settings: Settings | None = None, stages: Stages | None = None, in_process: bool = False) -> FastAPI:
     """`stages` given: used as is. Else HttpStages, or with `in_process` LocalStages (loaded in the background)."""
     settings = settings or get_settings()
+    warm_image_codecs()
     app = create_service_app(
         "gateway", settings, _load_local if in_process else _load_http, router,
-        description="ReOI plan selection robust to novel visual distractors.",
+        description="ReOI plan selection robust to novel visual distractors.", robot_facing=True,
+        readiness=read_gateway_readiness,
     )
     if stages is not None:
         app.state.backend = stages
+    app.state.metrics.registry.register(BreakerCollector(lambda: getattr(app.state.backend, "breakers", {})))
     app.state.recorder = DecisionRecorder(settings.record_dir)
+    app.state.readiness_checks.append(lambda app: app.state.recorder.problem())
     return app
 
 
