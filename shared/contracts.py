@@ -149,6 +149,8 @@ class RolloutRequest(BaseModel):
     plans: Tensor = Field(description="B,T,4 float32 action plans, rolled out in one batch")
     return_latents: bool = Field(False, description="also return the predicted patch latents")
     return_trust: bool = Field(False, description="also check each (observation, plan) against the trust region")
+    return_novelty: bool = Field(False, description="also score the last observation's encoder patches against the "
+                                 "world model's clean-scene novelty bank (novelty is null if it has none)")
 
 
 class TrustResult(BaseModel):
@@ -165,6 +167,8 @@ class RolloutResponse(BaseModel):
     latents: Tensor | None = Field(None, description="B,T,P,D float32 predicted patch latents")
     obs_latent: Tensor | None = Field(None, description="P,D float32 latent of the last observation")
     trust: list[TrustResult] | None = Field(None, description="per plan, when return_trust (503 if no region)")
+    novelty: Tensor | None = Field(None, description="H_p,W_p float32, when return_novelty and a bank is shipped: each "
+                                   "patch's distance to its nearest clean-scene latent / the bank's threshold (> 1: novel)")
     model: str = Field(description="the model that predicted the frames (name@version)")
 
 
@@ -236,6 +240,8 @@ class DistractorRequest(BaseModel):
     instances: list[Instance] = Field(description="the instances of id_map")
     overlay: str | None = Field(None, description="base64 PNG numbered mask overlay (for VLM backends)")
     k: int = Field(5, ge=1, description="which rollout step frame_k is (1-based)")
+    novelty: Tensor | None = Field(None, description="H_p,W_p float32: the world model's patch novelty of frame0 "
+                                   "(RolloutResponse.novelty; > 1: farther from its clean scenes than they go)")
 
 
 class DistractorScore(BaseModel):
@@ -246,9 +252,13 @@ class DistractorScore(BaseModel):
 
 
 class DistractorResponse(BaseModel):
-    distractor_ids: list[int] = Field(description="ids of the flagged instances")
+    distractor_ids: list[int] = Field(description="flagged ids: of the request's instances or of region_instances")
     scores: list[DistractorScore] = Field(description="one per candidate instance")
     backend: str = Field(description="the backend that answered")
+    regions: Tensor | None = Field(None, description="H,W int32: novel regions the segmentation gave no instance of "
+                                   "their own (over background or known instances, never over an `object` one), "
+                                   "ids of region_instances, 0 elsewhere")
+    region_instances: list[Instance] = Field([], description="the instances of regions (label object), all flagged")
 
 
 class StaticLayer(BaseModel):

@@ -111,11 +111,124 @@ def combine(cues: RegionCues, cfg: DistractorConfig) -> float:
     return float(np.clip(max(cfg.w_table * cues.tableness, blend), 0.0, 1.0))
 
 
+def novelty_pixels(novelty: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """novelty: H_p,W_p float32 patch grid -> H,W float32, bilinear (patch centres at pixel-block centres)."""
+    return cv2.resize(np.asarray(novelty, np.float32), (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+
+
+def region_novelty(novelty_px: np.ndarray, region: np.ndarray, cfg: DistractorConfig) -> float:
+    return float(np.quantile(novelty_px[region], cfg.novelty_quantile))
+
+
+def fuse(persistence: float, novelty: float | None, cfg: DistractorConfig) -> float:
+    """The region's 0..1 score: persistence, raised to threshold * novelty / novelty_ratio when that is higher."""
+    if novelty is None:
+        return persistence
+    return float(np.clip(max(persistence, cfg.threshold * novelty / cfg.novelty_ratio), 0.0, 1.0))
+
+
+def table_area(lab: np.ndarray, background: np.ndarray, cfg: DistractorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """-> (H,W bool: the convex hull of the table, found as the largest bright background blob of one chroma;
+    (a*, b*) of the table). Shadows keep the table's chroma, the floor and wall are darker and bluer."""
+    bright = background & (lab[..., 0] >= cfg.table_min_l)
+    if bright.sum() < 3:
+        return np.zeros(background.shape, bool), np.zeros(2)
+    chroma = np.median(lab[bright][:, 1:], axis=0)
+    like = bright & (np.linalg.norm(lab[..., 1:] - chroma, axis=2) < cfg.propose_delta_e)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(like.astype(np.uint8), connectivity=8)
+    if count < 2:
+        return np.zeros(background.shape, bool), chroma
+    biggest = 1 + int(stats[1:, cv2.CC_STAT_AREA].argmax())
+    hull = cv2.convexHull(np.argwhere(labels == biggest)[:, ::-1].astype(np.int32))
+    area = np.zeros(background.shape, np.uint8)
+    cv2.fillConvexPoly(area, hull, 1)
+    return cv2.erode(area, np.ones((3, 3), np.uint8)) > 0, chroma
+
+
+def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarray, cfg: DistractorConfig,
+                    instances: list[Instance] | None = None) -> list[np.ndarray]:
+    """Background pixels (id 0) on the table (`table_area`) under novelty >= propose_ratio that do not look like
+    the table at any shade (chroma delta-E to it > propose_delta_e, or darker than L* dark_l), in 8-connected
+    pieces of propose_min_px or more, and with `instances` the `detached_pieces` of known ones and the
+    `split_pieces` of the robot -> their H,W
+    bool masks, largest first: novel objects the segmentation gave no instance of their own."""
+    background = id_map == 0
+    novel = background & (novelty_px >= cfg.propose_ratio)
+    lab = rgb2lab(frame0)
+    table, chroma = table_area(lab, background, cfg)
+    unlike = (np.linalg.norm(lab[..., 1:] - chroma, axis=2) > cfg.propose_delta_e) | (lab[..., 0] < cfg.dark_l)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats((novel & table & unlike).astype(np.uint8), connectivity=8)
+    pieces = [labels == i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= cfg.propose_min_px]
+    if instances is not None:
+        pieces += detached_pieces(id_map, instances, novelty_px, table, cfg)
+        taken = np.zeros(id_map.shape, bool)
+        for piece in pieces:
+            taken |= piece
+        pieces += [p & ~taken for p in split_pieces(id_map, instances, novelty_px, table, cfg) if (p & ~taken).sum() >= cfg.propose_min_px]
+    return sorted(merge_touching(pieces, cfg.merge_px), key=lambda m: -int(m.sum()))
+
+
+def merge_touching(pieces: list[np.ndarray], gap_px: int) -> list[np.ndarray]:
+    """Pieces closer than gap_px to each other -> one piece (the fragments of one striped object are one object)."""
+    if len(pieces) < 2 or gap_px < 1:
+        return pieces
+    union = np.zeros(pieces[0].shape, bool)
+    for piece in pieces:
+        union |= piece
+    kernel = np.ones((2 * gap_px + 1, 2 * gap_px + 1), np.uint8)
+    count, groups = cv2.connectedComponents(cv2.dilate(union.astype(np.uint8), kernel), connectivity=8)
+    return [union & (groups == i) for i in range(1, count)]
+
+
+def detached_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: np.ndarray, table: np.ndarray,
+                    cfg: DistractorConfig) -> list[np.ndarray]:
+    """Pieces of a known instance (robot, target, goal, support) apart from its largest one, on the table, of
+    propose_min_px or more, whose median novelty is >= detached_ratio: an object of a known colour that the
+    segmentation filed under the known instance (an orange box read as part of the arm)."""
+    out = []
+    for inst in instances:
+        if inst.label in CANDIDATE_LABELS:
+            continue
+        count, labels, stats, _ = cv2.connectedComponentsWithStats((id_map == inst.id).astype(np.uint8), connectivity=8)
+        if count < 3:
+            continue
+        main = 1 + int(stats[1:, cv2.CC_STAT_AREA].argmax())
+        found = []
+        for i in range(1, count):
+            piece = labels == i
+            if i == main and inst.label not in cfg.main_piece_labels:
+                continue
+            if stats[i, cv2.CC_STAT_AREA] < cfg.propose_min_px or table[piece].mean() < 0.5:
+                continue
+            if float(np.median(novelty_px[piece])) >= cfg.detached_ratio:
+                found.append(piece)
+        if len(found) < count - 1:            # never the whole instance: some piece of it stays what it was
+            out += found
+    return out
+
+
+def split_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: np.ndarray, table: np.ndarray,
+                 cfg: DistractorConfig) -> list[np.ndarray]:
+    """Pixels of a split_labels instance (the robot) on the table under novelty >= split_ratio, in 8-connected
+    pieces of propose_min_px or more: an object touching the arm that the segmentation joined to it (issue 14
+    item 4: two checker crates against the robot's base)."""
+    out = []
+    for inst in instances:
+        if inst.label not in cfg.split_labels:
+            continue
+        cut = (id_map == inst.id) & table & (novelty_px >= cfg.split_ratio)
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(cut.astype(np.uint8), connectivity=8)
+        out += [labels == i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= cfg.propose_min_px]
+    return out
+
+
 def identify_distractors(
     frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
-    cfg: DistractorConfig, k: int = 5,
+    cfg: DistractorConfig, k: int = 5, novelty: np.ndarray | None = None,
 ) -> list[DistractorScore]:
-    """One DistractorScore per candidate instance (label in CANDIDATE_LABELS), in instance order."""
+    """One DistractorScore per candidate instance (label in CANDIDATE_LABELS), in instance order.
+    novelty: H_p,W_p float32 patch novelty of frame0 (> 1 novel), fused as `fuse` says; None: persistence only."""
+    novelty_px = None if novelty is None else novelty_pixels(novelty, id_map.shape)
     reference, sigma = blur_matched_reference(frame0, frame_k, _reference_mask(id_map, instances, cfg), cfg)
     lab0, labk = rgb2lab(reference), rgb2lab(frame_k)
     ssim = ssim_map(reference, frame_k, cfg)
@@ -132,15 +245,18 @@ def identify_distractors(
             ))
             continue
         cues = region_cues(lab0, labk, ssim, id_map, region, cfg)
-        score = combine(cues, cfg)
+        persistence = combine(cues, cfg)
+        nov = None if novelty_px is None else region_novelty(novelty_px, region, cfg)
+        score = fuse(persistence, nov, cfg)
         flagged = score >= cfg.threshold
         verdict = "degraded" if flagged else "persists"
         scores.append(DistractorScore(
             id=inst.id, score=round(score, 4), flagged=flagged,
             reason=(
                 f"#{inst.id} ({inst.name}) {verdict} by frame {k}: SSIM {cues.ssim:.2f}, "
-                f"colour change dE {cues.delta_e:.1f}, {cues.tableness:.0%} now looks like table "
-                f"(score {score:.2f}, threshold {cfg.threshold:.2f}; frame 0 blurred by sigma {sigma:g} px to match)"
+                f"colour change dE {cues.delta_e:.1f}, {cues.tableness:.0%} now looks like table"
+                + ("" if nov is None else f", patch novelty {nov:.2f} (flags at {cfg.novelty_ratio:g})")
+                + f" (score {score:.2f}, threshold {cfg.threshold:.2f}; frame 0 blurred by sigma {sigma:g} px to match)"
             ),
         ))
     return scores

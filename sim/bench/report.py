@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from sim.bench.metrics import TRUE_LABELS, VERDICT_STATUSES
+from sim.bench.per_name import markdown_rows
 from sim.bench.runner import PREDICTORS
 
 STRIP_STEPS = 8   # predicted/true frames shown per strip
@@ -53,6 +54,7 @@ def markdown_tables(s: dict) -> str:
               f"| compositing | pixel accuracy {_f(comp['accuracy'], '.3f')}, occluded pixels "
               f"{_f(comp['occluded_accuracy'], '.3f')} |",
               f"| trials with a good plan | {_f(d['trials_with_a_good_plan'])} |", ""]
+    lines += markdown_rows(s)
     for m in ("reoi", "oracle"):
         lines += [f"Verifier confusion ({m}; rows: simulator, columns: verdict)", "",
                   "| | " + " | ".join(VERDICT_STATUSES) + " |", "|---|" + "---|" * len(VERDICT_STATUSES)]

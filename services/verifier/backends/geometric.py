@@ -11,7 +11,7 @@ import numpy as np
 from services.verifier.backends.base import Judgement, VerifierBackend
 from services.verifier.config import DistractorConfig, GeometryConfig
 from services.verifier.judge import Collider, decide, judge_plans
-from services.verifier.persistence import identify_distractors, ssim_window
+from services.verifier.persistence import identify_distractors, novelty_pixels, propose_regions, ssim_window
 from shared.contracts import DistractorScore, Instance
 from shared.service import BadInput
 
@@ -37,13 +37,17 @@ class GeometricBackend(VerifierBackend):
 
     def identify_distractors(
         self, frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
-        overlay: str | None, k: int,
+        overlay: str | None, k: int, novelty: np.ndarray | None = None,
     ) -> list[DistractorScore]:
         side = ssim_window(self.distractor_cfg)
         if min(frame0.shape[:2]) < side:
             raise BadInput("frame0", f"frames of {frame0.shape[1]}x{frame0.shape[0]} pixels are smaller than the "
                            f"{side}x{side} SSIM window the persistence test compares them with")
-        return identify_distractors(frame0, frame_k, id_map, instances, self.distractor_cfg, k)
+        return identify_distractors(frame0, frame_k, id_map, instances, self.distractor_cfg, k, novelty=novelty)
+
+    def propose_regions(self, frame0: np.ndarray, id_map: np.ndarray, instances: list[Instance],
+                        novelty: np.ndarray) -> list[np.ndarray]:
+        return propose_regions(frame0, id_map, novelty_pixels(novelty, id_map.shape), self.distractor_cfg, instances)
 
     def verify(
         self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],
