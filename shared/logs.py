@@ -87,4 +87,7 @@ def configure_logging(service: str, level: str = "info", fmt: str = "text") -> l
         root.addHandler(handler)
     handler.setFormatter(_formatter(service, fmt))
     root.setLevel(level.upper())
+    # httpx logs every request it sends at INFO (a line per stage call, and per request of the in-process
+    # benchmark); the request metrics and our own lines say the same: keep httpx's for debug
+    logging.getLogger("httpx").setLevel(logging.DEBUG if level.upper() == "DEBUG" else logging.WARNING)
     return logging.getLogger(f"reoi.{service}")
