@@ -100,7 +100,8 @@ class Imaginer:
         h, w = observation.shape[:2]
         rollout, segmented, depth = await gather_or_cancel(
             run.timed("rollout_safety", self.stages.rollout(
-                RolloutRequest(observations=obs, proprio=proprio, plans=encode_array(safety_plan[None])))),
+                RolloutRequest(observations=obs, proprio=proprio, plans=encode_array(safety_plan[None]),
+                               return_novelty=self.settings.reoi_novelty))),
             run.timed("segment_obs", self.stages.segment(SegmentRequest(images=obs, return_overlay=True))),
             run.timed("depth_obs", self.stages.depth(DepthRequest(images=obs))),
         )
@@ -112,11 +113,16 @@ class Imaginer:
         id_map, instances = id_map[0], segmented.instances[0]
         obs_depth = self._depth(checks.decode("depth", depth.depth, "depth", (1, h, w), "float32"))[0]
 
+        novelty = None   # H_p,W_p float32, when the world model ships a novelty bank
+        if self.settings.reoi_novelty and rollout.novelty is not None:
+            novelty = encode_array(checks.decode("world_model", rollout.novelty, "novelty", (None, None), "float32"))
+
         k = min(self.settings.distractor_frame_k, steps)
         flagged = await run.timed("distractors", self.stages.distractors(DistractorRequest(
             frame0=encode_array(observation), frame_k=encode_array(safety_frames[k - 1]), id_map=encode_array(id_map),
-            instances=instances, overlay=(segmented.overlays or [None])[0], k=k,
+            instances=instances, overlay=(segmented.overlays or [None])[0], k=k, novelty=novelty,
         )))
+        id_map, instances = checks.merge_regions("verifier", flagged, id_map, instances)   # novel regions, if any
         ids = checks.distractor_ids("verifier", flagged.distractor_ids, instances, flagged.scores)
         scores = {s.id: s.score for s in flagged.scores}
         by_id = {inst.id: inst for inst in instances}

@@ -116,6 +116,10 @@ class Settings(BaseSettings):
     reoi_observed_obstacles: bool = Field(
         True, description="reoi: the observation's unflagged `object` instances also go to the verifier as static "
         "obstacles (a missed distractor fades in the predictions)")
+    reoi_novelty: bool = Field(
+        True, description="reoi: ask the world model for the observation's patch-novelty map (its clean-scene bank, "
+        "`reoi train novelty-bank`) and pass it to the verifier's distractor identification; false or no bank shipped: "
+        "persistence cues only")
     record_dir: Path = Field(REPO_ROOT / "out" / "decisions", description="gateway: folder of the record of every answer, one `decisions-YYYY-MM-DD.jsonl` per UTC day")
     api_keys_file: Path = Field(
         REPO_ROOT / "out" / "secrets" / "api_keys", description="gateway: robot API keys, one `name:sha256-hex` per "
