@@ -23,7 +23,7 @@ from shared.contracts import (
     ErrorDetail, ErrorResponse, PlanResult, Readiness, ReimagineRequest, ReimagineResponse, SelectRequest,
     SelectResponse, StageHealth,
 )
-from shared.service import create_service_app, error_response, get_backend
+from shared.service import TensorRoute, create_service_app, error_response, get_backend
 from shared.settings import Settings, get_settings
 from shared.tensors import warm_image_codecs
 
@@ -48,7 +48,7 @@ def unrecorded(answer: SelectResponse) -> SelectResponse:
                                      "reason_code": "record_failed"})
 
 
-router = APIRouter(prefix="/v1", tags=["gateway"])
+router = APIRouter(prefix="/v1", tags=["gateway"], route_class=TensorRoute)
 
 
 @router.post("/select", response_model=SelectResponse, responses=_ERRORS)

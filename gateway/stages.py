@@ -68,7 +68,7 @@ class HttpStages:
         token = read_service_token(settings.service_token_file)
         self.clients = {
             service: ServiceClient(service, settings.url_of(service), settings.stage_timeout_s, transports.get(service),
-                                   token=token)
+                                   token=token, encoding=settings.stage_encoding)
             for service in STAGE_SERVICES
         }
         for client in self.clients.values():

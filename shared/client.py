@@ -7,14 +7,16 @@ the gateway turns into an escalation: a failed stage never becomes an approved p
 from __future__ import annotations
 
 import asyncio
+import functools
 import time
 from typing import TypeVar
 
 import httpx
 from pydantic import BaseModel, ValidationError
 
-from shared import deadlines
+from shared import deadlines, wire
 from shared.logs import REQUEST_ID_HEADER, current_request_id
+from shared.tensors import TensorDecodeError
 
 ResponseT = TypeVar("ResponseT", bound=BaseModel)
 
@@ -44,6 +46,8 @@ class AnswerTooLarge(StageError):
 class ServiceClient:
     """One stage service at `base_url`. `transport` lets tests replay recorded responses; `token` (the
     internal service token) goes out as `Authorization: Bearer <token>` on every call, `/readyz` included.
+    `encoding` "binary" sends tensors as a binary body (shared.wire) and asks for one back (Accept lists JSON
+    too, so a JSON-only service still answers); "json" sends and asks for JSON. Either answer is accepted.
 
     Each call is bounded by the smaller of `timeout_s` and the request's remaining deadline
     (`shared.deadlines`), which travels to the stage as the X-Request-Deadline header (ms). The answer is
@@ -53,8 +57,11 @@ class ServiceClient:
     max_answer_bytes: int = 128 * 2**20  # HttpStages sets settings.max_answer_mb
 
     def __init__(self, stage: str, base_url: str, timeout_s: float, transport: httpx.AsyncBaseTransport | None = None,
-                 token: str | None = None):
+                 token: str | None = None, encoding: str = "json"):
+        if encoding not in ("json", "binary"):
+            raise ValueError(f"encoding must be json or binary, got {encoding!r}")
         self.stage = stage
+        self.encoding = encoding
         self.base_url = base_url
         self._client = httpx.AsyncClient(
             base_url=base_url, timeout=httpx.Timeout(timeout_s), transport=transport,
@@ -62,9 +69,12 @@ class ServiceClient:
             limits=httpx.Limits(max_keepalive_connections=16, max_connections=64),
         )
         self.last_elapsed_ms: float = 0.0
+        self.last_bytes: tuple[int, int] = (0, 0)  # (request, answer) body bytes of the last call
 
     async def post(self, path: str, request: BaseModel, response_model: type[ResponseT]) -> ResponseT:
-        headers = {"content-type": "application/json"}
+        binary = self.encoding == "binary"
+        headers = {"content-type": wire.MEDIA_TYPE if binary else wire.JSON_MEDIA_TYPE,
+                   "accept": f"{wire.MEDIA_TYPE}, {wire.JSON_MEDIA_TYPE};q=0.5" if binary else wire.JSON_MEDIA_TYPE}
         if (rid := current_request_id()) is not None:
             headers[REQUEST_ID_HEADER] = rid
         timeout_s, by_deadline = self._client.timeout.read, False
@@ -74,10 +84,10 @@ class ServiceClient:
             headers[deadlines.DEADLINE_HEADER] = f"{left * 1e3:.0f}"
             by_deadline = timeout_s is None or left < timeout_s
             timeout_s = left if by_deadline else timeout_s
-        content = await asyncio.to_thread(request.model_dump_json)
+        content = await asyncio.to_thread(wire.encode, request) if binary else await asyncio.to_thread(request.model_dump_json)
         start = time.perf_counter()
         try:
-            status, body = await self._send(path, content, headers, timeout_s)
+            status, body, answer_type = await self._send(path, content, headers, timeout_s)
         except httpx.TimeoutException:
             if by_deadline:
                 raise DeadlineExceeded(self.stage, f"the deadline passed while calling {path}") from None
@@ -89,12 +99,18 @@ class ServiceClient:
         if status >= 400:
             text = body[:300].decode("utf-8", "replace")
             raise StageError(self.stage, f"{path} answered {status}: {text}", status)
+        self.last_bytes = (len(content), len(body))
+        parse = functools.partial(wire.parse, model=response_model) if wire.is_binary(answer_type) else \
+            response_model.model_validate_json
         try:
-            return await asyncio.to_thread(response_model.model_validate_json, body)
+            return await asyncio.to_thread(parse, body)
         except ValidationError as exc:
             raise StageError(self.stage, f"{path} answered a body the contract rejects: {exc.errors()[:3]}") from None
+        except TensorDecodeError as exc:
+            raise StageError(self.stage, f"{path} answered a malformed binary body: {exc}") from None
 
-    async def _send(self, path: str, content: str, headers: dict, timeout_s: float | None) -> tuple[int, bytes]:
+    async def _send(self, path: str, content: str | bytes, headers: dict,
+                    timeout_s: float | None) -> tuple[int, bytes, str | None]:
         """POST and read the answer, at most `max_answer_bytes` of it (else AnswerTooLarge)."""
         timeout = httpx.Timeout(timeout_s)
         try:
@@ -109,7 +125,7 @@ class ServiceClient:
                         if size > self.max_answer_bytes:
                             raise self._too_large(path, f"passed {size} bytes")
                         chunks.append(chunk)
-                    return response.status_code, b"".join(chunks)
+                    return response.status_code, b"".join(chunks), response.headers.get("content-type")
         except TimeoutError:
             raise httpx.ReadTimeout(f"{path} took longer than {timeout_s} s") from None
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -93,6 +94,9 @@ class Settings(BaseSettings):
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
     stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage (raise it above a VLM's worst case)")
+    stage_encoding: Literal["binary", "json"] = Field(
+        "binary", description="gateway: body of its calls to the stages; binary = a JSON header plus the raw tensor "
+        "bytes (application/vnd.reoi.tensors, shared.wire), json = tensors as base64 (every service accepts both)")
     max_body_mb: float = Field(64.0, gt=0, description="requests larger than this get 413, counted on the stream "
                                "(chunked bodies too)")
     distractor_frame_k: int = Field(5, ge=1, description="safety-check frame compared with frame 0 (paper: 5th)")

@@ -3,16 +3,21 @@
 Internal hops carry arrays as `Tensor`: raw little-endian bytes (base64) with dtype and shape,
 validated on decode (length must equal prod(shape) * itemsize). The robot-facing API also accepts
 PNG/JPEG images as base64 strings (`decode_image`).
+
+A Tensor made by `encode_array` (or read from a binary body, `shared.wire`) holds its array, not base64:
+the base64 is written only when the Tensor is dumped as JSON, and `to_numpy` hands the array back
+without a copy. Do not write to an array after encoding it.
 """
 
 from __future__ import annotations
 
 import base64
 import binascii
-from typing import Literal
+import math
+from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, PrivateAttr, SerializationInfo, model_serializer
 
 DType = Literal["uint8", "int16", "int32", "int64", "float16", "float32", "bool"]
 
@@ -26,22 +31,74 @@ class TensorDecodeError(ValueError):
         self.message = message
 
 
+# Key of the serialization context that `shared.wire` passes: a Tensor dumped with it becomes a reference
+# to a buffer of the binary body (`{"dtype", "shape", "buffer": [offset, length]}`) instead of base64.
+BUFFERS_CONTEXT = "reoi_buffers"
+
+
+def byte_count(shape: list[int], dtype: str) -> int:
+    """Bytes an array of `shape` and `dtype` holds (Python ints: no overflow for any declared shape)."""
+    return math.prod(shape) * np.dtype(dtype).itemsize
+
+
 class Tensor(BaseModel):
     """An n-d array: `data` is base64 of the C-order little-endian bytes."""
 
     dtype: DType
     shape: list[int] = Field(max_length=8)
     data: str
+    _array: np.ndarray | None = PrivateAttr(None)  # the array itself (encode_array, or a view of a binary body)
+
+    @classmethod
+    def holding(cls, array: np.ndarray, dtype: str) -> "Tensor":
+        """A Tensor of `array` (C-contiguous, of `dtype`), without base64 (`data` stays empty until dumped)."""
+        tensor = cls(dtype=dtype, shape=list(array.shape), data="")
+        tensor._array = array
+        return tensor
+
+    def raw_bytes(self) -> memoryview:
+        """The C-order little-endian bytes (a view where the array is already little-endian)."""
+        if self._array is None:
+            return memoryview(base64.b64decode(self.data))
+        little = self._array.astype(self._array.dtype.newbyteorder("<"), copy=False)
+        return memoryview(np.ascontiguousarray(little).reshape(-1).view(np.uint8))
+
+    @model_serializer(mode="wrap")
+    def _serialize(self, handler: Any, info: SerializationInfo):  # no return annotation: it would be the schema
+        buffers = info.context.get(BUFFERS_CONTEXT) if isinstance(info.context, dict) else None
+        if buffers is not None:
+            return {"dtype": self.dtype, "shape": list(self.shape), "buffer": buffers(self.raw_bytes())}
+        out = handler(self)
+        if self._array is not None and isinstance(out, dict):
+            out["data"] = base64.b64encode(self.raw_bytes()).decode("ascii")
+        return out
+
+    def __eq__(self, other: object) -> bool:
+        """Same dtype, shape and bytes, however each side holds them (base64 or an array)."""
+        if not isinstance(other, Tensor):
+            return NotImplemented
+        if (self.dtype, self.shape) != (other.dtype, other.shape):
+            return False
+        if self._array is None and other._array is None:
+            return self.data == other.data
+        return bytes(self.raw_bytes()) == bytes(other.raw_bytes())
 
     def to_numpy(self, field: str = "tensor") -> np.ndarray:
         if any(s < 0 for s in self.shape):
             raise TensorDecodeError(field, f"negative dimension in shape {self.shape}")
+        if self._array is not None:
+            if list(self._array.shape) != list(self.shape) or self._array.dtype != np.dtype(self.dtype):
+                raise TensorDecodeError(field, f"array of shape {self._array.shape} and dtype {self._array.dtype} "
+                                        f"does not match shape {self.shape} of {self.dtype}")
+            view = self._array.view()
+            view.flags.writeable = False  # as an array decoded from bytes: the receiver never writes the sender's
+            return view
         try:
             raw = base64.b64decode(self.data, validate=True)
         except (binascii.Error, ValueError) as exc:
             raise TensorDecodeError(field, f"data is not valid base64 ({exc})") from None
         dtype = np.dtype(self.dtype).newbyteorder("<")
-        expected = int(np.prod(self.shape, dtype=np.int64)) * dtype.itemsize
+        expected = byte_count(self.shape, self.dtype)
         if len(raw) != expected:
             raise TensorDecodeError(
                 field, f"data has {len(raw)} bytes, shape {self.shape} of {self.dtype} needs {expected}"
@@ -50,11 +107,10 @@ class Tensor(BaseModel):
 
 
 def encode_array(array: np.ndarray) -> Tensor:
-    """numpy array -> Tensor (dtype must be one of `DType`)."""
+    """numpy array -> Tensor (dtype must be one of `DType`); the Tensor holds the array (no copy, no base64 yet)."""
     array = np.ascontiguousarray(array)
     name = "bool" if array.dtype == np.bool_ else array.dtype.name
-    little = array.astype(array.dtype.newbyteorder("<"), copy=False)
-    return Tensor(dtype=name, shape=list(array.shape), data=base64.b64encode(little.tobytes()).decode("ascii"))
+    return Tensor.holding(array.astype(array.dtype.newbyteorder("="), copy=False), name)
 
 
 def expect_shape(array: np.ndarray, field: str, shape: tuple, dtype: str | None = None) -> np.ndarray:

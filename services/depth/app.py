@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, FastAPI
 
 from shared.contracts import DepthRequest, DepthResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend
+from shared.service import ERROR_RESPONSES, TensorRoute, create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.depth.backends import load_backend
@@ -15,7 +15,7 @@ from services.depth.backends.base import DepthBackend
 from services.depth.serving import DepthServing
 
 BackendDep = Annotated[DepthBackend, Depends(get_backend)]
-router = APIRouter(prefix="/v1", tags=["depth"])
+router = APIRouter(prefix="/v1", tags=["depth"], route_class=TensorRoute)
 
 
 @router.post(

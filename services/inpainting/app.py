@@ -7,7 +7,7 @@ from typing import Annotated, Callable
 from fastapi import APIRouter, Depends, FastAPI
 
 from shared.contracts import InpaintRequest, InpaintResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend
+from shared.service import ERROR_RESPONSES, TensorRoute, create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.inpainting.backends import load_backend
@@ -20,7 +20,7 @@ def get_serving(backend: Annotated[InpaintingBackend, Depends(get_backend)]) -> 
 
 
 ServingDep = Annotated[InpaintingServing, Depends(get_serving)]
-router = APIRouter(prefix="/v1", tags=["inpainting"])
+router = APIRouter(prefix="/v1", tags=["inpainting"], route_class=TensorRoute)
 
 
 @router.post(

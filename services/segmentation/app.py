@@ -7,7 +7,7 @@ from typing import Annotated, Callable
 from fastapi import APIRouter, Depends, FastAPI
 
 from shared.contracts import SegmentRequest, SegmentResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend
+from shared.service import ERROR_RESPONSES, TensorRoute, create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.segmentation.backends import load_backend
@@ -20,7 +20,7 @@ def get_serving(backend: Annotated[SegmentationBackend, Depends(get_backend)]) -
 
 
 ServingDep = Annotated[SegmentationServing, Depends(get_serving)]
-router = APIRouter(prefix="/v1", tags=["segmentation"])
+router = APIRouter(prefix="/v1", tags=["segmentation"], route_class=TensorRoute)
 
 
 @router.post(

@@ -10,11 +10,11 @@ from fastapi import APIRouter, Depends, FastAPI
 from services.verifier.backends import VerifierBackend, load_backend
 from services.verifier.serving import VerifierServing
 from shared.contracts import DistractorRequest, DistractorResponse, VerifyRequest, VerifyResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend
+from shared.service import ERROR_RESPONSES, TensorRoute, create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 BackendDep = Annotated[VerifierBackend, Depends(get_backend)]
-router = APIRouter(prefix="/v1", tags=["verifier"])
+router = APIRouter(prefix="/v1", tags=["verifier"], route_class=TensorRoute)
 
 
 @router.post("/distractors", response_model=DistractorResponse, responses=ERROR_RESPONSES)

@@ -7,7 +7,7 @@ from typing import Annotated, Callable
 from fastapi import APIRouter, Depends, FastAPI
 
 from shared.contracts import RolloutRequest, RolloutResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend
+from shared.service import ERROR_RESPONSES, TensorRoute, create_service_app, get_backend
 from shared.settings import Settings, get_settings
 
 from services.world_model.backends import load_backend
@@ -20,7 +20,7 @@ def get_serving(backend: Annotated[WorldModelBackend, Depends(get_backend)]) -> 
 
 
 ServingDep = Annotated[WorldModelServing, Depends(get_serving)]
-router = APIRouter(prefix="/v1", tags=["world-model"])
+router = APIRouter(prefix="/v1", tags=["world-model"], route_class=TensorRoute)
 
 
 @router.post(

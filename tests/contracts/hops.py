@@ -23,6 +23,9 @@ from typing import Callable
 
 import httpx
 
+from shared import wire
+from shared.tensors import Tensor
+
 RECORDINGS = Path(__file__).resolve().parent / "recordings"
 MODES = ("reoi", "direct")
 
@@ -38,6 +41,21 @@ class Hop:
     @property
     def op(self) -> str:
         return self.path.rsplit("/", 1)[-1]
+
+
+def json_body(request: httpx.Request, content: bytes) -> dict:
+    """A request body as JSON, whichever encoding it came in (a binary one's tensors become base64)."""
+    if wire.is_binary(request.headers.get("content-type")):
+        return _plain(wire.decode(content))
+    return json.loads(content)
+
+
+def _plain(node):
+    if isinstance(node, Tensor):
+        return node.model_dump()
+    if isinstance(node, dict):
+        return {k: _plain(v) for k, v in node.items()}
+    return [_plain(v) for v in node] if isinstance(node, list) else node
 
 
 def signature(body: dict) -> dict:
@@ -57,7 +75,8 @@ class RecordingTransport(httpx.AsyncBaseTransport):
         self.hops.append(None)  # type: ignore[arg-type] - keeps the order calls started in
         response = await self.inner.handle_async_request(request)
         content = await response.aread()
-        self.hops[slot] = Hop(self.service, request.url.path, response.status_code, json.loads(body), json.loads(content))
+        answer = json_body(response, content) if wire.is_binary(response.headers.get("content-type")) else json.loads(content)
+        self.hops[slot] = Hop(self.service, request.url.path, response.status_code, json_body(request, body), answer)
         return httpx.Response(response.status_code, headers=response.headers, content=content)
 
 
@@ -113,7 +132,7 @@ def replay_transports(hops: list[Hop], faults: dict[tuple[str, str], Fault] | No
                 return faults[(service, request.url.path)](request)
             if request.method == "GET":
                 return httpx.Response(200, json={"service": service, "ready": True, "backend": "replay"})
-            body = json.loads(request.content)
+            body = json_body(request, request.content)
             for hop in hops:
                 if hop.service == service and hop.path == request.url.path and signature(hop.request) == signature(body):
                     return httpx.Response(hop.status, json=hop.response)

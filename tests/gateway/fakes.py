@@ -145,6 +145,8 @@ def fake_transports(fake: FakeStages, hook=None) -> dict:
     return None; every stage's /readyz answers ready."""
     import httpx
 
+    from shared import wire
+
     routes = stage_routes(fake)
 
     def transport(service: str) -> httpx.MockTransport:
@@ -155,7 +157,8 @@ def fake_transports(fake: FakeStages, hook=None) -> dict:
                 return httpx.Response(200, json={"service": service, "ready": True, "backend": "fake"})
             model, method = routes[request.url.path]
             try:
-                result = await method(model.model_validate_json(request.content))
+                binary = wire.is_binary(request.headers.get("content-type"))  # HttpStages' default encoding
+                result = await method(wire.parse(request.content, model) if binary else model.model_validate_json(request.content))
             except StageError as exc:
                 return httpx.Response(500, text=f"Traceback: {exc.message}")
             return httpx.Response(200, content=result.model_dump_json(), headers={"content-type": "application/json"})

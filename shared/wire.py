@@ -1,0 +1,134 @@
+"""Binary tensor bodies, the internal hops' alternative to JSON with base64 (after KServe v2's binary
+tensor extension). A client asks for one with `Content-Type` / `Accept: application/vnd.reoi.tensors`;
+JSON stays accepted everywhere and is the default.
+
+    4 bytes   little-endian uint32: length L of the JSON header
+    L bytes   the JSON header: the message as its pydantic contract dumps it, except that each Tensor is
+              {"dtype", "shape", "buffer": [offset, length]} (offset from the start of the data section)
+    padding   zeros up to a multiple of ALIGN bytes from the body's start
+    data      each tensor's C-order little-endian bytes, each starting at a multiple of ALIGN
+
+The contracts in shared.contracts stay the one description of each message: the header is validated by
+the same model as the JSON body. Decoding does not copy the tensors: each becomes an np.frombuffer view
+of the body, checked against its dtype and shape first (a bad one is a TensorDecodeError naming the
+field, a 422 at a service).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from typing import Any, TypeVar
+
+import numpy as np
+from pydantic import BaseModel, ValidationError
+
+from shared.tensors import BUFFERS_CONTEXT, Tensor, TensorDecodeError, byte_count
+
+MEDIA_TYPE = "application/vnd.reoi.tensors"
+JSON_MEDIA_TYPE = "application/json"
+ALIGN = 64  # every buffer starts at a multiple of this from the body's start (any dtype's alignment)
+_PREFIX = struct.Struct("<I")
+_TENSOR_KEYS = {"dtype", "shape", "buffer"}
+
+ModelT = TypeVar("ModelT", bound=BaseModel)
+
+
+def _pad(n: int) -> int:
+    return -n % ALIGN
+
+
+def encode(message: BaseModel) -> bytes:
+    """A message -> its binary body (one copy of each tensor's bytes, into the body)."""
+    buffers: list[memoryview] = []
+    offset = 0
+
+    def add(raw: memoryview) -> list[int]:
+        nonlocal offset
+        at = offset
+        buffers.append(raw)
+        offset += raw.nbytes + _pad(raw.nbytes)
+        return [at, raw.nbytes]
+
+    header = message.model_dump_json(context={BUFFERS_CONTEXT: add}).encode()
+    start = _PREFIX.size + len(header)
+    chunks: list[bytes | memoryview] = [_PREFIX.pack(len(header)), header, bytes(_pad(start))]
+    for raw in buffers:
+        chunks += [raw, bytes(_pad(raw.nbytes))]
+    return b"".join(chunks)
+
+
+def decode(body: bytes | bytearray | memoryview) -> dict:
+    """A binary body -> the message as a dict whose tensors are Tensor objects (views of `body`), ready for
+    `Model.model_validate`. TensorDecodeError (naming the field) if it is malformed."""
+    view = memoryview(body).cast("B")
+    if view.nbytes < _PREFIX.size:
+        raise TensorDecodeError("body", f"{view.nbytes} bytes is too short for a binary tensor body")
+    (length,) = _PREFIX.unpack_from(view, 0)
+    if _PREFIX.size + length > view.nbytes:
+        raise TensorDecodeError("body", f"the header declares {length} bytes, the body has {view.nbytes - _PREFIX.size}")
+    try:
+        header = json.loads(bytes(view[_PREFIX.size:_PREFIX.size + length]))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise TensorDecodeError("body", f"the header is not JSON ({exc})") from None
+    start = _PREFIX.size + length
+    data = view[start + _pad(start):]
+    if not isinstance(header, dict):
+        raise TensorDecodeError("body", "the header is not a JSON object")
+    return _resolve(header, data, "")
+
+
+def _resolve(node: Any, data: memoryview, field: str) -> Any:
+    if isinstance(node, dict):
+        if "buffer" in node and set(node) <= _TENSOR_KEYS:
+            return _tensor(node, data, field or "body")
+        return {k: _resolve(v, data, f"{field}.{k}" if field else str(k)) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_resolve(v, data, f"{field}.{i}" if field else str(i)) for i, v in enumerate(node)]
+    return node
+
+
+def _tensor(node: dict, data: memoryview, field: str) -> Tensor:
+    try:
+        tensor = Tensor(dtype=node.get("dtype"), shape=node.get("shape"), data="")
+    except ValidationError as exc:
+        problem = exc.errors()[0]
+        where = ".".join(str(p) for p in problem["loc"])
+        raise TensorDecodeError(field, f"{where}: {problem['msg']}") from None
+    ref = node["buffer"]
+    if not (isinstance(ref, list) and len(ref) == 2 and all(type(v) is int and v >= 0 for v in ref)):
+        raise TensorDecodeError(field, f"buffer must be [offset, length] of two non-negative integers, got {ref!r}")
+    if any(s < 0 for s in tensor.shape):
+        raise TensorDecodeError(field, f"negative dimension in shape {tensor.shape}")
+    offset, length = ref
+    expected = byte_count(tensor.shape, tensor.dtype)
+    if length != expected:
+        raise TensorDecodeError(field, f"buffer has {length} bytes, shape {tensor.shape} of {tensor.dtype} needs {expected}")
+    if offset + length > data.nbytes:
+        raise TensorDecodeError(field, f"buffer [{offset}, {length}] runs past the body's {data.nbytes} data bytes")
+    dtype = np.dtype(tensor.dtype).newbyteorder("<")
+    array = np.frombuffer(data[offset:offset + length], dtype=dtype).reshape(tensor.shape)
+    tensor._array = array.astype(dtype.newbyteorder("="), copy=False)
+    return tensor
+
+
+def parse(body: bytes | bytearray | memoryview, model: type[ModelT]) -> ModelT:
+    """A binary body -> `model` (pydantic ValidationError for a header the contract rejects)."""
+    return model.model_validate(decode(body))
+
+
+def is_binary(content_type: str | None) -> bool:
+    return content_type is not None and content_type.split(";", 1)[0].strip().lower() == MEDIA_TYPE
+
+
+def accepts_binary(accept: str | None) -> bool:
+    """Whether an Accept header lists the binary type (with q > 0)."""
+    for item in (accept or "").split(","):
+        media, *params = (part.strip() for part in item.split(";"))
+        if media.lower() == MEDIA_TYPE:
+            q = next((p[2:] for p in params if p.lower().startswith("q=")), "1")
+            try:
+                return float(q) > 0
+            except ValueError:
+                return False
+    return False
