@@ -207,18 +207,23 @@ _ANSWER_BINARY: ContextVar[bool] = ContextVar("reoi_answer_binary", default=Fals
 
 
 class _BinaryBodyRequest(Request):
-    """A request with a binary tensor body (shared.wire). FastAPI reads a body through `json()` only when the
-    content type says JSON, so this request says so; `json()` gives the decoded message, Tensors included."""
+    """A request whose binary tensor body (shared.wire) is already decoded. FastAPI reads a body through
+    `json()` only when the content type says JSON, so this request says so; `json()` gives the message."""
+
+    def __init__(self, scope: Scope, receive: Receive, body: bytes, message: dict):
+        super().__init__(scope, receive)
+        self._body, self._message = body, message
 
     @property
     def headers(self) -> Headers:
         raw = [(k, v) for k, v in self.scope["headers"] if k != b"content-type"]
         return Headers(raw=raw + [(b"content-type", wire.JSON_MEDIA_TYPE.encode())])
 
+    async def body(self) -> bytes:
+        return self._body
+
     async def json(self) -> Any:
-        if not hasattr(self, "_decoded"):
-            self._decoded = wire.decode(await self.body())
-        return self._decoded
+        return self._message
 
 
 def _answer_negotiated(endpoint: Callable) -> Callable:
@@ -257,8 +262,9 @@ class TensorRoute(APIRoute):
         async def negotiated(request: Request) -> Response:
             token = _ANSWER_BINARY.set(wire.accepts_binary(request.headers.get("accept")))
             try:
-                if wire.is_binary(request.headers.get("content-type")):
-                    request = _BinaryBodyRequest(request.scope, request.receive)
+                if wire.is_binary(request.headers.get("content-type")):  # decoded here: a bad body is a 422
+                    body = await request.body()
+                    request = _BinaryBodyRequest(request.scope, request.receive, body, wire.decode(body))
                 return await handler(request)
             finally:
                 _ANSWER_BINARY.reset(token)

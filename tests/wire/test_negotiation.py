@@ -1,0 +1,145 @@
+"""Binary bodies over HTTP: negotiated by Content-Type / Accept, JSON-only clients unchanged, every limit
+still holds, a malformed body is a 422 naming the field."""
+
+from __future__ import annotations
+
+import asyncio
+
+import httpx
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from gateway.app import create_app as create_gateway
+from services.segmentation.app import create_app
+from shared import wire
+from shared.client import AnswerTooLarge, ServiceClient
+from shared.contracts import ReimagineResponse, SegmentRequest, SegmentResponse, SelectResponse
+from shared.settings import Settings, get_settings
+from shared.tensors import encode_array
+from tests.auth_fixtures import ROBOT_HEADERS, SERVICE_TOKEN
+from tests.gateway.fakes import FakeStages, observation_png
+from tests.services.conftest import client_with_backend, error_fields, frames
+from tests.services.test_segmentation_service import FakeSegmentation
+
+BINARY = {"content-type": wire.MEDIA_TYPE, "accept": wire.MEDIA_TYPE}
+PLANS = [[[0.0, 0.0, 0.3, 0.0]] * 6] * 2
+
+
+def _segment_body(n: int = 2) -> bytes:
+    return wire.encode(SegmentRequest(images=encode_array(frames(n))))
+
+
+@pytest.fixture
+def client():
+    with client_with_backend(create_app, FakeSegmentation(), max_body_mb=1.0) as c:
+        yield c
+
+
+def test_a_binary_request_gets_a_binary_answer_equal_to_the_json_one(client):
+    binary = client.post("/v1/segment", content=_segment_body(), headers=BINARY)
+    plain = client.post("/v1/segment", json=SegmentRequest(images=encode_array(frames(2))).model_dump())
+    assert binary.status_code == plain.status_code == 200, binary.text
+    assert binary.headers["content-type"] == wire.MEDIA_TYPE
+    assert plain.headers["content-type"] == "application/json"  # a JSON-only client sees no change
+    assert wire.parse(binary.content, SegmentResponse) == SegmentResponse.model_validate(plain.json())
+
+
+@pytest.mark.parametrize("content_type, accept, answer_type", [
+    (wire.MEDIA_TYPE, "application/json", "application/json"),
+    ("application/json", wire.MEDIA_TYPE, wire.MEDIA_TYPE),
+    (wire.MEDIA_TYPE, None, "application/json"),
+])
+def test_request_and_answer_encodings_are_negotiated_separately(client, content_type, accept, answer_type):
+    body = _segment_body() if content_type == wire.MEDIA_TYPE else SegmentRequest(images=encode_array(frames(2))).model_dump_json()
+    headers = {"content-type": content_type} | ({"accept": accept} if accept else {})
+    response = client.post("/v1/segment", content=body, headers=headers)
+    assert response.status_code == 200 and response.headers["content-type"] == answer_type
+
+
+def test_a_malformed_binary_body_is_a_422_naming_the_field(client):
+    body = bytearray(_segment_body())
+    bad = bytes(body).replace(b'"buffer":[0,', b'"buffer":[9,', 1)  # the buffer now runs past the body
+    response = client.post("/v1/segment", content=bad, headers=BINARY)
+    assert response.status_code == 422 and error_fields(response) == ["images"], response.text
+    assert response.headers["content-type"] == "application/json"
+    truncated = client.post("/v1/segment", content=bytes(body[:3]), headers=BINARY)
+    assert truncated.status_code == 422 and error_fields(truncated) == ["body"]
+
+
+def test_the_contract_still_validates_the_binary_header(client):
+    body = wire.encode(SegmentRequest.model_construct(images=encode_array(frames(1)), prompts=["x"] * 33, return_overlay=False))
+    response = client.post("/v1/segment", content=body, headers=BINARY)
+    assert response.status_code == 422 and error_fields(response) == ["prompts"]
+    wrong = wire.encode(SegmentRequest(images=encode_array(np.zeros((1, 5, 5, 3), np.uint8))))
+    response = client.post("/v1/segment", content=wrong, headers=BINARY)
+    assert response.status_code == 422 and error_fields(response) == ["images"]
+
+
+def test_the_batch_cap_and_the_body_cap_hold_for_binary_bodies(client):
+    cap = get_settings().max_batch_images  # what SegmentationServing reads
+    empty = wire.encode(SegmentRequest(images=encode_array(np.zeros((cap + 1, 0, 0, 3), np.uint8))))
+    response = client.post("/v1/segment", content=empty, headers=BINARY)
+    assert response.status_code == 422 and error_fields(response) == ["images"] and f"limit of {cap}" in response.text
+    big = wire.encode(SegmentRequest(images=encode_array(np.zeros((1, 640, 640, 3), np.uint8))))  # 1.2 MB
+    response = client.post("/v1/segment", content=big, headers=BINARY)
+    assert response.status_code == 413
+
+
+def _stage_client(encoding: str, **kw) -> tuple[ServiceClient, dict]:
+    app = create_app(Settings(**kw))
+    app.state.backend = FakeSegmentation()
+    seen: dict = {}
+
+    class Spy(httpx.ASGITransport):
+        async def handle_async_request(self, request):
+            seen["type"] = request.headers["content-type"]
+            response = await super().handle_async_request(request)
+            seen["answer_type"] = response.headers["content-type"]
+            return response
+
+    return ServiceClient("segmentation", "http://stage", 10.0, Spy(app=app), token=SERVICE_TOKEN, encoding=encoding), seen
+
+
+@pytest.mark.parametrize("encoding, media", [("binary", wire.MEDIA_TYPE), ("json", "application/json")])
+def test_the_service_client_speaks_either_encoding(encoding, media):
+    async def scenario():
+        client, seen = _stage_client(encoding)
+        try:
+            answer = await client.post("/v1/segment", SegmentRequest(images=encode_array(frames(3))), SegmentResponse)
+        finally:
+            await client.aclose()
+        return answer, seen, client.last_bytes
+
+    answer, seen, (sent, received) = asyncio.run(scenario())
+    assert seen == {"type": media, "answer_type": media}
+    assert answer.id_maps.to_numpy().shape == (3, 64, 64) and answer.instances[0][0].id == 1
+    assert sent > 3 * 64 * 64 * 3 and received > 3 * 64 * 64 * 4
+
+
+def test_the_answer_cap_holds_for_binary_answers():
+    async def scenario():
+        client, _ = _stage_client("binary")
+        client.max_answer_bytes = 20_000  # the id maps alone are 3 x 64 x 64 x 4 = 49 kB
+        try:
+            await client.post("/v1/segment", SegmentRequest(images=encode_array(frames(3))), SegmentResponse)
+        finally:
+            await client.aclose()
+
+    with pytest.raises(AnswerTooLarge):
+        asyncio.run(scenario())
+
+
+def test_the_robot_api_answers_json_unless_the_robot_asks_for_binary(tmp_path):
+    app = create_gateway(Settings(record_dir=tmp_path / "records"), stages=FakeStages())
+    body = {"observation": observation_png(), "plans": PLANS}
+    with TestClient(app, headers=ROBOT_HEADERS) as client:
+        plain = client.post("/v1/reimagine", json=body)
+        binary = client.post("/v1/reimagine", json=body, headers={"accept": wire.MEDIA_TYPE})
+        select = client.post("/v1/select", json=body, headers={"accept": wire.MEDIA_TYPE})
+    assert plain.status_code == binary.status_code == select.status_code == 200
+    assert plain.headers["content-type"] == "application/json"
+    frames_json = ReimagineResponse.model_validate(plain.json()).frames
+    frames_binary = wire.parse(binary.content, ReimagineResponse).frames
+    assert frames_binary.shape == [2, 6, 64, 64, 3] and frames_binary == frames_json
+    assert wire.parse(select.content, SelectResponse).decision in ("execute", "escalate")
