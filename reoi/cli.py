@@ -20,6 +20,7 @@ from reoi.keys_cli import keys_app
 from reoi.audit_cli import audit_app
 from reoi.demo import demo
 from reoi.latency import bench_latency
+from reoi.hop_bench import bench_hop
 from sim.bench.cli import bench
 from reoi.settings_table import settings_command
 
@@ -58,6 +59,7 @@ app.command()(serve)
 app.command()(up)
 app.command()(demo)
 app.command("bench-latency")(bench_latency)
+app.command("bench-hop")(bench_hop)
 app.command()(bench)
 app.command("settings")(settings_command)
 

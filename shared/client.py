@@ -9,7 +9,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import time
-from typing import TypeVar
+from typing import AsyncIterator, Iterator, TypeVar
 
 import httpx
 from pydantic import BaseModel, ValidationError
@@ -19,6 +19,11 @@ from shared.logs import REQUEST_ID_HEADER, current_request_id
 from shared.tensors import TensorDecodeError
 
 ResponseT = TypeVar("ResponseT", bound=BaseModel)
+
+
+async def _aiter(items: Iterator[memoryview]) -> AsyncIterator[memoryview]:
+    for item in items:
+        yield item
 
 
 class StageError(RuntimeError):
@@ -84,7 +89,13 @@ class ServiceClient:
             headers[deadlines.DEADLINE_HEADER] = f"{left * 1e3:.0f}"
             by_deadline = timeout_s is None or left < timeout_s
             timeout_s = left if by_deadline else timeout_s
-        content = await asyncio.to_thread(wire.encode, request) if binary else await asyncio.to_thread(request.model_dump_json)
+        if binary:  # streamed from views of the arrays: no copy of the tensors into a body
+            parts = await asyncio.to_thread(wire.encode_parts, request)
+            headers["content-length"] = str(size := wire.body_length(parts))
+            content: str | AsyncIterator[memoryview] = _aiter(wire.chunks(parts))
+        else:
+            content = await asyncio.to_thread(request.model_dump_json)
+            size = len(content)
         start = time.perf_counter()
         try:
             status, body, answer_type = await self._send(path, content, headers, timeout_s)
@@ -99,7 +110,7 @@ class ServiceClient:
         if status >= 400:
             text = body[:300].decode("utf-8", "replace")
             raise StageError(self.stage, f"{path} answered {status}: {text}", status)
-        self.last_bytes = (len(content), len(body))
+        self.last_bytes = (size, len(body))
         parse = functools.partial(wire.parse, model=response_model) if wire.is_binary(answer_type) else \
             response_model.model_validate_json
         try:
@@ -109,7 +120,7 @@ class ServiceClient:
         except TensorDecodeError as exc:
             raise StageError(self.stage, f"{path} answered a malformed binary body: {exc}") from None
 
-    async def _send(self, path: str, content: str | bytes, headers: dict,
+    async def _send(self, path: str, content: str | AsyncIterator[memoryview], headers: dict,
                     timeout_s: float | None) -> tuple[int, bytes, str | None]:
         """POST and read the answer, at most `max_answer_bytes` of it (else AnswerTooLarge)."""
         timeout = httpx.Timeout(timeout_s)

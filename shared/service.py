@@ -16,12 +16,12 @@ import threading
 import time
 from contextlib import asynccontextmanager
 from contextvars import ContextVar
-from typing import Any, Awaitable, Callable, Protocol
+from typing import Any, AsyncIterator, Awaitable, Callable, Iterator, Protocol
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import JSONResponse, Response, StreamingResponse
 from fastapi.routing import APIRoute
 from pydantic import BaseModel
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
@@ -226,11 +226,18 @@ class _BinaryBodyRequest(Request):
         return self._message
 
 
+async def _aiter(items: Iterator[memoryview]) -> AsyncIterator[memoryview]:
+    for item in items:
+        yield item
+
+
 def _answer_negotiated(endpoint: Callable) -> Callable:
     """`endpoint`, answering its model as a binary body when the request's Accept asked for one."""
     def binary(result: Any) -> Any:
         if _ANSWER_BINARY.get() and isinstance(result, BaseModel):
-            return Response(wire.encode(result), media_type=wire.MEDIA_TYPE)
+            parts = wire.encode_parts(result)  # streamed from views of the arrays, not joined into one body
+            return StreamingResponse(_aiter(wire.chunks(parts)), media_type=wire.MEDIA_TYPE,
+                                     headers={"content-length": str(wire.body_length(parts))})
         return result
 
     if inspect.iscoroutinefunction(endpoint):

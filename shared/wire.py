@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import struct
-from typing import Any, TypeVar
+from typing import Any, Iterator, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ValidationError
@@ -27,6 +27,7 @@ from shared.tensors import BUFFERS_CONTEXT, Tensor, TensorDecodeError, byte_coun
 
 MEDIA_TYPE = "application/vnd.reoi.tensors"
 JSON_MEDIA_TYPE = "application/json"
+CHUNK_BYTES = 1 << 20  # a streamed body is written in views of this size
 ALIGN = 64  # every buffer starts at a multiple of this from the body's start (any dtype's alignment)
 _PREFIX = struct.Struct("<I")
 _TENSOR_KEYS = {"dtype", "shape", "buffer"}
@@ -38,8 +39,9 @@ def _pad(n: int) -> int:
     return -n % ALIGN
 
 
-def encode(message: BaseModel) -> bytes:
-    """A message -> its binary body (one copy of each tensor's bytes, into the body)."""
+def encode_parts(message: BaseModel) -> list[bytes | memoryview]:
+    """A message -> its binary body as parts to send one after the other: the header, then each tensor's
+    bytes as a view of its array (no copy) and its padding. `encode` joins them."""
     buffers: list[memoryview] = []
     offset = 0
 
@@ -51,11 +53,28 @@ def encode(message: BaseModel) -> bytes:
         return [at, raw.nbytes]
 
     header = message.model_dump_json(context={BUFFERS_CONTEXT: add}).encode()
-    start = _PREFIX.size + len(header)
-    chunks: list[bytes | memoryview] = [_PREFIX.pack(len(header)), header, bytes(_pad(start))]
+    parts: list[bytes | memoryview] = [_PREFIX.pack(len(header)) + header + bytes(_pad(_PREFIX.size + len(header)))]
     for raw in buffers:
-        chunks += [raw, bytes(_pad(raw.nbytes))]
-    return b"".join(chunks)
+        parts += [raw, bytes(_pad(raw.nbytes))]
+    return parts
+
+
+def encode(message: BaseModel) -> bytes:
+    """A message -> its binary body (one copy of each tensor's bytes, into the body)."""
+    return b"".join(encode_parts(message))
+
+
+def body_length(parts: list[bytes | memoryview]) -> int:
+    return sum(memoryview(p).nbytes for p in parts)
+
+
+def chunks(parts: list[bytes | memoryview], size: int = CHUNK_BYTES) -> Iterator[memoryview]:
+    """The parts as views of at most `size` bytes: a socket write of a view is not copied whole into the
+    transport's buffer (asyncio copies what the socket does not take at once)."""
+    for part in parts:
+        view = memoryview(part)
+        for at in range(0, view.nbytes, size):
+            yield view[at:at + size]
 
 
 def decode(body: bytes | bytearray | memoryview) -> dict:
