@@ -1,14 +1,22 @@
-"""`reoi bench-latency`: how fast one `/v1/select` answers and how much memory the stack holds.
+"""`reoi bench-latency`: how fast one `/v1/select` answers, under load too, and what each hop carries.
 
-    reoi bench-latency [--repeats 20] [--plans 8] [--steps 8] [--mode reoi] [--json out/latency.json]
+    reoi bench-latency [--repeats 20] [--plans 8] [--steps 8] [--mode reoi] [--encodings json,binary]
+                       [--concurrency 1,4,8] [--calls 4] [--engine local] [--env KEY=VALUE ...] [--json out.json]
 
-http:       the six processes (reoi.stack.Stack on free loopback ports), timed around the robot's POST.
-in-process: ReoiFlow over reoi.inprocess.LocalStages: the same backends called directly, no HTTP and
-            no JSON between stages (what "calling the same stages in one process" costs).
-Prints p50 / p90 / min for both, the HTTP overhead, the median call's stage timings, and the resident
-memory (VmRSS) of every process of the stack after the runs. One warm-up call each is not counted.
-Figures, not assertions: run it on an otherwise idle machine; the design targets are p50 <= 750 ms
-for 8 plans x 8 steps, HTTP overhead <= 10 %, and the whole stack under 4 GiB resident.
+http:        the stack on an engine (reoi.load.ENGINES; `local`: the six processes of reoi.stack.Stack on
+             free loopback ports), timed around the robot's POST, once per stage encoding
+             (REOI_STAGE_ENCODING: json = base64 tensors, binary = shared.wire bodies); `http` is the last one.
+in-process:  ReoiFlow over reoi.inprocess.LocalStages: the same backends called directly, no HTTP and
+             no encoding between stages (what "calling the same stages in one process" costs).
+payload:     request and answer bytes of every stage call of one request, in both encodings (reoi.payload).
+concurrency: with --concurrency, on the last encoding's stack: that many robots at once (reoi.load), each
+             with throughput, p50/p95 of its 200 answers and the count of every status. The gateway's
+             admission limits (gateway_max_in_flight=2, gateway_max_queue=2 by default) answer 503 beyond
+             them; raise them with --env REOI_GATEWAY_MAX_QUEUE=16 (the JSON records `env`).
+Prints p50 / p90 / min, the HTTP overhead, the median call's stage timings, and the resident memory
+(VmRSS) of every process after the runs. One warm-up call each is not counted. Figures, not
+assertions: run it on an otherwise idle machine; the design targets are p50 <= 750 ms for 8 plans x
+8 steps, HTTP overhead <= 10 %, and the whole stack under 4 GiB resident.
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ import typer
 TARGET_P50_MS = 750.0
 TARGET_OVERHEAD = 0.10
 TARGET_RSS_GIB = 4.0
+ENCODINGS = ("json", "binary")
 
 
 def rss_bytes(pid: int) -> int:
@@ -50,38 +59,55 @@ def summarize(times_ms: list[float], timings: list[dict]) -> dict:
     }
 
 
-def bench_http(body: dict, repeats: int, out: Path) -> tuple[dict, dict[str, int]]:
+def time_calls(client, body: dict, repeats: int) -> dict:
+    times, timings = [], []
+    for n in range(repeats + 1):
+        start = time.perf_counter()
+        response = client.post("/v1/select", json=body)
+        elapsed = (time.perf_counter() - start) * 1e3
+        response.raise_for_status()
+        if n:
+            times.append(elapsed)
+            timings.append(response.json()["timings_ms"])
+    return summarize(times, timings)
+
+
+def bench_http(body: dict, repeats: int, out: Path, engine: str = "local", encoding: str = "binary",
+               env: dict[str, str] | None = None, levels: list[int] = (), calls: int = 4,
+               ) -> tuple[dict, dict[str, int], list[dict]]:
+    """(figures, resident bytes per process, concurrency entries) of one stack on `engine`."""
     import httpx
 
-    from reoi.registry import SERVICES
-    from reoi.stack import Stack, free_port
+    from reoi.load import ENGINES, run_concurrency
 
-    env = {"REOI_RECORD_DIR": str(out / "decisions"), "REOI_STAGE_TIMEOUT_S": "120"}
-    times, timings = [], []
-    with Stack(SERVICES, ports={n: free_port() for n in SERVICES}, log_dir=out / "logs", env=env,
-               ready_timeout_s=300) as stack:
-        with httpx.Client(base_url=stack.urls["gateway"], timeout=300, trust_env=False,
-                          headers=stack.robot_headers) as client:
-            for n in range(repeats + 1):
-                start = time.perf_counter()
-                response = client.post("/v1/select", json=body)
-                elapsed = (time.perf_counter() - start) * 1e3
-                response.raise_for_status()
-                if n:
-                    times.append(elapsed)
-                    timings.append(response.json()["timings_ms"])
-        memory = {name: rss_bytes(svc.process.pid) for name, svc in stack.services.items() if svc.process}
-    return summarize(times, timings), memory
+    with ENGINES[engine](out, {"REOI_STAGE_ENCODING": encoding, **(env or {})}) as running:
+        def client() -> httpx.Client:
+            return httpx.Client(base_url=running.gateway_url, timeout=300, trust_env=False,
+                                headers=running.robot_headers)
+
+        with client() as one:
+            figures = time_calls(one, body, repeats)
+        load = [run_concurrency(client, body, clients, calls) for clients in levels]
+        memory = {name: rss_bytes(pid) for name, pid in running.pids.items()}
+    return figures, memory, load
 
 
-def bench_in_process(body: dict, repeats: int) -> dict:
+def _in_process_flow():
     from gateway.flow import ReoiFlow
     from reoi.inprocess import LocalStages
-    from shared.contracts import SelectRequest
     from shared.settings import Settings
 
     settings = Settings()
-    flow = ReoiFlow(LocalStages(settings), settings)
+    return ReoiFlow(LocalStages(settings), settings), settings
+
+
+def bench_in_process(body: dict, repeats: int) -> tuple[dict, list[dict]]:
+    """(figures, payload bytes of every stage call of one more, untimed, request)."""
+    from gateway.flow import ReoiFlow
+    from reoi.payload import SizingStages
+    from shared.contracts import SelectRequest
+
+    flow, settings = _in_process_flow()
     request = SelectRequest(**body)
     times, timings = [], []
     for n in range(repeats + 1):
@@ -90,7 +116,16 @@ def bench_in_process(body: dict, repeats: int) -> dict:
         if n:
             times.append((time.perf_counter() - start) * 1e3)
             timings.append(answer.timings_ms)
-    return summarize(times, timings)
+    sizing = SizingStages(flow.stages)
+    asyncio.run(ReoiFlow(sizing, settings).select(request))
+    return summarize(times, timings), sizing.hops
+
+
+def _split(text: str, known: tuple[str, ...], what: str) -> list[str]:
+    items = [part.strip() for part in text.split(",") if part.strip()]
+    if not items or set(items) - set(known):
+        raise typer.BadParameter(f"{what} must be a comma list of {', '.join(known)}; got {text!r}")
+    return items
 
 
 def bench_latency(
@@ -99,36 +134,86 @@ def bench_latency(
     steps: int = typer.Option(8, help="T steps per plan"),
     mode: str = typer.Option("reoi", help="reoi | direct | trust_region"),
     seed: int = typer.Option(None, help="demo scene seed (default: the demo's)"),
+    encodings: str = typer.Option("binary", help="stage encodings to time over HTTP, one stack each: json,binary"),
+    concurrency: Optional[str] = typer.Option(None, help="also load the stack with this many robots at once: 1,4,8"),
+    calls: int = typer.Option(4, min=1, help="--concurrency: requests each robot sends, one after another"),
+    engine: str = typer.Option("local", help="what runs the stack: local (reoi.load.ENGINES)"),
+    env: list[str] = typer.Option([], "--env", help="KEY=VALUE for the stack's processes (repeatable), e.g. "
+                                  "REOI_GATEWAY_MAX_QUEUE=16 for a concurrency run past the admission limits"),
     json_out: Optional[Path] = typer.Option(None, "--json", help="also write the figures here"),
 ) -> None:
-    """Latency of /v1/select over HTTP vs in process, and the stack's resident memory."""
+    """Latency of /v1/select over HTTP vs in process, under concurrency, payload per hop, resident memory."""
     from rich.console import Console
-    from rich.table import Table
 
     from reoi.demo import DEMO_SEED, make_scene
+    from reoi.load import ENGINES, parse_env, parse_levels
 
+    if engine not in ENGINES:
+        raise typer.BadParameter(f"unknown engine {engine!r}; known: {', '.join(ENGINES)}", param_hint="--engine")
+    wanted = _split(encodings, ENCODINGS, "--encodings")
+    try:
+        levels, extra_env = (parse_levels(concurrency) if concurrency else []), parse_env(env)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from None
     body = make_scene(seed=DEMO_SEED if seed is None else seed, plans=plans, steps=steps).select_body(mode=mode)
     console = Console()
     with console.status("in process ..."):
-        local = bench_in_process(body, repeats)
-    with console.status("over HTTP (six processes) ..."):
-        http, memory = bench_http(body, repeats, Path(tempfile.mkdtemp(prefix="reoi-latency-")))
+        local, hops = bench_in_process(body, repeats)
+    by_encoding, load, memory = {}, [], {}
+    for n, encoding in enumerate(wanted):
+        last = n == len(wanted) - 1
+        with console.status(f"over HTTP ({engine}, {encoding} stage bodies) ..."):
+            by_encoding[encoding], memory, found = bench_http(
+                body, repeats, Path(tempfile.mkdtemp(prefix="reoi-latency-")), engine, encoding, extra_env,
+                levels if last else [], calls)
+        load = found or load
+    figures = report(console, mode, plans, steps, repeats, engine, local, by_encoding, hops, load, memory)
+    figures["env"] = extra_env
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(figures, indent=1) + "\n")
+
+
+def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str, local: dict, by_encoding: dict,
+           hops: list[dict], load: list[dict], memory: dict[str, int]) -> dict:
+    """Print the tables; -> the JSON figures."""
+    from rich.table import Table
+
+    from reoi.payload import totals
+
+    http = by_encoding[list(by_encoding)[-1]]
     overhead = http["p50_ms"] / local["p50_ms"] - 1
     total_gib = sum(memory.values()) / 2**30
-    table = Table(title=f"/v1/select, mode {mode}, {plans} plans x {steps} steps, {repeats} calls")
+    table = Table(title=f"/v1/select, mode {mode}, {plans} plans x {steps} steps, {repeats} calls, engine {engine}")
     for col in ("path", "p50 ms", "p90 ms", "min ms"):
         table.add_column(col)
-    for name, row in (("HTTP", http), ("in process", local)):
+    for name, row in [*((f"HTTP, {enc} stage bodies", row) for enc, row in by_encoding.items()), ("in process", local)]:
         table.add_row(name, str(row["p50_ms"]), str(row["p90_ms"]), str(row["min_ms"]))
     console.print(table)
     console.print(f"HTTP overhead at p50: {overhead:+.1%} (target <= {TARGET_OVERHEAD:.0%}); "
                   f"p50 target {TARGET_P50_MS:.0f} ms")
     console.print("stages of the median HTTP call (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in http["stages_ms"].items()))
+    sizes = Table(title="payload bytes per hop (request / answer)")
+    for col in ("call", "json", "binary"):
+        sizes.add_column(col)
+    for hop in hops:
+        sizes.add_row(hop["call"], *(f"{hop[e]['request']:,} / {hop[e]['response']:,}" for e in ENCODINGS))
+    all_hops = totals(hops)
+    sizes.add_row("all", *(f"{all_hops[e]:,}" for e in ENCODINGS))
+    console.print(sizes)
+    if load:
+        loaded = Table(title="concurrent robots")
+        for col in ("clients", "requests", "200/s", "p50 ms", "p95 ms", "statuses"):
+            loaded.add_column(col)
+        for row in load:
+            loaded.add_row(str(row["clients"]), str(row["requests"]), str(row["throughput_rps"]), str(row["p50_ms"]),
+                           str(row["p95_ms"]), ", ".join(f"{k}: {v}" for k, v in row["statuses"].items()))
+        console.print(loaded)
     console.print("resident memory: " + ", ".join(f"{k} {v / 2**20:.0f} MiB" for k, v in memory.items())
                   + f"; total {total_gib:.2f} GiB (target < {TARGET_RSS_GIB:.0f} GiB)")
-    if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps({
-            "mode": mode, "plans": plans, "steps": steps, "repeats": repeats, "http": http, "in_process": local,
-            "http_overhead": round(overhead, 4), "rss_bytes": memory, "rss_total_gib": round(total_gib, 3),
-        }, indent=1) + "\n")
+    return {
+        "mode": mode, "plans": plans, "steps": steps, "repeats": repeats, "engine": engine,
+        "http": http, "http_encoding": list(by_encoding)[-1], "http_by_encoding": by_encoding, "in_process": local, "http_overhead": round(overhead, 4),
+        "payload_bytes": {"hops": hops, "total": all_hops}, "concurrency": load,
+        "rss_bytes": memory, "rss_total_gib": round(total_gib, 3),
+    }
