@@ -1,0 +1,112 @@
+"""reoi bench-latency's parts: the concurrency runner, payload sizing per hop, engines and options;
+reoi bench-hop at a small scale."""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import threading
+
+import pytest
+from typer.testing import CliRunner
+
+from gateway.flow import ReoiFlow
+from reoi.cli import app
+from reoi.load import ENGINES, parse_env, parse_levels, run_concurrency
+from reoi.payload import SizingStages, totals
+from shared.contracts import SelectRequest
+from shared.settings import Settings
+from tests.gateway.fakes import FakeStages, observation_png
+
+PLANS = [[[0.0, 0.0, 0.3, 0.0]] * 6] * 3
+
+
+class Answer:
+    def __init__(self, status_code: int):
+        self.status_code = status_code
+
+
+class Gate:
+    """A fake gateway admitting every other request (200), refusing the rest (503), failing none."""
+
+    def __init__(self):
+        self.count, self.lock, self.bodies, self.closed = itertools.count(), threading.Lock(), [], 0
+
+    def make_client(self):
+        gate = self
+
+        class Client:
+            def post(self, path, json):
+                with gate.lock:
+                    n = next(gate.count)
+                    gate.bodies.append((path, json))
+                return Answer(200 if n % 2 == 0 else 503)
+
+            def close(self):
+                gate.closed += 1
+
+        return Client()
+
+
+def test_concurrency_counts_every_status_and_times_the_200s():
+    gate = Gate()
+    row = run_concurrency(gate.make_client, {"plans": 1}, clients=4, calls=3)
+    assert row["clients"] == 4 and row["requests"] == 12 and gate.closed == 4
+    assert row["statuses"] == {"200": 6, "503": 6}
+    assert row["throughput_rps"] > 0 and row["p50_ms"] is not None and row["p95_ms"] >= row["p50_ms"]
+    assert all(path == "/v1/select" and body == {"plans": 1} for path, body in gate.bodies)
+
+
+def test_concurrency_without_a_200_reports_no_latency_and_counts_errors():
+    def broken():
+        class Client:
+            def post(self, path, json):
+                raise ConnectionError("refused")
+        return Client()
+
+    row = run_concurrency(broken, {}, clients=2, calls=2)
+    assert row["statuses"] == {"error": 4} and row["p50_ms"] is None and row["throughput_rps"] == 0
+
+
+def test_levels_and_env_parse_or_say_why_not():
+    assert parse_levels("1,4, 8") == [1, 4, 8]
+    assert parse_env(["REOI_GATEWAY_MAX_QUEUE=16", "A=b=c"]) == {"REOI_GATEWAY_MAX_QUEUE": "16", "A": "b=c"}
+    for bad in ("0,2", "x", ""):
+        with pytest.raises(ValueError):
+            parse_levels(bad)
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        parse_env(["NOEQUALS"])
+
+
+def test_payload_sizes_cover_every_stage_call_in_both_encodings():
+    sizing = SizingStages(FakeStages())
+    request = SelectRequest(observation=observation_png(), plans=PLANS)
+    answer = asyncio.run(ReoiFlow(sizing, Settings(distractor_frame_k=5)).select(request))
+    assert answer.decision == "execute", "sizing does not change the decision"
+    calls = [hop["call"] for hop in sizing.hops]
+    assert calls.count("rollout") == 2 and {"segment", "depth", "distractors", "inpaint", "verify"} <= set(calls)
+    verify = next(h for h in sizing.hops if h["call"] == "verify")
+    frames_bytes = 3 * 6 * 64 * 64 * 3
+    assert frames_bytes < verify["binary"]["request"] < verify["json"]["request"], "base64 is a third larger"
+    total = totals(sizing.hops)
+    assert total["binary"] < total["json"]
+
+
+def test_the_engine_option_knows_local_and_names_the_choices():
+    assert list(ENGINES) == ["local"]
+    result = CliRunner().invoke(app, ["bench-latency", "--engine", "ray", "--repeats", "1"])
+    assert result.exit_code == 2 and "local" in result.output
+    result = CliRunner().invoke(app, ["bench-latency", "--encodings", "xml", "--repeats", "1"])
+    assert result.exit_code == 2 and "json, binary" in result.output
+
+
+@pytest.mark.e2e
+def test_the_hop_bench_times_both_encodings_and_directions():
+    from reoi.hop_bench import run_hop_bench
+
+    figures = run_hop_bench(plans=2, steps=3, size=16, repeats=1)
+    payload = 2 * 3 * 16 * 16 * 3
+    assert figures["payload_bytes"] == payload
+    for direction, key in (("answer", "answer_bytes"), ("request", "request_bytes")):
+        binary, plain = figures[direction]["binary"], figures[direction]["json"]
+        assert payload <= binary[key] < plain[key] and binary["p50_ms"] > 0 and plain["p50_ms"] > 0
