@@ -9,7 +9,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import time
-from typing import AsyncIterator, Iterator, TypeVar
+from typing import AsyncIterator, TypeVar
 
 import httpx
 from pydantic import BaseModel, ValidationError
@@ -19,11 +19,6 @@ from shared.logs import REQUEST_ID_HEADER, current_request_id
 from shared.tensors import TensorDecodeError
 
 ResponseT = TypeVar("ResponseT", bound=BaseModel)
-
-
-async def _aiter(items: Iterator[memoryview]) -> AsyncIterator[memoryview]:
-    for item in items:
-        yield item
 
 
 class StageError(RuntimeError):
@@ -92,7 +87,7 @@ class ServiceClient:
         if binary:  # streamed from views of the arrays: no copy of the tensors into a body
             parts = await asyncio.to_thread(wire.encode_parts, request)
             headers["content-length"] = str(size := wire.body_length(parts))
-            content: str | AsyncIterator[memoryview] = _aiter(wire.chunks(parts))
+            content: str | AsyncIterator[memoryview] = wire.stream(parts)
         else:
             content = await asyncio.to_thread(request.model_dump_json)
             size = len(content)

@@ -8,22 +8,17 @@ the `get_backend` dependency, which tests can override.
 
 from __future__ import annotations
 
-import functools
-import inspect
 import logging
 import math
 import threading
 import time
 from contextlib import asynccontextmanager
-from contextvars import ContextVar
-from typing import Any, AsyncIterator, Awaitable, Callable, Iterator, Protocol
+from typing import Any, Awaitable, Callable, Protocol
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request
-from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, Response, StreamingResponse
+from fastapi.responses import JSONResponse, Response
 from fastapi.routing import APIRoute
-from pydantic import BaseModel
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
 from starlette.datastructures import Headers, MutableHeaders
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -33,7 +28,7 @@ from shared import deadlines
 from shared.admission import Admission, AdmissionMetrics
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness
 from shared.logs import REQUEST_ID_HEADER, accept_request_id, configure_logging, reset_request_id, set_request_id
-from shared import wire
+from shared.routes import TensorRoute
 from shared.settings import Settings
 from shared.tensors import Tensor, TensorDecodeError
 
@@ -201,81 +196,6 @@ async def drop_stale_work(request: Request) -> None:
     except deadlines.DeadlinePassed as exc:
         raise HTTPException(status_code=503, detail=str(exc)) from None
     await drop_abandoned_work(request)
-
-
-_ANSWER_BINARY: ContextVar[bool] = ContextVar("reoi_answer_binary", default=False)
-
-
-class _BinaryBodyRequest(Request):
-    """A request whose binary tensor body (shared.wire) is already decoded. FastAPI reads a body through
-    `json()` only when the content type says JSON, so this request says so; `json()` gives the message."""
-
-    def __init__(self, scope: Scope, receive: Receive, body: bytes, message: dict):
-        super().__init__(scope, receive)
-        self._body, self._message = body, message
-
-    @property
-    def headers(self) -> Headers:
-        raw = [(k, v) for k, v in self.scope["headers"] if k != b"content-type"]
-        return Headers(raw=raw + [(b"content-type", wire.JSON_MEDIA_TYPE.encode())])
-
-    async def body(self) -> bytes:
-        return self._body
-
-    async def json(self) -> Any:
-        return self._message
-
-
-async def _aiter(items: Iterator[memoryview]) -> AsyncIterator[memoryview]:
-    for item in items:
-        yield item
-
-
-def _answer_negotiated(endpoint: Callable) -> Callable:
-    """`endpoint`, answering its model as a binary body when the request's Accept asked for one."""
-    def binary(result: Any) -> Any:
-        if _ANSWER_BINARY.get() and isinstance(result, BaseModel):
-            parts = wire.encode_parts(result)  # streamed from views of the arrays, not joined into one body
-            return StreamingResponse(_aiter(wire.chunks(parts)), media_type=wire.MEDIA_TYPE,
-                                     headers={"content-length": str(wire.body_length(parts))})
-        return result
-
-    if inspect.iscoroutinefunction(endpoint):
-        @functools.wraps(endpoint)
-        async def answer_async(*args: Any, **kwargs: Any) -> Any:
-            result = await endpoint(*args, **kwargs)
-            return await run_in_threadpool(binary, result) if _ANSWER_BINARY.get() else result
-        return answer_async
-
-    @functools.wraps(endpoint)
-    def answer(*args: Any, **kwargs: Any) -> Any:
-        return binary(endpoint(*args, **kwargs))
-    return answer
-
-
-class TensorRoute(APIRoute):
-    """The route class of every service router (`APIRouter(route_class=TensorRoute)`): the body may be JSON or
-    binary (Content-Type: application/vnd.reoi.tensors, shared.wire), and the answer is binary when Accept
-    lists that type, else JSON. Both are validated by the route's pydantic models, so every limit on a
-    Tensor (shape checks, byte counts, N and K x T caps) holds for either; a malformed binary body is a 422
-    naming the field (TensorDecodeError)."""
-
-    def __init__(self, path: str, endpoint: Callable, **kwargs: Any):
-        super().__init__(path, _answer_negotiated(endpoint), **kwargs)
-
-    def get_route_handler(self) -> Callable:
-        handler = super().get_route_handler()
-
-        async def negotiated(request: Request) -> Response:
-            token = _ANSWER_BINARY.set(wire.accepts_binary(request.headers.get("accept")))
-            try:
-                if wire.is_binary(request.headers.get("content-type")):  # decoded here: a bad body is a 422
-                    body = await request.body()
-                    request = _BinaryBodyRequest(request.scope, request.receive, body, wire.decode(body))
-                return await handler(request)
-            finally:
-                _ANSWER_BINARY.reset(token)
-        return negotiated
 
 
 def get_backend(request: Request) -> Any:

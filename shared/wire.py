@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import struct
-from typing import Any, Iterator, TypeVar
+from typing import Any, AsyncIterator, Iterator, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ValidationError
@@ -129,6 +129,12 @@ def _tensor(node: dict, data: memoryview, field: str) -> Tensor:
     array = np.frombuffer(data[offset:offset + length], dtype=dtype).reshape(tensor.shape)
     tensor._array = array.astype(dtype.newbyteorder("="), copy=False)
     return tensor
+
+
+async def stream(parts: list[bytes | memoryview]) -> AsyncIterator[memoryview]:
+    """`chunks(parts)` as an async iterator (an httpx request body, a StreamingResponse)."""
+    for chunk in chunks(parts):
+        yield chunk
 
 
 def parse(body: bytes | bytearray | memoryview, model: type[ModelT]) -> ModelT:
