@@ -4,6 +4,8 @@ still holds, a malformed body is a 422 naming the field."""
 from __future__ import annotations
 
 import asyncio
+import json
+import struct
 
 import httpx
 import numpy as np
@@ -143,3 +145,32 @@ def test_the_robot_api_answers_json_unless_the_robot_asks_for_binary(tmp_path):
     frames_binary = wire.parse(binary.content, ReimagineResponse).frames
     assert frames_binary.shape == [2, 6, 64, 64, 3] and frames_binary == frames_json
     assert wire.parse(select.content, SelectResponse).decision in ("execute", "escalate")
+
+
+def _with_header(body: bytes, edit) -> bytes:
+    """`body` with its JSON header changed by `edit` (buffers kept, offsets unchanged)."""
+    (length,) = struct.unpack_from("<I", body)
+    start = 4 + length + (-(4 + length) % wire.ALIGN)
+    header = json.loads(body[4:4 + length])
+    edit(header)
+    raw = json.dumps(header).encode()
+    return struct.pack("<I", len(raw)) + raw + bytes(-(4 + len(raw)) % wire.ALIGN) + body[start:]
+
+
+def test_the_plan_step_cap_and_huge_shapes_hold_for_binary_bodies():
+    from services.world_model.app import create_app as create_world_model
+    from shared.contracts import RolloutRequest
+
+    class Backend:
+        name, model, max_history = "fake", None, 3
+
+    cap = get_settings().max_rollout_frames
+    observations = encode_array(frames(1))
+    with client_with_backend(create_world_model, Backend()) as client:
+        many = wire.encode(RolloutRequest(observations=observations, plans=encode_array(np.zeros((cap + 1, 1, 4), np.float32))))
+        response = client.post("/v1/rollout", content=many, headers=BINARY)
+        assert response.status_code == 422 and error_fields(response) == ["plans"] and f"limit of {cap}" in response.text
+        one = wire.encode(RolloutRequest(observations=observations, plans=encode_array(np.zeros((1, 1, 4), np.float32))))
+        huge = _with_header(one, lambda header: header["plans"].update(shape=[2**40, 2**40, 4]))
+        response = client.post("/v1/rollout", content=huge, headers=BINARY)
+        assert response.status_code == 422 and error_fields(response) == ["plans"], response.text
