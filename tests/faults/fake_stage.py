@@ -20,7 +20,7 @@ import numpy as np
 from fastapi import FastAPI, Request, Response
 
 from shared.tensors import encode_array
-from tests.gateway.fakes import FakeStages, stage_routes
+from tests.gateway.fakes import FakeStages, read_body, stage_routes
 
 
 def create_app() -> FastAPI:
@@ -53,7 +53,7 @@ def create_app() -> FastAPI:
                 await asyncio.sleep(float(state["delay_s"]))
             if state["mode"] == "garbage":
                 return Response(b'{"frames": {"dtype": "uint8", "shape": [1], "data": "!!"}, "oops"', media_type="application/json")
-            answer = await method(model.model_validate_json(await request.body()))
+            answer = await method(read_body(model, await request.body(), request.headers.get("content-type")))
             if state["mode"] == "depth" and path == "/v1/depth":
                 depth = np.full(answer.depth.shape, float(state["depth_m"]), np.float32)
                 answer = answer.model_copy(update={"depth": encode_array(depth)})

@@ -139,13 +139,18 @@ def stage_routes(fake: FakeStages) -> dict:
     }
 
 
+def read_body(model, content: bytes, content_type: str | None):
+    """A stage request in either encoding (HttpStages sends binary by default, shared.wire)."""
+    from shared import wire
+
+    return wire.parse(content, model) if wire.is_binary(content_type) else model.model_validate_json(content)
+
+
 def fake_transports(fake: FakeStages, hook=None) -> dict:
     """httpx transports that serve `fake` over (mock) HTTP, for HttpStages: the real client, deadlines and
     breakers in front of the fake stages. `hook(service, request)` may answer first (an httpx.Response) or
     return None; every stage's /readyz answers ready."""
     import httpx
-
-    from shared import wire
 
     routes = stage_routes(fake)
 
@@ -157,8 +162,7 @@ def fake_transports(fake: FakeStages, hook=None) -> dict:
                 return httpx.Response(200, json={"service": service, "ready": True, "backend": "fake"})
             model, method = routes[request.url.path]
             try:
-                binary = wire.is_binary(request.headers.get("content-type"))  # HttpStages' default encoding
-                result = await method(wire.parse(request.content, model) if binary else model.model_validate_json(request.content))
+                result = await method(read_body(model, request.content, request.headers.get("content-type")))
             except StageError as exc:
                 return httpx.Response(500, text=f"Traceback: {exc.message}")
             return httpx.Response(200, content=result.model_dump_json(), headers={"content-type": "application/json"})
