@@ -69,7 +69,7 @@ class Tensor(BaseModel):
         if buffers is not None:
             return {"dtype": self.dtype, "shape": list(self.shape), "buffer": buffers(self.raw_bytes())}
         out = handler(self)
-        if self._array is not None and isinstance(out, dict):
+        if self._array is not None and isinstance(out, dict) and "data" in out:  # (unless excluded)
             out["data"] = base64.b64encode(self.raw_bytes()).decode("ascii")
         return out
 
