@@ -19,7 +19,7 @@ OPERATIONS = ("rollout", "segment", "inpaint", "depth", "distractors", "verify")
 
 def body_sizes(message: BaseModel) -> dict[str, int]:
     """{"json": bytes, "binary": bytes} of one message's body."""
-    return {"json": len(message.model_dump_json()), "binary": wire.body_length(wire.encode_parts(message))}
+    return {"json": len(message.model_dump_json().encode()), "binary": wire.body_length(wire.encode_parts(message))}
 
 
 class SizingStages:

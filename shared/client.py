@@ -46,8 +46,8 @@ class AnswerTooLarge(StageError):
 class ServiceClient:
     """One stage service at `base_url`. `transport` lets tests replay recorded responses; `token` (the
     internal service token) goes out as `Authorization: Bearer <token>` on every call, `/readyz` included.
-    `encoding` "binary" sends tensors as a binary body (shared.wire) and asks for one back (Accept lists JSON
-    too, so a JSON-only service still answers); "json" sends and asks for JSON. Either answer is accepted.
+    `encoding` "binary" sends tensors as a binary body (shared.wire; every TensorRoute reads one) and asks for
+    one back, JSON accepted too; "json" sends and asks for JSON (for a service that reads JSON only).
 
     Each call is bounded by the smaller of `timeout_s` and the request's remaining deadline
     (`shared.deadlines`), which travels to the stage as the X-Request-Deadline header (ms). The answer is
@@ -87,9 +87,9 @@ class ServiceClient:
         if binary:  # streamed from views of the arrays: no copy of the tensors into a body
             parts = await asyncio.to_thread(wire.encode_parts, request)
             headers["content-length"] = str(size := wire.body_length(parts))
-            content: str | AsyncIterator[memoryview] = wire.stream(parts)
+            content: bytes | AsyncIterator[memoryview] = wire.stream(parts)
         else:
-            content = await asyncio.to_thread(request.model_dump_json)
+            content = await asyncio.to_thread(lambda: request.model_dump_json().encode())  # bytes: off the loop
             size = len(content)
         start = time.perf_counter()
         try:
@@ -115,7 +115,7 @@ class ServiceClient:
         except TensorDecodeError as exc:
             raise StageError(self.stage, f"{path} answered a malformed binary body: {exc}") from None
 
-    async def _send(self, path: str, content: str | AsyncIterator[memoryview], headers: dict,
+    async def _send(self, path: str, content: bytes | AsyncIterator[memoryview], headers: dict,
                     timeout_s: float | None) -> tuple[int, bytes, str | None]:
         """POST and read the answer, at most `max_answer_bytes` of it (else AnswerTooLarge)."""
         timeout = httpx.Timeout(timeout_s)
