@@ -18,6 +18,7 @@ from typing import Any, Awaitable, Callable, Protocol
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from fastapi.routing import APIRoute
 from prometheus_client import (
     CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, PlatformCollector, ProcessCollector, generate_latest,
 )
@@ -30,6 +31,7 @@ from shared import deadlines
 from shared.admission import Admission, AdmissionMetrics
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness, ServiceInfo, TensorInfo
 from shared.logs import REQUEST_ID_HEADER, accept_request_id, configure_logging, reset_request_id, set_request_id
+from shared.routes import TensorRoute
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
 from shared.tensors import Tensor, TensorDecodeError
@@ -365,6 +367,8 @@ def create_service_app(
     def read_metrics() -> Response:
         return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
 
+    if plain := [r.path for r in router.routes if isinstance(r, APIRoute) and not isinstance(r, TensorRoute)]:
+        log.warning("routes %s take JSON only: their router lacks route_class=TensorRoute", plain)
     # BEARER_DOC documents the bearer scheme (AuthGuard enforces it); the other drops work nobody waits for
     app.include_router(router, dependencies=[BEARER_DOC, Depends(drop_abandoned_work if gateway else drop_stale_work)])
     logging.getLogger("uvicorn.access").setLevel(logging.WARNING)

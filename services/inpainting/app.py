@@ -7,7 +7,7 @@ from typing import Annotated, Callable
 from fastapi import APIRouter, Depends, FastAPI, Request
 
 from shared.contracts import InpaintRequest, InpaintResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend, tensor_info
+from shared.service import ERROR_RESPONSES, TensorRoute, create_service_app, get_backend, tensor_info
 from shared.settings import Settings, get_settings
 
 from services.inpainting.backends import load_backend
@@ -27,7 +27,7 @@ def info_io(spec):
 
 
 ServingDep = Annotated[InpaintingServing, Depends(get_serving)]
-router = APIRouter(prefix="/v1", tags=["inpainting"])
+router = APIRouter(prefix="/v1", tags=["inpainting"], route_class=TensorRoute)
 
 
 @router.post(

@@ -7,7 +7,7 @@ from typing import Annotated, Callable
 from fastapi import APIRouter, Depends, FastAPI, Request
 
 from shared.contracts import SegmentRequest, SegmentResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend, tensor_info
+from shared.service import ERROR_RESPONSES, TensorRoute, create_service_app, get_backend, tensor_info
 from shared.settings import Settings, get_settings
 
 from services.segmentation.backends import load_backend
@@ -26,7 +26,7 @@ def info_io(spec):
 
 
 ServingDep = Annotated[SegmentationServing, Depends(get_serving)]
-router = APIRouter(prefix="/v1", tags=["segmentation"])
+router = APIRouter(prefix="/v1", tags=["segmentation"], route_class=TensorRoute)
 
 
 @router.post(

@@ -7,7 +7,7 @@ from typing import Annotated, Callable
 from fastapi import APIRouter, Depends, FastAPI, Request
 
 from shared.contracts import RolloutRequest, RolloutResponse
-from shared.service import ERROR_RESPONSES, create_service_app, get_backend, tensor_info
+from shared.service import ERROR_RESPONSES, TensorRoute, create_service_app, get_backend, tensor_info
 from shared.settings import Settings, get_settings
 
 from services.world_model.backends import load_backend
@@ -28,7 +28,7 @@ def info_io(spec):
 
 
 ServingDep = Annotated[WorldModelServing, Depends(get_serving)]
-router = APIRouter(prefix="/v1", tags=["world-model"])
+router = APIRouter(prefix="/v1", tags=["world-model"], route_class=TensorRoute)
 
 
 @router.post(

@@ -161,5 +161,11 @@ def test_a_killed_stage_never_executes_and_the_gateway_is_not_ready(stack):
     codes = [a["reason_code"] for a, _ in answers]
     assert codes[:BREAKER_FAILURES] == ["stage_failed"] * BREAKER_FAILURES and codes[-1] == "stage_unavailable"
     print(f"\nkilled depth: {_timings(answers)}")
-    ready = httpx.get(stack.urls["gateway"] + "/readyz", timeout=10, trust_env=False).json()
-    assert ready["ready"] is False and ready["stages"]["depth"]["ready"] is False and ready["stages"]["depth"]["error"]
+    def readyz() -> dict:
+        return httpx.get(stack.urls["gateway"] + "/readyz", timeout=10, trust_env=False).json()
+
+    assert readyz()["ready"] is False                     # the open breaker alone makes the gateway not ready
+    # the stage's own /readyz is asked at most every readiness_cache_s: once asked, it names the dead stage
+    wait_for(lambda: readyz()["stages"]["depth"]["ready"] is False, 10, "the gateway to see depth's /readyz fail")
+    ready = readyz()
+    assert ready["ready"] is False and ready["stages"]["depth"]["error"]
