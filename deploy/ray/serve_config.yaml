@@ -1,5 +1,5 @@
 # Ray Serve config of the six processes, for `serve deploy deploy/ray/serve_config.yaml` on a real Ray
-# cluster (with the repo installed on every node: `pip install '.[ray,torch]'`), and the per-service
+# cluster (with the repo installed on every node: `pip install torch==2.13.0 '.[ray]'`), and the per-service
 # replicas / autoscaling / ray_actor_options that `reoi ray up` (a local multi-node cluster) deploys.
 #
 # Every service is one Serve application whose one deployment wraps the service's own FastAPI app
