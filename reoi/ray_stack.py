@@ -236,17 +236,6 @@ class RayStack(StackCredentials):
                     os.environ[key] = value
             self._saved_env = {}
 
-    def __enter__(self) -> "RayStack":
-        self.start()
-        try:
-            self.wait_ready()
-        except BaseException:
-            self.stop()
-            raise
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
 
 
 def start_ray_stack(nodes: int = 2, env: dict[str, str] | None = None, port: int | None = None,

@@ -109,10 +109,25 @@ class ServiceProcess:
 class StackCredentials:
     """A stack's credentials (Stack and reoi.ray_stack.RayStack): with `credentials="ephemeral"` a robot key
     and a service token of its own, written to a private temp folder (removed on stop); with "settings"
-    the settings' files, created if missing. Needs `self.credentials` and `self._settings`."""
+    the settings' files, created if missing. Needs `self.credentials` and `self._settings`. Also the
+    context manager both stacks share."""
 
     credentials: Literal["ephemeral", "settings"]
     _settings: Settings
+
+    def __enter__(self):
+        """Start, wait until every service is ready (stopping again if that fails), and stop on exit.
+        Needs `start()`, `wait_ready()` and `stop()`."""
+        self.start()
+        try:
+            self.wait_ready()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
 
     def _init_credentials(self) -> None:
         self._secrets_dir: Path | None = None
@@ -318,14 +333,3 @@ class Stack(StackCredentials):
                 process.wait()
         self._remove_credentials()
 
-    def __enter__(self) -> "Stack":
-        self.start()
-        try:
-            self.wait_ready()
-        except BaseException:
-            self.stop()
-            raise
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.stop()

@@ -24,6 +24,14 @@ def load_registered(service: str, registry: dict[str, str], name: str, settings:
     return target() if isinstance(target, type) else target(settings)
 
 
+def image_mismatch(trained_image: tuple[int, int], spec: Any, what: str = "takes") -> list[str]:
+    """[] when the checkpoint's H, W are the spec's camera size, else the one line naming both."""
+    if tuple(trained_image) == tuple(spec.image_shape):
+        return []
+    h, w = trained_image
+    return [f"image: the checkpoint {what} {h}x{w} frames, the spec's camera is {spec.camera.height}x{spec.camera.width}"]
+
+
 def checkpoint_mismatches(folder: Path, spec: Any, trained_for: Callable[[Path], dict],
                           mismatches: Callable[[dict, Any], list[str]], config_file: str = "config.json") -> list[str]:
     """Where `spec` does not fit the checkpoint in `folder` (what `trained_for` reads from it, compared by

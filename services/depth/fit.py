@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from services.depth.model.config import DepthNetConfig
-from shared.backends import checkpoint_mismatches as shared_checkpoint_mismatches
+from shared.backends import checkpoint_mismatches as shared_checkpoint_mismatches, image_mismatch
 
 CONFIG_FILE = "config.json"
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(DepthNetConfig) if f.default is not dataclasses.MISSING}
@@ -22,11 +22,7 @@ def trained_for(folder: Path) -> dict:
 
 
 def mismatches(trained: dict, spec) -> list[str]:
-    out = []
-    if tuple(trained["image"]) != spec.image_shape:
-        h, w = trained["image"]
-        out.append(f"image: the checkpoint takes {h}x{w} frames, the spec's camera is "
-                   f"{spec.camera.height}x{spec.camera.width}")
+    out = image_mismatch(trained["image"], spec, "takes")
     if not trained["depth_min"] <= spec.depth.near_m < spec.depth.far_m <= trained["depth_max"]:
         out.append(f"depth: the spec's range {spec.depth.near_m}..{spec.depth.far_m} m is outside the checkpoint's "
                    f"{trained['depth_min']}..{trained['depth_max']} m")

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from services.world_model.model.config import WorldModelConfig
-from shared.backends import checkpoint_mismatches as shared_checkpoint_mismatches
+from shared.backends import checkpoint_mismatches as shared_checkpoint_mismatches, image_mismatch
 
 CONFIG_FILE = "config.json"
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(WorldModelConfig) if f.default is not dataclasses.MISSING}
@@ -31,11 +31,7 @@ def trained_for(folder: Path) -> dict:
 
 def mismatches(trained: dict, spec) -> list[str]:
     """Where `spec` does not fit a checkpoint trained for `trained` ([] when it fits)."""
-    out = []
-    if tuple(trained["image"]) != spec.image_shape:
-        h, w = trained["image"]
-        out.append(f"image: the checkpoint predicts {h}x{w} frames, the spec's camera is "
-                   f"{spec.camera.height}x{spec.camera.width}")
+    out = image_mismatch(trained["image"], spec, "predicts")
     if trained["action_dim"] != spec.action.dim:
         out.append(f"action.dim: the checkpoint takes {trained['action_dim']}-d actions, the spec has {spec.action.dim}")
     if trained["proprio_dim"] != spec.proprio.dim:
