@@ -104,7 +104,9 @@ def test_a_stage_drops_work_whose_deadline_passed():
     app.state.backend = Backend()
     from fastapi.testclient import TestClient
 
-    with TestClient(app) as client:
+    from tests.auth_fixtures import SERVICE_HEADERS
+
+    with TestClient(app, headers=SERVICE_HEADERS) as client:
         assert client.post("/v1/work", json={"a": 1}).status_code == 200
         stale = client.post("/v1/work", json={"a": 2}, headers={"X-Request-Deadline": "0"})
         assert stale.status_code == 503 and "deadline" in stale.text
