@@ -1,0 +1,122 @@
+"""Dynamic batching across requests, as LitServe and Triton do: calls that arrive close together run as one batch.
+
+    batcher = Batcher(run_batch, max_size=64, max_wait_ms=2, size=lambda item: len(item.plans), key=...)
+    result = batcher.submit(item)      # from a route's worker thread: blocks until its batch has run
+
+One worker thread per batcher takes the oldest waiting item, waits at most `max_wait_ms` for more items of the same
+`key` (items that can share one batch: e.g. the same number of steps) until their `size`s sum to `max_size`, and calls
+`run(items) -> results` (one result per item, in order). While a batch runs, new items queue, and the next batch takes
+them all (so under load batches fill without any wait). An item larger than `max_size` runs alone. An item whose
+deadline (`shared.deadlines`, read where it was submitted) has passed before its batch starts is dropped from the
+batch: its `submit` raises `deadlines.DeadlinePassed` (a stage answers 503). If `run` raises, every item of that batch
+gets the exception. The worker exits after `idle_s` without work and restarts on the next submit.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from typing import Any, Callable, Generic, Hashable, TypeVar
+
+from shared import deadlines
+
+Item = TypeVar("Item")
+Result = TypeVar("Result")
+
+
+@dataclass
+class _Entry:
+    item: Any
+    key: Hashable
+    size: int
+    deadline: float | None                       # time.monotonic() instant, None: no deadline
+    arrived: float = field(default_factory=time.monotonic)
+    future: Future = field(default_factory=Future)
+
+
+class Batcher(Generic[Item, Result]):
+    def __init__(
+        self, run: Callable[[list[Item]], list[Result]], max_size: int, max_wait_ms: float,
+        size: Callable[[Item], int] = lambda item: 1, key: Callable[[Item], Hashable] = lambda item: None,
+        name: str = "batcher", idle_s: float = 5.0,
+    ):
+        if max_size < 1:
+            raise ValueError(f"max_size must be >= 1, got {max_size}")
+        if max_wait_ms < 0:
+            raise ValueError(f"max_wait_ms must be >= 0, got {max_wait_ms}")
+        self.run, self.max_size, self.max_wait_s = run, max_size, max_wait_ms / 1e3
+        self.size, self.key, self.name, self.idle_s = size, key, name, idle_s
+        self._pending: deque[_Entry] = deque()
+        self._cond = threading.Condition()
+        self._worker: threading.Thread | None = None
+        self.batches = 0                         # batches run so far (for metrics and tests)
+        self.last_batch_sizes: list[int] = []    # the item sizes of the latest batch
+
+    def submit(self, item: Item) -> Result:
+        """Queue `item`, block until its batch has run -> its result (or the batch's exception)."""
+        left = deadlines.remaining_s()
+        entry = _Entry(item, self.key(item), self.size(item), None if left is None else time.monotonic() + left)
+        with self._cond:
+            self._pending.append(entry)
+            if self._worker is None:
+                self._worker = threading.Thread(target=self._work, name=f"{self.name}-batcher", daemon=True)
+                self._worker.start()
+            self._cond.notify_all()
+        return entry.future.result()
+
+    # ---- the worker -------------------------------------------------------------------------------
+    def _work(self) -> None:
+        while True:
+            batch = self._next_batch()
+            if batch is None:
+                return
+            self._run(batch)
+
+    def _next_batch(self) -> list[_Entry] | None:
+        with self._cond:
+            while not self._pending:
+                if not self._cond.wait(self.idle_s) and not self._pending:
+                    self._worker = None
+                    return None
+            first = self._pending[0]
+            close_at = first.arrived + self.max_wait_s
+            while self._fill(first.key) < self.max_size and (left := close_at - time.monotonic()) > 0:
+                self._cond.wait(left)
+            return self._take(first.key)
+
+    def _fill(self, key: Hashable) -> int:
+        return sum(e.size for e in self._pending if e.key == key)
+
+    def _take(self, key: Hashable) -> list[_Entry]:
+        """The oldest item and the next items of its key while they fit (in arrival order); the rest stay queued."""
+        batch, total, kept, now = [], 0, deque(), time.monotonic()
+        for entry in self._pending:
+            if entry.key != key or (batch and total + entry.size > self.max_size):
+                kept.append(entry)
+            elif entry.deadline is not None and entry.deadline <= now:
+                entry.future.set_exception(deadlines.DeadlinePassed(
+                    f"the deadline passed {(now - entry.deadline) * 1e3:.0f} ms before its batch started"))
+            else:
+                batch.append(entry)
+                total += entry.size
+        self._pending = kept
+        return batch
+
+    def _run(self, batch: list[_Entry]) -> None:
+        if not batch:
+            return
+        self.batches += 1
+        self.last_batch_sizes = [e.size for e in batch]
+        try:
+            results = self.run([e.item for e in batch])
+            if len(results) != len(batch):
+                raise RuntimeError(f"{self.name}: a batch of {len(batch)} gave {len(results)} results")
+        except BaseException as exc:  # noqa: BLE001 - handed to every caller of the batch
+            for entry in batch:
+                entry.future.set_exception(exc)
+            return
+        for entry, result in zip(batch, results):
+            entry.future.set_result(result)
