@@ -85,7 +85,7 @@ def test_a_failing_batch_fails_every_caller_of_it():
     batcher = Batcher(run, max_size=2, max_wait_ms=30_000)
     results = submit_all(batcher, [1, "boom"])
     assert all(isinstance(r, RuntimeError) for r in results.values()), results
-    assert batcher.submit(3) == 30
+    assert submit_all(batcher, [3, 4]) == {3: 30, 4: 40}, "the batcher goes on serving"
 
 
 def test_bad_limits_are_refused():
