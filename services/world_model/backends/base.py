@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+from typing import Hashable
 
 import numpy as np
 
@@ -20,3 +21,11 @@ class WorldModelBackend(abc.ABC):
         """observations: N_h,H,W,3 uint8 (oldest first), plans: B,T,4 float32, proprio: (4,) float32 or None
         -> dict(frames: B,T,H,W,3 uint8 (frame t after action t), latents: B,T,P,D float32,
                 obs_latent: P,D float32 latent of the last observation)."""
+
+    def batch_key(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> Hashable:
+        """Requests with equal keys may go to one `rollout_batch` call (shared.batching); default: any."""
+        return None
+
+    def rollout_batch(self, requests: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]) -> list[dict[str, np.ndarray]]:
+        """[(observations, plans, proprio), ...] -> one `rollout` answer per request; default: one after another."""
+        return [self.rollout(*request) for request in requests]

@@ -1,9 +1,11 @@
-"""The embedded world model (services/world_model/model) on CPU torch, loaded from a checkpoint folder.
+"""The embedded world model (services/world_model/model) on torch, loaded from a checkpoint folder.
 
-Wraps the model's own `WorldModelRuntime`; torch is imported only when this backend is built, with
-intra-op threads = settings.torch_threads. All B plans go through the model in one batched rollout
-(the observation history is shared and broadcast); moves longer than `substep_m` metres are predicted in
-sub-steps (model/substeps.py; 0 turns that off).
+Wraps the model's own `WorldModelRuntime` on `device` (settings.torch_device: cpu, cuda, ...); torch is
+imported only when this backend is built, with intra-op threads = settings.world_model_torch_threads.
+All B plans go through the model in one batched rollout (the observation history is shared and
+broadcast); moves longer than `substep_m` metres are predicted in sub-steps (model/substeps.py; 0 turns
+that off). `rollout_batch` runs several requests (same history length and steps) in one rollout, each
+with the sub-steps it would get alone.
 """
 
 from __future__ import annotations
@@ -19,14 +21,15 @@ from services.world_model.backends.base import WorldModelBackend
 class EmbeddedWorldModel(WorldModelBackend):
     name = "embedded"
 
-    def __init__(self, checkpoint: Path, torch_threads: int = 1, substep_m: float = 0.0):
+    def __init__(self, checkpoint: Path, torch_threads: int = 1, substep_m: float = 0.0, device: str = "cpu"):
         from services.world_model.model.checkpoint import CONFIG_FILE, META_FILE
         from services.world_model.model.runtime import WorldModelRuntime
 
         self.checkpoint = checkpoint = Path(checkpoint)      # its folder also holds the trust region, if built
         if not (checkpoint / CONFIG_FILE).exists():
             raise FileNotFoundError(f"no world-model checkpoint in {checkpoint} (train one: `reoi train world-model`)")
-        self.runtime = WorldModelRuntime.from_checkpoint(checkpoint, threads=torch_threads)
+        self.runtime = WorldModelRuntime.from_checkpoint(checkpoint, threads=torch_threads, device=device)
+        self.device = self.runtime.device
         self.max_history = self.runtime.cfg.num_hist
         self.substep_m = substep_m
         meta_path = checkpoint / META_FILE
@@ -39,9 +42,30 @@ class EmbeddedWorldModel(WorldModelBackend):
         return self._model
 
     def rollout(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> dict[str, np.ndarray]:
-        out = self.runtime.rollout_numpy(observations, plans, proprio, substep_m=self.substep_m)
-        return {
-            "frames": out["frames"],                                    # B,T,H,W,3 uint8
-            "latents": out["latents"].astype(np.float32, copy=False),   # B,T,P,D
-            "obs_latent": out["obs_latent"][0].astype(np.float32),      # P,D (shared history: same for all b)
-        }
+        return self.rollout_batch([(observations, plans, proprio)])[0]
+
+    def batch_key(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> tuple:
+        """Requests with the same key can share one rollout: history length, steps, and whether proprio is given."""
+        return (len(observations), plans.shape[1], proprio is None)
+
+    def rollout_batch(self, requests: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]) -> list[dict[str, np.ndarray]]:
+        if len({self.batch_key(*r) for r in requests}) != 1:
+            raise ValueError("rollout_batch: requests differ in history length, steps or proprio (batch_key)")
+        sizes = [len(plans) for _, plans, _ in requests]
+        if len(requests) == 1:
+            observations, plans, proprio = requests[0]
+        else:  # every plan gets its own request's history and proprio
+            observations = np.concatenate([np.broadcast_to(o[None], (len(p), *o.shape)) for o, p, _ in requests])
+            plans = np.concatenate([p for _, p, _ in requests])
+            proprio = None if requests[0][2] is None else np.concatenate(
+                [np.broadcast_to(np.asarray(q, np.float32), (len(p), 4)) for _, p, q in requests])
+        out = self.runtime.rollout_numpy(observations, plans, proprio, substep_m=self.substep_m, segments=sizes)
+        answers, lo = [], 0
+        for n in sizes:
+            answers.append({
+                "frames": out["frames"][lo:lo + n],                                    # B,T,H,W,3 uint8
+                "latents": out["latents"][lo:lo + n].astype(np.float32, copy=False),   # B,T,P,D
+                "obs_latent": out["obs_latent"][lo].astype(np.float32),                # P,D (shared history: same for all b)
+            })
+            lo += n
+        return answers

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from services.torch_device import to_host, upload
 from services.world_model.model.checkpoint import load_checkpoint
 from services.world_model.model.world_model import WorldModel
 
@@ -35,11 +36,13 @@ class WorldModelRuntime:
         return self.cfg.image_size
 
     def rollout_numpy(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None = None,
-                      history_actions: np.ndarray | None = None, substep_m: float | None = None) -> dict[str, np.ndarray]:
+                      history_actions: np.ndarray | None = None, substep_m: float | None = None,
+                      segments: list[int] | None = None) -> dict[str, np.ndarray]:
         """observations: N_h,H,W,3 uint8 (shared by all plans) or B,N_h,H,W,3 (N_h in 1..num_hist, oldest first);
         plans: B,T,4 float32 raw actions; proprio: 4 or B,4 of the latest frame, or None (estimated);
         history_actions: N_h-1,4 or B,N_h-1,4, or None; substep_m: longest move predicted in one pass
-        (model/substeps.py), None or 0: one pass per action.
+        (model/substeps.py), None or 0: one pass per action; segments: sizes of independent requests batched
+        together (WorldModel.rollout). The inputs go to the device once and the outputs come back in one sync.
         -> dict(frames: B,T,H,W,3 uint8, latents: B,T,P,D float32, proprio: B,T,4 float32, obs_latent: B,P,D float32).
         """
         obs = np.asarray(observations)
@@ -53,11 +56,11 @@ class WorldModelRuntime:
         if obs.ndim != 5 or obs.shape[0] != b or obs.shape[2:] != (s, s, 3) or obs.dtype != np.uint8:
             raise ValueError(f"observations must be N_h,{s},{s},3 or {b},N_h,{s},{s},3 uint8, got {obs.shape} {obs.dtype}")
         with torch.inference_mode():
-            x = torch.from_numpy(np.ascontiguousarray(obs)).to(self.device).movedim(-1, -3).float() / 127.5 - 1
+            x = upload(obs, self.device).movedim(-1, -3).float() / 127.5 - 1
             p = self._per_plan(proprio, b, 1)
             h = self._per_plan(history_actions, b, 2)
-            out = self.model.rollout(x, p, torch.from_numpy(plans).to(self.device), h, substep_m=substep_m)
-        return {k: v.cpu().numpy() for k, v in out.items()}
+            out = self.model.rollout(x, p, upload(plans, self.device), h, substep_m=substep_m, segments=segments)
+            return to_host(out)
 
     def _per_plan(self, arr: np.ndarray | None, b: int, ndim: int) -> torch.Tensor | None:
         if arr is None:
@@ -65,4 +68,4 @@ class WorldModelRuntime:
         arr = np.asarray(arr, dtype=np.float32)
         if arr.ndim == ndim:
             arr = np.broadcast_to(arr[None], (b, *arr.shape))
-        return torch.from_numpy(np.ascontiguousarray(arr)).to(self.device)
+        return upload(arr, self.device)

@@ -37,16 +37,27 @@ def cap_moves(actions: torch.Tensor, start: torch.Tensor, max_step: float = MAX_
     return out
 
 
-def subdivide(actions: torch.Tensor, start: torch.Tensor, max_m: float) -> tuple[torch.Tensor, list[int]]:
-    """actions: B,T,4, start: B,4 -> (sub_actions: B,S,4, keep: T indices of the plan's steps in S)."""
+def substep_counts(actions: torch.Tensor, start: torch.Tensor, max_m: float) -> list[int]:
+    """actions: B,T,4, start: B,4 -> T counts n_t = ceil(the batch's longest (capped) move at step t / max_m),
+    read from the device in one copy (not one sync per step)."""
     if max_m <= 0:
         raise ValueError(f"max_m must be > 0, got {max_m}")
     actions = cap_moves(actions, start)
     prev = torch.cat([start[:, None], actions[:, :-1]], 1)                    # B,T,4: where each step starts
-    moves = (actions[..., :3] - prev[..., :3]).norm(dim=-1).amax(0)           # T: the batch's longest move
+    moves = (actions[..., :3] - prev[..., :3]).norm(dim=-1).amax(0).tolist()  # T: the batch's longest move
+    return [max(1, math.ceil(m / max_m - 1e-6)) for m in moves]
+
+
+def subdivide(actions: torch.Tensor, start: torch.Tensor, max_m: float,
+              counts: list[int] | None = None) -> tuple[torch.Tensor, list[int]]:
+    """actions: B,T,4, start: B,4 -> (sub_actions: B,S,4, keep: T indices of the plan's steps in S).
+    counts: the T sub-step counts (default substep_counts of this batch)."""
+    if counts is None:
+        counts = substep_counts(actions, start, max_m)
+    actions = cap_moves(actions, start)
+    prev = torch.cat([start[:, None], actions[:, :-1]], 1)                    # B,T,4: where each step starts
     subs, keep = [], []
-    for t in range(actions.shape[1]):
-        n = max(1, math.ceil(float(moves[t]) / max_m - 1e-6))
+    for t, n in enumerate(counts):
         for j in range(1, n + 1):
             step = prev[:, t] + (actions[:, t] - prev[:, t]) * (j / n)
             step[:, 3] = actions[:, t, 3] if j == n else prev[:, t, 3]       # gripper acts after the move

@@ -9,6 +9,8 @@ Actions/proprio are normalised with training-set stats kept as buffers (and in t
 
 from __future__ import annotations
 
+import itertools
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -18,7 +20,7 @@ from services.world_model.model.decoder import ConvDecoder
 from services.world_model.model.encoders import ConvPatchEncoder, ObservationEncoder, VectorEncoder
 from services.world_model.model.predictor import ViTPredictor
 from services.world_model.model.spatial import SpatialActionFeatures
-from services.world_model.model.substeps import subdivide
+from services.world_model.model.substeps import subdivide, substep_counts
 
 
 class ProprioHead(nn.Module):
@@ -153,20 +155,44 @@ class WorldModel(nn.Module):
 
     @torch.inference_mode()
     def rollout(self, obs_history: torch.Tensor, proprio0: torch.Tensor | None, actions: torch.Tensor,
-                history_actions: torch.Tensor | None = None, substep_m: float | None = None) -> dict[str, torch.Tensor]:
+                history_actions: torch.Tensor | None = None, substep_m: float | None = None,
+                segments: list[int] | None = None) -> dict[str, torch.Tensor]:
         """Batched autoregressive rollout: one predictor pass per step (or sub-step) for all B plans.
 
         obs_history: B,Ht,3,H,W float in [-1,1] (Ht in 1..num_hist); proprio0: B,4 or None;
         actions: B,T,4 raw (x, y, z, g); substep_m: split moves longer than this many metres into
-        sub-steps (model/substeps.py; None or 0: one pass per action) -> dict(frames: B,T,H,W,3 uint8 (frames
-        1..T after each action), latents: B,T,P,D float, proprio: B,T,4 raw predicted proprio,
-        obs_latent: B,P,D of the latest frame).
+        sub-steps (model/substeps.py; None or 0: one pass per action); segments: sizes (summing to B)
+        of independent requests batched together: each gets the sub-steps it would get alone (the
+        plans of one request share them), and those with the same sub-steps share the passes
+        -> dict(frames: B,T,H,W,3 uint8 (frames 1..T after each action), latents: B,T,P,D float,
+        proprio: B,T,4 raw predicted proprio, obs_latent: B,P,D of the latest frame).
         """
         vis, prop_emb, hist_act, last = self.history_inputs(obs_history, proprio0, history_actions)
-        keep = list(range(actions.shape[1]))
-        if substep_m:  # None or 0: one pass per action
-            actions, keep = subdivide(actions, last, substep_m)
-        act_emb = torch.cat([hist_act, self.embed_actions(actions, last[:, None, :3])], 1)
+        b = actions.shape[0]
+        if not substep_m:  # None or 0: one pass per action
+            return self._predict_frames(vis, prop_emb, hist_act, last, actions, list(range(actions.shape[1])))
+        bounds = [0, *itertools.accumulate(segments or [b])]
+        if bounds[-1] != b:
+            raise ValueError(f"segments {segments} do not sum to the batch of {b} plans")
+        groups: dict[tuple[int, ...], list[int]] = {}
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            counts = tuple(substep_counts(actions[lo:hi], last[lo:hi], substep_m))
+            groups.setdefault(counts, []).extend(range(lo, hi))
+        parts = []
+        for counts, rows in groups.items():
+            pick = slice(None) if len(groups) == 1 else torch.tensor(rows, device=actions.device)
+            sub, keep = subdivide(actions[pick], last[pick], substep_m, list(counts))
+            parts.append((rows, self._predict_frames(vis[pick], prop_emb[pick], hist_act[pick], last[pick], sub, keep)))
+        if len(parts) == 1:
+            return parts[0][1]
+        order = torch.tensor([r for rows, _ in parts for r in rows], device=actions.device).argsort()
+        return {k: torch.cat([out[k] for _, out in parts])[order] for k in parts[0][1]}
+
+    def _predict_frames(self, vis: torch.Tensor, prop_emb: torch.Tensor, hist_act: torch.Tensor, last: torch.Tensor,
+                        sub_actions: torch.Tensor, keep: list[int]) -> dict[str, torch.Tensor]:
+        """history_inputs' outputs, the (sub-)actions B,S,4 predicted in turn and the T indices of the plan's
+        steps in S -> rollout's dict."""
+        act_emb = torch.cat([hist_act, self.embed_actions(sub_actions, last[:, None, :3])], 1)
         _, _, lat, prop = self.unroll(vis, prop_emb, act_emb, need_first=False)
         lat, prop = lat[:, keep], prop[:, keep]
         frames = self.decode(lat)  # B,T,3,H,W
