@@ -51,8 +51,8 @@ class Settings(BaseSettings):
     depth_checkpoint: Path = Field(REPO_ROOT / "checkpoints" / "depth", description="embedded depth network: checkpoint folder")
     verifier_backend: str = Field("geometric", description="verifier backend: geometric or openai (an OpenAI-compatible VLM)")
     # learned backends (docs/BACKENDS.md): model files come from local paths only, never a hub
-    torch_device: str = Field("cpu", description="torch device of the learned backends (dino_wm, sam2, learned inpainting, "
-                              "depth_anything): cpu, cuda, cuda:1, ...; the embedded models run on the CPU")
+    torch_device: str = Field("cpu", description="torch device of the torch backends (the embedded world model and depth "
+                              "network, dino_wm, sam2, learned inpainting, depth_anything): cpu, cuda, cuda:1, ...")
     world_model_trust_pickle: Path | None = Field(
         None, description="dino_wm: the checkpoint folder whose pickled modules may be unpickled (must equal it)")
     world_model_dino_wm_src: Path | None = Field(None, description="dino_wm: local dino_wm checkout put on sys.path")
@@ -92,6 +92,17 @@ class Settings(BaseSettings):
     world_model_torch_threads: int | None = Field(
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
+    world_model_max_batch: int = Field(
+        64, ge=1, description="world model: most plans in one batch of rollouts merged across requests (dynamic "
+        "batching; a larger request runs alone)")
+    world_model_max_wait_ms: float = Field(
+        2.0, ge=0, description="world model: how long a rollout waits for other requests to share its batch (while "
+        "a batch runs, arriving requests queue for the next one anyway)")
+    depth_max_batch: int = Field(
+        256, ge=1, description="depth: most images in one forward pass merged across requests (dynamic batching; a "
+        "larger request runs alone)")
+    depth_max_wait_ms: float = Field(
+        2.0, ge=0, description="depth: how long a request waits for other requests to share its forward pass")
     stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage (raise it above a VLM's worst case)")
     max_body_mb: float = Field(64.0, gt=0, description="requests larger than this get 413, counted on the stream "
                                "(chunked bodies too)")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, FastAPI
+from fastapi import APIRouter, Depends, FastAPI, Request
 
 from shared.contracts import DepthRequest, DepthResponse
 from shared.service import ERROR_RESPONSES, create_service_app, get_backend
@@ -12,7 +12,7 @@ from shared.settings import Settings, get_settings
 
 from services.depth.backends import load_backend
 from services.depth.backends.base import DepthBackend
-from services.depth.serving import DepthServing
+from services.depth.serving import DepthServing, depth_batcher
 
 BackendDep = Annotated[DepthBackend, Depends(get_backend)]
 router = APIRouter(prefix="/v1", tags=["depth"])
@@ -22,13 +22,17 @@ router = APIRouter(prefix="/v1", tags=["depth"])
     "/depth", response_model=DepthResponse,
     responses=ERROR_RESPONSES,
 )
-def estimate_depth(request: DepthRequest, backend: BackendDep) -> DepthResponse:
-    """Depth of N frames in one forward pass; with `id_maps`, each instance's median depth too."""
-    return DepthServing(backend).estimate(request)
+def estimate_depth(request: DepthRequest, backend: BackendDep, http: Request) -> DepthResponse:
+    """Depth of N frames in one forward pass (shared with concurrent requests); with `id_maps`, each instance's
+    median depth too."""
+    return DepthServing(backend, batcher=getattr(http.app.state, "batcher", None)).estimate(request)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
-    return create_service_app(
-        "depth", settings or get_settings(), load_backend, router,
+    settings = settings or get_settings()
+    app = create_service_app(
+        "depth", settings, load_backend, router,
         description="Per-pixel depth (larger is farther) and per-instance median depth.",
     )
+    app.state.batcher = depth_batcher(settings)  # concurrent requests share forward passes (dynamic batching)
+    return app

@@ -1,13 +1,20 @@
-"""DepthServing: DepthRequest -> DepthResponse on top of a backend (testable without HTTP)."""
+"""DepthServing: DepthRequest -> DepthResponse on top of a backend (testable without HTTP).
+
+With a batcher (depth_batcher: the service's), the images of concurrent requests go through the backend in
+one forward pass (dynamic batching), each request getting its own rows back.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+from fastapi import HTTPException
 
+from shared import deadlines
+from shared.batching import Batcher
 from shared.constants import IMAGE_SIZE
 from shared.contracts import DepthRequest, DepthResponse, InstanceDepth
 from shared.service import BadInput, check_batch
-from shared.settings import get_settings
+from shared.settings import Settings, get_settings
 from shared.tensors import encode_array, expect_shape
 
 from services.depth.backends.base import DepthBackend
@@ -27,10 +34,41 @@ def instance_depths(depth: np.ndarray, id_map: np.ndarray) -> list[InstanceDepth
     return [InstanceDepth(id=int(i), depth=float((a + b) / 2)) for i, a, b in zip(uniq, lo, hi)]
 
 
+DepthItem = tuple[DepthBackend, np.ndarray]  # backend, images N,H,W,3 uint8
+
+
+def estimate_together(items: list[DepthItem]) -> list[np.ndarray]:
+    """Requests of one backend -> each one's depth N_i,H,W float32, from one forward pass over all images."""
+    backend = items[0][0]
+    if len(items) == 1:
+        return [backend.estimate(items[0][1])]
+    depth = backend.estimate(np.concatenate([images for _, images in items]))
+    bounds = np.cumsum([len(images) for _, images in items])[:-1]
+    return np.split(depth, bounds)
+
+
+def depth_batcher(settings: Settings) -> Batcher[DepthItem, np.ndarray]:
+    """Merges concurrent requests (same backend and image size) up to depth_max_batch images, waiting at most
+    depth_max_wait_ms for company."""
+    return Batcher(estimate_together, max_size=settings.depth_max_batch, max_wait_ms=settings.depth_max_wait_ms,
+                   size=lambda item: len(item[1]), key=lambda item: (id(item[0]), item[1].shape[1:]), name="depth")
+
+
 class DepthServing:
-    def __init__(self, backend: DepthBackend, max_images: int | None = None):
+    def __init__(self, backend: DepthBackend, max_images: int | None = None,
+                 batcher: Batcher[DepthItem, np.ndarray] | None = None):
+        """batcher: shares the backend with concurrent requests (depth_batcher); None: calls it directly."""
         self.backend = backend
         self.max_images = get_settings().max_batch_images if max_images is None else max_images
+        self.batcher = batcher
+
+    def _estimate(self, images: np.ndarray) -> np.ndarray:
+        if self.batcher is None:
+            return self.backend.estimate(images)
+        try:
+            return self.batcher.submit((self.backend, images))
+        except deadlines.DeadlinePassed as exc:  # dropped from its batch: nobody waits for the answer any more
+            raise HTTPException(status_code=503, detail=str(exc)) from None
 
     def estimate(self, request: DepthRequest) -> DepthResponse:
         check_batch(request.images, "images", 1, self.max_images)
@@ -40,7 +78,7 @@ class DepthServing:
         id_maps = None
         if request.id_maps is not None:
             id_maps = expect_shape(request.id_maps.to_numpy("id_maps"), "id_maps", images.shape[:3], "int32")
-        depth = self.backend.estimate(images)
+        depth = self._estimate(images)
         expect_shape(depth, "depth", images.shape[:3], "float32")  # a backend bug is a 500, not silent
         per_instance = None
         if id_maps is not None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Callable
 
-from fastapi import APIRouter, Depends, FastAPI
+from fastapi import APIRouter, Depends, FastAPI, Request
 
 from shared.contracts import RolloutRequest, RolloutResponse
 from shared.service import ERROR_RESPONSES, create_service_app, get_backend
@@ -12,11 +12,11 @@ from shared.settings import Settings, get_settings
 
 from services.world_model.backends import load_backend
 from services.world_model.backends.base import WorldModelBackend
-from services.world_model.serving import WorldModelServing
+from services.world_model.serving import WorldModelServing, rollout_batcher
 
 
-def get_serving(backend: Annotated[WorldModelBackend, Depends(get_backend)]) -> WorldModelServing:
-    return WorldModelServing(backend)
+def get_serving(request: Request, backend: Annotated[WorldModelBackend, Depends(get_backend)]) -> WorldModelServing:
+    return WorldModelServing(backend, batcher=getattr(request.app.state, "batcher", None))
 
 
 ServingDep = Annotated[WorldModelServing, Depends(get_serving)]
@@ -33,7 +33,10 @@ def roll_out_plans(request: RolloutRequest, serving: ServingDep) -> RolloutRespo
 
 
 def create_app(settings: Settings | None = None, loader: Callable[[Settings], object] = load_backend) -> FastAPI:
-    return create_service_app(
-        "world_model", settings or get_settings(), loader, router,
+    settings = settings or get_settings()
+    app = create_service_app(
+        "world_model", settings, loader, router,
         description="Action-conditioned video prediction: B plans from one observation history.",
     )
+    app.state.batcher = rollout_batcher(settings)  # concurrent requests share rollouts (dynamic batching)
+    return app

@@ -13,10 +13,12 @@ from pathlib import Path
 import numpy as np
 from fastapi import HTTPException
 
+from shared import deadlines
+from shared.batching import Batcher
 from shared.constants import ACTION_DIM, ACTION_HIGH, ACTION_LOW, IMAGE_SIZE, MAX_PLAN_STEPS, MAX_PLANS
 from shared.contracts import RolloutRequest, RolloutResponse, TrustResult
 from shared.service import BadInput, check_batch
-from shared.settings import get_settings
+from shared.settings import Settings, get_settings
 from shared.tensors import encode_array, expect_shape
 
 from services.world_model.backends.base import WorldModelBackend
@@ -62,10 +64,45 @@ def trust_results(folder: Path, obs_latent: np.ndarray, plans: np.ndarray) -> li
             for inside, d in region.check(obs_latent, plans)]
 
 
+RolloutItem = tuple[WorldModelBackend, np.ndarray, np.ndarray, "np.ndarray | None"]  # backend, observations, plans, proprio
+
+
+def _batch_key(item: RolloutItem):
+    backend, rest = item[0], item[1:]
+    key = getattr(backend, "batch_key", None)  # a backend that is no WorldModelBackend (a test fake) runs alone
+    return (id(backend), key(*rest) if key else id(item))
+
+
+def _roll_out_together(items: list[RolloutItem]) -> list[dict]:
+    backend = items[0][0]
+    if len(items) == 1 or not hasattr(backend, "rollout_batch"):
+        return [backend.rollout(*item[1:]) for item in items]
+    return backend.rollout_batch([item[1:] for item in items])
+
+
+def rollout_batcher(settings: Settings) -> Batcher[RolloutItem, dict]:
+    """Merges concurrent rollouts (same backend and batch_key) into one `rollout_batch` call, up to
+    world_model_max_batch plans, waiting at most world_model_max_wait_ms for company."""
+    return Batcher(_roll_out_together, max_size=settings.world_model_max_batch,
+                   max_wait_ms=settings.world_model_max_wait_ms, size=lambda item: len(item[2]), key=_batch_key,
+                   name="rollout")
+
+
 class WorldModelServing:
-    def __init__(self, backend: WorldModelBackend, max_frames: int | None = None):
+    def __init__(self, backend: WorldModelBackend, max_frames: int | None = None,
+                 batcher: Batcher[RolloutItem, dict] | None = None):
+        """batcher: shares the backend with concurrent requests (rollout_batcher); None: calls it directly."""
         self.backend = backend
         self.max_frames = get_settings().max_rollout_frames if max_frames is None else max_frames
+        self.batcher = batcher
+
+    def _roll_out(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> dict:
+        if self.batcher is None:
+            return self.backend.rollout(observations, plans, proprio)
+        try:
+            return self.batcher.submit((self.backend, observations, plans, proprio))
+        except deadlines.DeadlinePassed as exc:  # dropped from its batch: nobody waits for the answer any more
+            raise HTTPException(status_code=503, detail=str(exc)) from None
 
     def rollout(self, request: RolloutRequest) -> RolloutResponse:
         check_batch(request.plans, "plans", 2, self.max_frames, "plan steps (K x T)")
@@ -80,7 +117,7 @@ class WorldModelServing:
             proprio = np.asarray(request.proprio, np.float32)
             if not np.isfinite(proprio).all():
                 raise BadInput("proprio", "must be finite numbers")
-        out = self.backend.rollout(observations, plans, proprio)
+        out = self._roll_out(observations, plans, proprio)
         latents = obs_latent = None
         if request.return_latents:
             latents, obs_latent = encode_array(out["latents"].astype(np.float32)), encode_array(out["obs_latent"].astype(np.float32))
