@@ -92,6 +92,12 @@ class Settings(BaseSettings):
     world_model_torch_threads: int | None = Field(
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
+    world_model_decode_chunk: int = Field(
+        32, ge=0, description="embedded world model: predicted frames decoded at a time: passes of this many to twice as many (0: all at once); the same "
+        "frames, and on the CPU cache-sized passes are faster (1024 frames: 3.4 s at once, 2.6 s in passes of 32)")
+    depth_chunk_images: int = Field(
+        32, ge=0, description="embedded depth: images per forward pass inside one call: this many to twice as many (0: all at once); the same "
+        "depth, and on the CPU cache-sized passes are faster (1024 frames: 13.0 s at once, 5.7 s in passes of 32)")
     world_model_max_batch: int = Field(
         64, ge=1, description="world model: most plans in one batch of rollouts merged across requests (dynamic "
         "batching; a larger request runs alone)")

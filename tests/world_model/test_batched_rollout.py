@@ -32,17 +32,15 @@ def request(seed: int, k: int, t: int, reach: float):
 def test_a_batch_of_requests_answers_as_each_alone(backend):
     from services.world_model.model.substeps import substep_counts
 
-    near, far = request(1, 3, 4, 0.03), request(2, 2, 4, 0.2)  # short moves (one pass) and long (sub-steps)
+    near, far = request(1, 8, 4, 0.03), request(2, 9, 4, 0.2)  # short moves (one pass) and long (sub-steps)
     start = torch.from_numpy(near[2])[None]
-    assert substep_counts(torch.from_numpy(near[1]), start.expand(3, -1), 0.12) != \
-        substep_counts(torch.from_numpy(far[1]), start.expand(2, -1), 0.12), "the two need different sub-steps"
+    assert substep_counts(torch.from_numpy(near[1]), start.expand(8, -1), 0.12) != \
+        substep_counts(torch.from_numpy(far[1]), start.expand(9, -1), 0.12), "the two need different sub-steps"
     alone = [backend.rollout(*near), backend.rollout(*far), backend.rollout(*near)]
     together = backend.rollout_batch([near, far, near])
-    for one, both in zip(alone, together):
-        assert one["frames"].shape == both["frames"].shape
-        assert np.abs(one["frames"].astype(int) - both["frames"].astype(int)).max() <= 1
-        np.testing.assert_allclose(one["latents"], both["latents"], atol=1e-4)
-        np.testing.assert_allclose(one["obs_latent"], both["obs_latent"], atol=1e-4)
+    for one, both in zip(alone, together):  # bit for bit (batches of >= 8 plans: serving.MERGE_FLOOR_PLANS)
+        for key in ("frames", "latents", "obs_latent"):
+            np.testing.assert_array_equal(one[key], both[key])
 
 
 def test_requests_that_cannot_share_a_rollout_are_refused_together(backend):
@@ -95,3 +93,16 @@ def test_the_depth_network_runs_on_the_configured_device():
     with torch.inference_mode():
         out = net.predict(upload(images, torch.device("meta")))
     assert out.device.type == "meta" and out.shape == (2, depth.image_size, depth.image_size)
+
+
+def test_chunked_decoding_and_depth_give_the_same_numbers(backend):
+    from services.depth.backends.embedded import EmbeddedDepth
+
+    model = backend.runtime.model
+    latents = torch.randn(5, 20, model.cfg.num_patches, model.cfg.latent_dim, generator=torch.Generator().manual_seed(0))
+    with torch.inference_mode():
+        whole, chunked = model.decode(latents), model.decode_in_chunks(latents, 32)  # 100 frames in 34, 33, 33
+    assert torch.equal(whole, chunked)
+    images = np.random.default_rng(0).integers(0, 256, (70, IMAGE_SIZE, IMAGE_SIZE, 3), dtype=np.uint8)
+    at_once = EmbeddedDepth(Settings().depth_checkpoint, chunk=0).estimate(images)
+    np.testing.assert_array_equal(EmbeddedDepth(Settings().depth_checkpoint, chunk=16).estimate(images), at_once)

@@ -14,7 +14,8 @@ def load_backend(settings: Settings) -> DepthBackend:
     if name == "embedded":
         from services.depth.backends.embedded import EmbeddedDepth
 
-        return EmbeddedDepth(settings.depth_checkpoint, threads=settings.torch_threads, device=settings.torch_device)
+        return EmbeddedDepth(settings.depth_checkpoint, threads=settings.torch_threads, device=settings.torch_device,
+                             chunk=settings.depth_chunk_images)
     if name == "depth_anything":
         from services.depth.backends.depth_anything import DepthAnythingDepth
 

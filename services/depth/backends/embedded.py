@@ -13,7 +13,10 @@ from services.depth.backends.base import DepthBackend
 class EmbeddedDepth(DepthBackend):
     name = "embedded"
 
-    def __init__(self, checkpoint: Path, threads: int = 1, device: str = "cpu"):
+    def __init__(self, checkpoint: Path, threads: int = 1, device: str = "cpu", chunk: int = 0):
+        """chunk: forward passes of chunk..2*chunk-1 images inside one call (0: all at once). On the CPU
+        cache-sized passes are faster (1024 frames: 13.0 s at once, 5.7 s in passes of 32) and, at 16 images or
+        more a pass, give the same numbers as one pass (smaller passes differ in the last float bits)."""
         import torch
 
         from services.depth.model.checkpoint import load_checkpoint
@@ -22,6 +25,7 @@ class EmbeddedDepth(DepthBackend):
         self._torch = torch
         self._checkpoint = Path(checkpoint)
         self.device = torch.device(device)
+        self.chunk = chunk
         # channels_last: oneDNN's faster convolution layout on CPU (same numbers; 64 frames 198 -> 143 ms, 1 thread)
         self.net = load_checkpoint(self._checkpoint, device=self.device).to(memory_format=torch.channels_last)
         self.image_size = self.net.cfg.image_size
@@ -36,6 +40,8 @@ class EmbeddedDepth(DepthBackend):
             raise ValueError(f"the embedded depth net takes {self.image_size}x{self.image_size} images")
         from services.torch_device import to_host, upload
 
+        passes = max(1, len(images) // self.chunk) if self.chunk else 1
         with self._torch.inference_mode():
-            depth = self.net.predict(upload(images, self.device))
+            x = upload(images, self.device)
+            depth = self._torch.cat([self.net.predict(part) for part in x.tensor_split(passes)])
             return to_host({"depth": depth})["depth"].astype(np.float32, copy=False)

@@ -13,7 +13,8 @@ def load_backend(settings: Settings):
         from services.world_model.backends.embedded import EmbeddedWorldModel
 
         return EmbeddedWorldModel(settings.world_model_checkpoint, torch_threads=threads,
-                                  substep_m=settings.world_model_substep_m, device=settings.torch_device)
+                                  substep_m=settings.world_model_substep_m, device=settings.torch_device,
+                                  decode_chunk=settings.world_model_decode_chunk)
     if settings.world_model_backend == "dino_wm":
         from services.world_model.backends.dino_wm import DinoWMWorldModel
 

@@ -21,14 +21,16 @@ from services.world_model.backends.base import WorldModelBackend
 class EmbeddedWorldModel(WorldModelBackend):
     name = "embedded"
 
-    def __init__(self, checkpoint: Path, torch_threads: int = 1, substep_m: float = 0.0, device: str = "cpu"):
+    def __init__(self, checkpoint: Path, torch_threads: int = 1, substep_m: float = 0.0, device: str = "cpu",
+                 decode_chunk: int = 0):
         from services.world_model.model.checkpoint import CONFIG_FILE, META_FILE
         from services.world_model.model.runtime import WorldModelRuntime
 
         self.checkpoint = checkpoint = Path(checkpoint)      # its folder also holds the trust region, if built
         if not (checkpoint / CONFIG_FILE).exists():
             raise FileNotFoundError(f"no world-model checkpoint in {checkpoint} (train one: `reoi train world-model`)")
-        self.runtime = WorldModelRuntime.from_checkpoint(checkpoint, threads=torch_threads, device=device)
+        self.runtime = WorldModelRuntime.from_checkpoint(checkpoint, threads=torch_threads, device=device,
+                                                         decode_chunk=decode_chunk)
         self.device = self.runtime.device
         self.max_history = self.runtime.cfg.num_hist
         self.substep_m = substep_m

@@ -18,7 +18,7 @@ from services.world_model.model.world_model import WorldModel
 
 
 class WorldModelRuntime:
-    def __init__(self, model: WorldModel, threads: int | None = None, device: str = "cpu"):
+    def __init__(self, model: WorldModel, threads: int | None = None, device: str = "cpu", decode_chunk: int = 0):
         if threads is not None:
             if threads < 1:
                 raise ValueError("threads must be >= 1")
@@ -26,10 +26,12 @@ class WorldModelRuntime:
         self.model = model.to(device).eval()
         self.device = torch.device(device)
         self.cfg = model.cfg
+        self.decode_chunk = decode_chunk  # frames decoded at a time (WorldModel.decode_in_chunks; 0: all at once)
 
     @classmethod
-    def from_checkpoint(cls, folder: str | Path, threads: int | None = None, device: str = "cpu") -> "WorldModelRuntime":
-        return cls(load_checkpoint(Path(folder), device=device), threads=threads, device=device)
+    def from_checkpoint(cls, folder: str | Path, threads: int | None = None, device: str = "cpu",
+                        decode_chunk: int = 0) -> "WorldModelRuntime":
+        return cls(load_checkpoint(Path(folder), device=device), threads=threads, device=device, decode_chunk=decode_chunk)
 
     @property
     def image_size(self) -> int:
@@ -59,7 +61,8 @@ class WorldModelRuntime:
             x = upload(obs, self.device).movedim(-1, -3).float() / 127.5 - 1
             p = self._per_plan(proprio, b, 1)
             h = self._per_plan(history_actions, b, 2)
-            out = self.model.rollout(x, p, upload(plans, self.device), h, substep_m=substep_m, segments=segments)
+            out = self.model.rollout(x, p, upload(plans, self.device), h, substep_m=substep_m, segments=segments,
+                                     decode_chunk=self.decode_chunk)
             return to_host(out)
 
     def _per_plan(self, arr: np.ndarray | None, b: int, ndim: int) -> torch.Tensor | None:
