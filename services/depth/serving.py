@@ -47,11 +47,21 @@ def estimate_together(items: list[DepthItem]) -> list[np.ndarray]:
     return np.split(depth, bounds)
 
 
+# Requests of fewer images run alone: the embedded network's depth comes out bit for bit the same in any forward
+# pass of 16 or more images, while smaller passes differ in the last float bits, so a merge could move a verdict.
+MERGE_FLOOR_IMAGES = 16
+
+
+def _batch_key(item: DepthItem):
+    backend, images = item
+    return (id(backend), images.shape[1:]) if len(images) >= MERGE_FLOOR_IMAGES else (id(backend), "alone", id(item))
+
+
 def depth_batcher(settings: Settings) -> Batcher[DepthItem, np.ndarray]:
-    """Merges concurrent requests (same backend and image size) up to depth_max_batch images, waiting at most
-    depth_max_wait_ms for company."""
+    """Merges concurrent requests (same backend and image size, MERGE_FLOOR_IMAGES or more each) up to
+    depth_max_batch images, waiting at most depth_max_wait_ms for company."""
     return Batcher(estimate_together, max_size=settings.depth_max_batch, max_wait_ms=settings.depth_max_wait_ms,
-                   size=lambda item: len(item[1]), key=lambda item: (id(item[0]), item[1].shape[1:]), name="depth")
+                   size=lambda item: len(item[1]), key=_batch_key, name="depth")
 
 
 class DepthServing:

@@ -67,10 +67,18 @@ def trust_results(folder: Path, obs_latent: np.ndarray, plans: np.ndarray) -> li
 RolloutItem = tuple[WorldModelBackend, np.ndarray, np.ndarray, "np.ndarray | None"]  # backend, observations, plans, proprio
 
 
+# Requests of fewer plans run alone: the embedded model's rows come out bit for bit the same in any batch of 8 or
+# more plans, while smaller batches differ in the last float bits (a pixel here and there), so a merge could move
+# a verdict. (The safety-check rollout, one plan, is the small one.)
+MERGE_FLOOR_PLANS = 8
+
+
 def _batch_key(item: RolloutItem):
     backend, rest = item[0], item[1:]
     key = getattr(backend, "batch_key", None)  # a backend that is no WorldModelBackend (a test fake) runs alone
-    return (id(backend), key(*rest) if key else id(item))
+    if key is None or len(item[2]) < MERGE_FLOOR_PLANS:
+        return (id(backend), "alone", id(item))
+    return (id(backend), key(*rest))
 
 
 def _roll_out_together(items: list[RolloutItem]) -> list[dict]:

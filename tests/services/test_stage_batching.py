@@ -55,13 +55,27 @@ def in_threads(*calls):
 
 def test_depth_requests_share_one_forward_pass():
     backend = FakeDepth()
-    settings = Settings(depth_max_batch=5, depth_max_wait_ms=30_000)  # the batch closes once both are in
+    settings = Settings(depth_max_batch=36, depth_max_wait_ms=30_000)  # the batch closes once both are in
     serving = DepthServing(backend, max_images=64, batcher=depth_batcher(settings))
-    a, b = in_threads(lambda: serving.estimate(DepthRequest(images=encode_array(images(2, 100)))),
-                      lambda: serving.estimate(DepthRequest(images=encode_array(images(3, 200)))))
-    assert backend.passes == [5]
-    np.testing.assert_array_equal(a.depth.to_numpy(), np.full((2, IMAGE_SIZE, IMAGE_SIZE), 2.0, np.float32))
-    np.testing.assert_array_equal(b.depth.to_numpy(), np.full((3, IMAGE_SIZE, IMAGE_SIZE), 3.0, np.float32))
+    a, b = in_threads(lambda: serving.estimate(DepthRequest(images=encode_array(images(16, 100)))),
+                      lambda: serving.estimate(DepthRequest(images=encode_array(images(20, 200)))))
+    assert backend.passes == [36]
+    np.testing.assert_array_equal(a.depth.to_numpy(), np.full((16, IMAGE_SIZE, IMAGE_SIZE), 2.0, np.float32))
+    np.testing.assert_array_equal(b.depth.to_numpy(), np.full((20, IMAGE_SIZE, IMAGE_SIZE), 3.0, np.float32))
+
+
+def test_small_requests_run_alone():
+    backend = FakeDepth()
+    serving = DepthServing(backend, max_images=64, batcher=depth_batcher(Settings(depth_max_wait_ms=1)))
+    in_threads(lambda: serving.estimate(DepthRequest(images=encode_array(images(1, 100)))),
+               lambda: serving.estimate(DepthRequest(images=encode_array(images(20, 200)))))
+    assert sorted(backend.passes) == [1, 20]
+    rollouts = FakeWorldModel()
+    batcher = rollout_batcher(Settings(world_model_max_wait_ms=1))
+    roll = WorldModelServing(rollouts, max_frames=1000, batcher=batcher)
+    in_threads(*[lambda k=k: roll.rollout(RolloutRequest(observations=encode_array(images(1, 50)),
+                                                         plans=encode_array(plans(k, 2)))) for k in (1, 8)])
+    assert batcher.batches == 2 and sorted(rollouts.batches) == [1, 8]
 
 
 def test_estimate_together_splits_rows_back():
@@ -72,15 +86,15 @@ def test_estimate_together_splits_rows_back():
 
 def test_rollouts_share_a_batch_and_expired_ones_answer_503():
     backend = FakeWorldModel()
-    batcher = rollout_batcher(Settings(world_model_max_batch=5, world_model_max_wait_ms=30_000))
+    batcher = rollout_batcher(Settings(world_model_max_batch=17, world_model_max_wait_ms=30_000))
     serving = WorldModelServing(backend, max_frames=1000, batcher=batcher)
 
     def roll(k):
         return serving.rollout(RolloutRequest(observations=encode_array(images(1, 50)), plans=encode_array(plans(k, 2))))
 
-    a, b = in_threads(lambda: roll(2), lambda: roll(3))
-    assert a.frames.to_numpy().shape[0] == 2 and b.frames.to_numpy().shape[0] == 3
-    assert batcher.batches == 1 and sorted(batcher.last_batch_sizes) == [2, 3]
+    a, b = in_threads(lambda: roll(8), lambda: roll(9))
+    assert a.frames.to_numpy().shape[0] == 8 and b.frames.to_numpy().shape[0] == 9
+    assert batcher.batches == 1 and sorted(batcher.last_batch_sizes) == [8, 9]
 
     tokens = deadlines.start(0)
     try:
