@@ -88,7 +88,10 @@ class Settings(BaseSettings):
     vlm_max_retries: int = Field(2, ge=0, description="verifier openai backend: retries on 429/5xx/connection errors")
     vlm_backoff_s: float = Field(0.5, ge=0, description="verifier openai backend: first retry wait, doubled each retry")
 
-    torch_threads: int = Field(1, ge=1, description="intra-op threads per torch service process")
+    torch_threads: int = Field(
+        1, ge=1, description="intra-op threads per torch service process (1 measured best with six processes on two "
+        "busy cores: at 2, an 8x8 rollout took 32.5 s instead of 3.1 s and 64 depth frames 2.4 s instead of 0.9 s, "
+        "the threads waiting on each other)")
     world_model_torch_threads: int | None = Field(
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
