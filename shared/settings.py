@@ -64,8 +64,8 @@ class Settings(BaseSettings):
     depth_checkpoint: Path = Field(REPO_ROOT / "checkpoints" / "depth", description="embedded depth network: checkpoint folder")
     verifier_backend: str = Field("geometric", description="verifier backend: geometric or openai (an OpenAI-compatible VLM)")
     # learned backends (docs/BACKENDS.md): model files come from local paths only, never a hub
-    torch_device: str = Field("cpu", description="torch device of the learned backends (dino_wm, sam2, learned inpainting, "
-                              "depth_anything): cpu, cuda, cuda:1, ...; the embedded models run on the CPU")
+    torch_device: str = Field("cpu", description="torch device of the torch backends (the embedded world model and depth "
+                              "network, dino_wm, sam2, learned inpainting, depth_anything): cpu, cuda, cuda:1, ...")
     world_model_trust_pickle: Path | None = Field(
         None, description="dino_wm: the checkpoint folder whose pickled modules may be unpickled (must equal it)")
     world_model_dino_wm_src: Path | None = Field(None, description="dino_wm: local dino_wm checkout put on sys.path")
@@ -105,10 +105,30 @@ class Settings(BaseSettings):
     vlm_max_retries: int = Field(2, ge=0, description="verifier openai backend: retries on 429/5xx/connection errors")
     vlm_backoff_s: float = Field(0.5, ge=0, description="verifier openai backend: first retry wait, doubled each retry")
 
-    torch_threads: int = Field(1, ge=1, description="intra-op threads per torch service process")
+    torch_threads: int = Field(
+        1, ge=1, description="intra-op threads per torch service process (1 measured best with six processes on two "
+        "busy cores: at 2, an 8x8 rollout took 32.5 s instead of 3.1 s and 64 depth frames 2.4 s instead of 0.9 s, "
+        "the threads waiting on each other)")
     world_model_torch_threads: int | None = Field(
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
+    world_model_decode_chunk: int = Field(
+        32, ge=0, description="embedded world model: predicted frames decoded at a time: passes of this many to twice as many (0: all at once); the same "
+        "frames, and on the CPU cache-sized passes are faster (1024 frames: 3.4 s at once, 2.6 s in passes of 32)")
+    depth_chunk_images: int = Field(
+        32, ge=0, description="embedded depth: images per forward pass inside one call: this many to twice as many (0: all at once); the same "
+        "depth, and on the CPU cache-sized passes are faster (1024 frames: 13.0 s at once, 5.7 s in passes of 32)")
+    world_model_max_batch: int = Field(
+        64, ge=1, description="world model: most plans in one batch of rollouts merged across requests (dynamic "
+        "batching; a larger request runs alone)")
+    world_model_max_wait_ms: float = Field(
+        2.0, ge=0, description="world model: how long a rollout waits for other requests to share its batch (while "
+        "a batch runs, arriving requests queue for the next one anyway)")
+    depth_max_batch: int = Field(
+        256, ge=1, description="depth: most images in one forward pass merged across requests (dynamic batching; a "
+        "larger request runs alone)")
+    depth_max_wait_ms: float = Field(
+        2.0, ge=0, description="depth: how long a request waits for other requests to share its forward pass")
     stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage (raise it above a VLM's worst case)")
     stage_encoding: Literal["binary", "json"] = Field(
         "binary", description="gateway: body of its calls to the stages; binary = a JSON header plus the raw tensor "

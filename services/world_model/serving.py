@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 from fastapi import HTTPException
 
+from shared import deadlines
+from shared.batching import Batcher
 from shared.contracts import RolloutRequest, RolloutResponse, TrustResult
 from shared.service import BadInput, check_batch
-from shared.settings import get_settings
+from shared.settings import Settings, get_settings
 from shared.spec import TaskSpec, spec_of
 from shared.tensors import encode_array, expect_shape
 
@@ -86,11 +88,54 @@ def novelty_map(backend: WorldModelBackend, folder: Path | None, observation: np
     return bank.ratio_map(patches)
 
 
+RolloutItem = tuple[WorldModelBackend, np.ndarray, np.ndarray, "np.ndarray | None"]  # backend, observations, plans, proprio
+
+
+# Requests of fewer plans run alone: the embedded model's rows come out bit for bit the same in any batch of 8 or
+# more plans, while smaller batches differ in the last float bits (a pixel here and there), so a merge could move
+# a verdict. (The safety-check rollout, one plan, is the small one.)
+MERGE_FLOOR_PLANS = 8
+
+
+def _batch_key(item: RolloutItem):
+    backend, rest = item[0], item[1:]
+    key = getattr(backend, "batch_key", None)  # a backend that is no WorldModelBackend (a test fake) runs alone
+    if key is None or len(item[2]) < MERGE_FLOOR_PLANS:
+        return (id(backend), "alone", id(item))
+    return (id(backend), key(*rest))
+
+
+def _roll_out_together(items: list[RolloutItem]) -> list[dict]:
+    backend = items[0][0]
+    if len(items) == 1 or not hasattr(backend, "rollout_batch"):
+        return [backend.rollout(*item[1:]) for item in items]
+    return backend.rollout_batch([item[1:] for item in items])
+
+
+def rollout_batcher(settings: Settings) -> Batcher[RolloutItem, dict]:
+    """Merges concurrent rollouts (same backend and batch_key) into one `rollout_batch` call, up to
+    world_model_max_batch plans, waiting at most world_model_max_wait_ms for company."""
+    return Batcher(_roll_out_together, max_size=settings.world_model_max_batch,
+                   max_wait_ms=settings.world_model_max_wait_ms, size=lambda item: len(item[2]), key=_batch_key,
+                   name="rollout")
+
+
 class WorldModelServing:
-    def __init__(self, backend: WorldModelBackend, spec: TaskSpec | None = None, max_frames: int | None = None):
+    def __init__(self, backend: WorldModelBackend, spec: TaskSpec | None = None, max_frames: int | None = None,
+                 batcher: Batcher[RolloutItem, dict] | None = None):
+        """batcher: shares the backend with concurrent requests (rollout_batcher); None: calls it directly."""
         self.backend = backend
         self.spec = spec or spec_of(get_settings())
         self.max_frames = get_settings().max_rollout_frames if max_frames is None else max_frames
+        self.batcher = batcher
+
+    def _roll_out(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> dict:
+        if self.batcher is None:
+            return self.backend.rollout(observations, plans, proprio)
+        try:
+            return self.batcher.submit((self.backend, observations, plans, proprio))
+        except deadlines.DeadlinePassed as exc:  # dropped from its batch: nobody waits for the answer any more
+            raise HTTPException(status_code=503, detail=str(exc)) from None
 
     def rollout(self, request: RolloutRequest) -> RolloutResponse:
         check_batch(request.plans, "plans", 2, self.max_frames, "plan steps (K x T)")
@@ -108,7 +153,7 @@ class WorldModelServing:
                                f"got {proprio.size}")
             if not np.isfinite(proprio).all():
                 raise BadInput("proprio", "must be finite numbers")
-        out = self.backend.rollout(observations, plans, proprio)
+        out = self._roll_out(observations, plans, proprio)
         latents = obs_latent = None
         if request.return_latents:
             latents, obs_latent = encode_array(out["latents"].astype(np.float32)), encode_array(out["obs_latent"].astype(np.float32))

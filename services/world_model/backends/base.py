@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+from typing import Hashable
 
 import numpy as np
 
@@ -25,3 +26,11 @@ class WorldModelBackend(abc.ABC):
         """observations: N,H,W,3 uint8 -> N,Hp,Wp,D float32: the encoder's patch latents of each frame (what
         the novelty bank, services/world_model/novelty.py, is built from and scored against)."""
         raise NotImplementedError(f"the {self.name} world-model backend does not expose its encoder's patches")
+
+    def batch_key(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> Hashable:
+        """Requests with equal keys may go to one `rollout_batch` call (shared.batching); default: any."""
+        return None
+
+    def rollout_batch(self, requests: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]) -> list[dict[str, np.ndarray]]:
+        """[(observations, plans, proprio), ...] -> one `rollout` answer per request; default: one after another."""
+        return [self.rollout(*request) for request in requests]
