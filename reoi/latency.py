@@ -32,8 +32,8 @@ from typing import Optional
 
 import typer
 
-TARGET_P50_MS = 750.0
-TARGET_OVERHEAD = 0.10
+TARGET_P50_MS = 450.0
+TARGET_OVERHEAD = 0.05
 TARGET_RSS_GIB = 4.0
 ENCODINGS = ("json", "binary")
 
