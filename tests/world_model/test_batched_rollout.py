@@ -112,3 +112,28 @@ def test_chunked_decoding_and_depth_give_the_same_numbers(backend):
     images = np.random.default_rng(0).integers(0, 256, (70, IMAGE_SIZE, IMAGE_SIZE, 3), dtype=np.uint8)
     at_once = EmbeddedDepth(Settings().depth_checkpoint, chunk=0).estimate(images)
     np.testing.assert_array_equal(EmbeddedDepth(Settings().depth_checkpoint, chunk=16).estimate(images), at_once)
+
+
+def test_every_torch_call_comes_home_in_one_copy(backend, monkeypatch):
+    """GPU-ready: a rollout, an encoder pass and a depth pass each bring their outputs to the host through one
+    services.torch_device.to_host (one synchronize on CUDA), never tensor by tensor."""
+    import services.torch_device as torch_device
+    import services.world_model.model.runtime as runtime
+    from services.depth.backends.embedded import EmbeddedDepth
+
+    calls = []
+    real = torch_device.to_host
+
+    def counting(tensors):
+        calls.append(sorted(tensors))
+        return real(tensors)
+
+    monkeypatch.setattr(torch_device, "to_host", counting)
+    monkeypatch.setattr(runtime, "to_host", counting)
+    obs, plans, start = request(3, 8, 3, 0.2)
+    out = backend.rollout(obs, plans, start)
+    assert len(calls) == 1 and {"frames", "latents", "obs_latent"} <= set(calls[0]) and out["frames"].shape[:2] == (8, 3)
+    backend.encode_patches(obs)
+    depth = EmbeddedDepth(Settings().depth_checkpoint, chunk=16)
+    depth.estimate(np.zeros((40, depth.image_size, depth.image_size, 3), np.uint8))  # three passes, one copy
+    assert len(calls) == 3

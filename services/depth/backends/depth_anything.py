@@ -84,10 +84,13 @@ class DepthAnythingDepth(DepthBackend):
         torch = self._torch
         h, w = images.shape[1:3]
         inputs = self.processor(images=list(images), return_tensors="pt")
+        from services.torch_device import to_host, upload
+
         with torch.inference_mode():
-            raw = self.net(pixel_values=inputs["pixel_values"].to(self.device)).predicted_depth      # N,h',w'
+            pixels = upload(np.asarray(inputs["pixel_values"]), self.device)                             # pinned, async
+            raw = self.net(pixel_values=pixels).predicted_depth                                       # N,h',w'
             raw = torch.nn.functional.interpolate(raw[:, None].float(), size=(h, w), mode="bicubic", align_corners=False)
-        return raw[:, 0].cpu().numpy().astype(np.float32)
+            return to_host({"depth": raw[:, 0]})["depth"].astype(np.float32, copy=False)
 
     def estimate(self, images: np.ndarray) -> np.ndarray:
         raw = self.predict(images)

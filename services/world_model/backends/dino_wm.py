@@ -142,20 +142,22 @@ class DinoWMWorldModel(WorldModelBackend):
     def to_visual(self, observations: np.ndarray, batch: int):
         """N_h,H,W,3 uint8 -> B,N_h,3,S,S float in [-1,1] at S = img_size (shared by the B plans)."""
         F = self._torch.nn.functional
-        x = self._torch.from_numpy(np.array(observations)).to(self.device).permute(0, 3, 1, 2).float() / 255
+        from services.torch_device import upload
+
+        x = upload(np.asarray(observations), self.device).permute(0, 3, 1, 2).float() / 255
         if tuple(x.shape[-2:]) != (self.cfg.img_size,) * 2:    # frames at the checkpoint's native size pass as they are
             x = F.interpolate(x, size=(self.cfg.img_size,) * 2, mode="bilinear", align_corners=False, antialias=True)
         return ((x - 0.5) / 0.5).unsqueeze(0).expand(batch, -1, -1, -1, -1)
 
-    def to_frames(self, visual) -> np.ndarray:
-        """B,T,3,S,S float in [-1,1] -> B,T,H,W,3 uint8 (the spec's camera)."""
+    def to_frames(self, visual):
+        """B,T,3,S,S float in [-1,1] -> B,T,H,W,3 uint8 tensor (the spec's camera), on the device."""
         F = self._torch.nn.functional
         b, t = visual.shape[:2]
         x = (visual.flatten(0, 1).float().clamp(-1, 1) + 1) / 2
         if tuple(x.shape[-2:]) != tuple(self.image_shape):
             x = F.interpolate(x, size=self.image_shape, mode="bilinear", align_corners=False, antialias=True)
         x = (x * 255).round().clamp(0, 255).to(self._torch.uint8).permute(0, 2, 3, 1)
-        return x.unflatten(0, (b, t)).cpu().numpy()
+        return x.unflatten(0, (b, t))
 
     def rollout(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> dict[str, np.ndarray]:
         torch = self._torch
@@ -165,20 +167,21 @@ class DinoWMWorldModel(WorldModelBackend):
         raw_proprio = mean if proprio is None else np.asarray(proprio, np.float32)
         prop = np.broadcast_to((raw_proprio - mean) / std, (b, n, self.proprio_dim))
         acts = dino_actions(plans, history_actions(plans, proprio, n), self.stats, self.cfg.frameskip)
+        from services.torch_device import to_host, upload
+
         with torch.inference_mode():
-            obs_0 = {"visual": self.to_visual(observations, b),
-                     "proprio": torch.from_numpy(np.ascontiguousarray(prop)).to(self.device)}
-            z_obses, _ = self.wm.rollout(obs_0, torch.from_numpy(acts).to(self.device))
+            obs_0 = {"visual": self.to_visual(observations, b), "proprio": upload(prop, self.device)}
+            z_obses, _ = self.wm.rollout(obs_0, upload(acts, self.device))
             decoded, _ = self.wm.decode_obs(z_obses)
             visual = decoded["visual"]
             if visual.shape[1] != n + t:
                 raise RuntimeError(f"DINO-WM rolled out {visual.shape[1]} frames, expected {n} history + {t} predicted")
             latents = z_obses["visual"]
-            return {
+            return to_host({                                                         # one host/device sync
                 "frames": self.to_frames(visual[:, n:]),                             # B,T,H,W,3 uint8
-                "latents": latents[:, n:].float().cpu().numpy(),                     # B,T,P,D
-                "obs_latent": latents[0, n - 1].float().cpu().numpy(),               # P,D
-            }
+                "latents": latents[:, n:].float(),                                   # B,T,P,D
+                "obs_latent": latents[0, n - 1].float(),                             # P,D
+            })
 
     def encode_patches(self, observations: np.ndarray) -> np.ndarray:
         """The encoder's patches of each frame (DINOv2: 14x14 grid of 384-d tokens at 196 px), through
@@ -193,4 +196,6 @@ class DinoWMWorldModel(WorldModelBackend):
         side = int(round(p ** 0.5))
         if side * side != p:
             raise RuntimeError(f"the DINO-WM encoder gave {p} patches, not a square grid")
-        return z.reshape(n, side, side, -1).float().cpu().numpy()
+        from services.torch_device import to_host
+
+        return to_host({"z": z.reshape(n, side, side, -1).float()})["z"]

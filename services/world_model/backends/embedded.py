@@ -87,9 +87,11 @@ class EmbeddedWorldModel(WorldModelBackend):
     def encode_patches(self, observations: np.ndarray) -> np.ndarray:
         import torch
 
+        from services.torch_device import to_host, upload
+
         rt = self.runtime
         with torch.inference_mode():
-            x = torch.from_numpy(np.array(observations, np.uint8)).to(rt.device).movedim(-1, -3).float() / 127.5 - 1
+            x = upload(np.asarray(observations, np.uint8), rt.device).movedim(-1, -3).float() / 127.5 - 1
             z = rt.model.encode(x[:, None])[:, 0]                         # N,P,D (WorldModel.encode: B,T,P,D)
-        g = rt.cfg.grid
-        return z.reshape(len(observations), g, g, -1).float().cpu().numpy()
+            g = rt.cfg.grid
+            return to_host({"z": z.reshape(len(observations), g, g, -1).float()})["z"]
