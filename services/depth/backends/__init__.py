@@ -5,6 +5,8 @@ from __future__ import annotations
 from shared.backends import load_registered
 from shared.settings import Settings
 
+from services.openmp import sleeping_openmp_workers
+
 from services.depth.backends.base import DepthBackend
 
 BACKENDS = {
@@ -15,6 +17,7 @@ KNOWN_BACKENDS = tuple(BACKENDS)
 
 
 def load_backend(settings: Settings) -> DepthBackend:
+    sleeping_openmp_workers()  # before torch is imported: its threads must not spin on shared cores
     return load_registered("depth", BACKENDS, settings.depth_backend, settings)
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 from shared.backends import load_registered
 from shared.settings import Settings
 
+from services.openmp import sleeping_openmp_workers
+
 BACKENDS = {
     "embedded": "services.world_model.backends.embedded:EmbeddedWorldModel",
     "dino_wm": "services.world_model.backends.dino_wm:DinoWMWorldModel",
@@ -13,6 +15,7 @@ KNOWN_BACKENDS = tuple(BACKENDS)
 
 
 def load_backend(settings: Settings):
+    sleeping_openmp_workers()  # before torch is imported: its threads must not spin on shared cores
     return load_registered("world_model", BACKENDS, settings.world_model_backend, settings)
 
 
