@@ -19,6 +19,7 @@ depth K,T,H,W float32. Every answer is checked against the request (`gateway.che
 from __future__ import annotations
 
 import asyncio
+import contextvars
 import time
 from dataclasses import dataclass, field
 from typing import Any, Awaitable
@@ -39,6 +40,9 @@ from shared.spec import TaskSpec, spec_of
 from shared.tensors import encode_array
 
 OBSTACLE_LABEL = "object"   # observed instances of this label are static obstacles (shared.constants.LABELS)
+# the timings key of the stage call being awaited (Run.timed); worker threads see it too (asyncio.to_thread copies
+# the context), so an in-process bench can charge each call's CPU time to its stage (reoi.latency.CpuTimedStages)
+STAGE = contextvars.ContextVar("reoi_stage", default=None)
 
 
 @dataclass
@@ -49,10 +53,11 @@ class Run:
     distractors: list[DistractorOut] = field(default_factory=list)
 
     async def timed(self, key: str, awaitable: Awaitable[Any]) -> Any:
-        start = time.perf_counter()
+        start, token = time.perf_counter(), STAGE.set(key)
         try:
             return await awaitable
         finally:
+            STAGE.reset(token)
             self.timings_ms[key] = round((time.perf_counter() - start) * 1e3, 3)
 
 

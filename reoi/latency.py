@@ -93,13 +93,41 @@ def bench_http(body: dict, repeats: int, out: Path, engine: str = "local", encod
     return figures, memory, load
 
 
+def cpu_timed_stages(settings):
+    """gateway.local.LocalStages whose every stage call also records its CPU milliseconds (time.thread_time of the
+    worker thread that runs it: what the stage costs, less disturbed by other processes than wall time; torch's
+    extra intra-op threads, with more than one, are not counted) in `.cpu_ms`: stage key -> list, one per call."""
+    from gateway.imagine import STAGE
+    from gateway.local import LocalStages
+
+    class CpuTimedStages(LocalStages):
+        def __init__(self, settings):
+            super().__init__(settings)
+            self.cpu_ms: dict[str, list[float]] = {}
+            for serving in self.servings.values():
+                for method in ("rollout", "segment", "inpaint", "estimate", "identify_distractors", "verify"):
+                    if hasattr(serving, method):
+                        setattr(serving, method, self._charged(getattr(serving, method)))
+
+        def _charged(self, operation):
+            def run(request):
+                start = time.thread_time()
+                try:
+                    return operation(request)
+                finally:
+                    key = STAGE.get() or operation.__name__
+                    self.cpu_ms.setdefault(key, []).append(round((time.thread_time() - start) * 1e3, 1))
+            return run
+
+    return CpuTimedStages(settings)
+
+
 def _in_process_flow():
     from gateway.flow import ReoiFlow
-    from gateway.local import LocalStages
     from shared.settings import Settings
 
     settings = Settings()
-    return ReoiFlow(LocalStages(settings), settings), settings
+    return ReoiFlow(cpu_timed_stages(settings), settings), settings
 
 
 def bench_in_process(body: dict, repeats: int) -> tuple[dict, list[dict]]:
@@ -112,14 +140,18 @@ def bench_in_process(body: dict, repeats: int) -> tuple[dict, list[dict]]:
     request = SelectRequest(**body)
     times, timings = [], []
     for n in range(repeats + 1):
+        if n == 1:
+            flow.stages.cpu_ms.clear()  # the warm-up call is not counted
         start = time.perf_counter()
         answer = asyncio.run(flow.select(request))
         if n:
             times.append((time.perf_counter() - start) * 1e3)
             timings.append(answer.timings_ms)
+    figures = summarize(times, timings)
+    figures["stages_cpu_ms"] = {k: round(statistics.median(v), 1) for k, v in flow.stages.cpu_ms.items()}
     sizing = SizingStages(flow.stages)
     asyncio.run(ReoiFlow(sizing, settings).select(request))
-    return summarize(times, timings), sizing.hops
+    return figures, sizing.hops
 
 
 def _split(text: str, known: tuple[str, ...], what: str) -> list[str]:
@@ -194,6 +226,8 @@ def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str
     console.print(f"HTTP overhead at p50: {overhead:+.1%} (target <= {TARGET_OVERHEAD:.0%}); "
                   f"p50 target {TARGET_P50_MS:.0f} ms")
     console.print("stages of the median HTTP call (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in http["stages_ms"].items()))
+    console.print("in process, median CPU time per stage (ms): "
+                  + ", ".join(f"{k} {v:.0f}" for k, v in local.get("stages_cpu_ms", {}).items()))
     sizes = Table(title="payload bytes per hop (request / answer)")
     for col in ("call", "json", "binary"):
         sizes.add_column(col)

@@ -110,3 +110,18 @@ def test_the_hop_bench_times_both_encodings_and_directions():
     for direction, key in (("answer", "answer_bytes"), ("request", "request_bytes")):
         binary, plain = figures[direction]["binary"], figures[direction]["json"]
         assert payload <= binary[key] < plain[key] and binary["p50_ms"] > 0 and plain["p50_ms"] > 0
+
+
+@pytest.mark.slow
+def test_the_in_process_bench_charges_cpu_time_to_every_stage_call():
+    from reoi.demo import make_scene
+    from reoi.latency import bench_in_process
+
+    body = make_scene(plans=2, steps=4).select_body(mode="reoi")
+    figures, hops = bench_in_process(body, repeats=1)
+    cpu = figures["stages_cpu_ms"]
+    wall = figures["stages_ms"]
+    stage_calls = {k for k in wall if k not in ("composite", "total")}
+    assert stage_calls <= set(cpu), f"every stage call is charged: {sorted(cpu)} vs {sorted(wall)}"
+    assert {"rollout_plans", "depth_frames", "verify"} <= set(cpu) and all(v >= 0 for v in cpu.values())
+    assert cpu["rollout_plans"] > 0
