@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import statistics
 import tempfile
 import time
@@ -47,6 +48,18 @@ def rss_bytes(pid: int) -> int:
     except (FileNotFoundError, ProcessLookupError):
         pass
     return 0
+
+
+def cpu_seconds(pids) -> float:
+    """User + system CPU seconds the processes have used so far (Linux /proc; a process gone counts 0)."""
+    total = 0
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        total += int(fields[11]) + int(fields[12])  # utime, stime (fields 14, 15 of stat)
+    return total / os.sysconf("SC_CLK_TCK")
 
 
 def summarize(times_ms: list[float], timings: list[dict]) -> dict:
@@ -86,9 +99,16 @@ def bench_http(body: dict, repeats: int, out: Path, engine: str = "local", encod
             return httpx.Client(base_url=running.gateway_url, timeout=300, trust_env=False,
                                 headers=running.robot_headers)
 
+        pids = list(running.pids.values())
         with client() as one:
+            before = cpu_seconds(pids)
             figures = time_calls(one, body, repeats)
-        load = [run_concurrency(client, body, clients, calls) for clients in levels]
+            figures["stack_cpu_ms_per_request"] = round((cpu_seconds(pids) - before) / (repeats + 1) * 1e3, 1)
+        load = []
+        for clients in levels:
+            before = cpu_seconds(pids)
+            load.append(run_concurrency(client, body, clients, calls))
+            load[-1]["stack_cpu_ms_per_request"] = round((cpu_seconds(pids) - before) / load[-1]["requests"] * 1e3, 1)
         memory = {name: rss_bytes(pid) for name, pid in running.pids.items()}
     return figures, memory, load
 
@@ -226,6 +246,11 @@ def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str
     console.print(f"HTTP overhead at p50: {overhead:+.1%} (target <= {TARGET_OVERHEAD:.0%}); "
                   f"p50 target {TARGET_P50_MS:.0f} ms")
     console.print("stages of the median HTTP call (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in http["stages_ms"].items()))
+    cpu_ms, cores = http.get("stack_cpu_ms_per_request"), os.cpu_count() or 1
+    if cpu_ms:  # throughput can grow with robots only until the cores are full: ceiling = cores / CPU per request
+        console.print(f"CPU of all processes per request: {cpu_ms:.0f} ms at {http['p50_ms']:.0f} ms p50: on {cores} "
+                      f"cores, many robots get at most {cores * 1e3 / cpu_ms:.2f}/s = "
+                      f"{cores * http['p50_ms'] / cpu_ms:.2f}x one robot (target >= 1.8x)")
     console.print("in process, median CPU time per stage (ms): "
                   + ", ".join(f"{k} {v:.0f}" for k, v in local.get("stages_cpu_ms", {}).items()))
     sizes = Table(title="payload bytes per hop (request / answer)")
@@ -238,11 +263,12 @@ def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str
     console.print(sizes)
     if load:
         loaded = Table(title="concurrent robots")
-        for col in ("clients", "requests", "200/s", "p50 ms", "p95 ms", "statuses"):
+        for col in ("clients", "requests", "200/s", "p50 ms", "p95 ms", "CPU ms/request", "statuses"):
             loaded.add_column(col)
         for row in load:
             loaded.add_row(str(row["clients"]), str(row["requests"]), str(row["throughput_rps"]), str(row["p50_ms"]),
-                           str(row["p95_ms"]), ", ".join(f"{k}: {v}" for k, v in row["statuses"].items()))
+                           str(row["p95_ms"]), str(row.get("stack_cpu_ms_per_request")),
+                           ", ".join(f"{k}: {v}" for k, v in row["statuses"].items()))
         console.print(loaded)
     console.print("resident memory: " + ", ".join(f"{k} {v / 2**20:.0f} MiB" for k, v in memory.items())
                   + f"; total {total_gib:.2f} GiB (target < {TARGET_RSS_GIB:.0f} GiB)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import itertools
+import os
 import threading
 
 import pytest
@@ -125,3 +126,30 @@ def test_the_in_process_bench_charges_cpu_time_to_every_stage_call():
     assert stage_calls <= set(cpu), f"every stage call is charged: {sorted(cpu)} vs {sorted(wall)}"
     assert {"rollout_plans", "depth_frames", "verify"} <= set(cpu) and all(v >= 0 for v in cpu.values())
     assert cpu["rollout_plans"] > 0
+
+
+def test_stack_cpu_counts_the_processes_cpu_and_skips_gone_ones():
+    from reoi.latency import cpu_seconds
+
+    before = cpu_seconds([os.getpid(), 2**22 + 7])  # a pid above Linux's pid_max: gone
+    deadline = before + 0.05
+    while cpu_seconds([os.getpid()]) < deadline:  # burn a little CPU, bounded by the clock ticks it reads
+        sum(range(10_000))
+    assert cpu_seconds([os.getpid()]) >= deadline and cpu_seconds([2**22 + 7]) == 0
+
+
+def test_the_report_states_the_cpu_ceiling_of_concurrent_robots():
+    from rich.console import Console
+
+    from reoi.latency import ENCODINGS, report
+
+    console = Console(record=True, width=200)
+    http = {"p50_ms": 700.0, "p90_ms": 800.0, "min_ms": 600.0, "stages_ms": {"rollout_plans": 385.0},
+            "stack_cpu_ms_per_request": 950.0}
+    local = {**http, "p50_ms": 680.0, "stages_cpu_ms": {"rollout_plans": 380.0}}
+    hops = [{"call": "rollout", **{e: {"request": 1, "response": 2} for e in ENCODINGS}}]
+    figures = report(console, "reoi", 8, 8, 10, "local", local, {"binary": http}, hops, [], {"gateway": 2**20})
+    text = console.export_text()
+    cores = os.cpu_count() or 1
+    assert f"{cores * 700 / 950:.2f}x one robot" in text and "rollout_plans 380" in text
+    assert figures["http"]["stack_cpu_ms_per_request"] == 950.0
