@@ -52,14 +52,26 @@ def rss_bytes(pid: int) -> int:
 
 def cpu_seconds(pids) -> float:
     """User + system CPU seconds the processes have used so far (Linux /proc; a process gone counts 0)."""
-    total = 0
-    for pid in pids:
+    return sum(cpu_by_process({pid: pid for pid in pids}).values())
+
+
+def cpu_by_process(pids: dict[str, int]) -> dict[str, float]:
+    """name -> user + system CPU seconds of that process so far (Linux /proc; 0 when it is gone)."""
+    out = {}
+    for name, pid in pids.items():
         try:
             fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
         except (FileNotFoundError, ProcessLookupError):
+            out[name] = 0.0
             continue
-        total += int(fields[11]) + int(fields[12])  # utime, stime (fields 14, 15 of stat)
-    return total / os.sysconf("SC_CLK_TCK")
+        out[name] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime (stat 14, 15)
+    return out
+
+
+def cpu_per_request(before: dict[str, float], after: dict[str, float], requests: int) -> dict:
+    """CPU ms per request of all processes, and of each, between two cpu_by_process readings."""
+    each = {name: round((after[name] - before[name]) / requests * 1e3, 1) for name in after}
+    return {"stack_cpu_ms_per_request": round(sum(each.values()), 1), "cpu_ms_per_request_by_process": each}
 
 
 def summarize(times_ms: list[float], timings: list[dict]) -> dict:
@@ -99,16 +111,15 @@ def bench_http(body: dict, repeats: int, out: Path, engine: str = "local", encod
             return httpx.Client(base_url=running.gateway_url, timeout=300, trust_env=False,
                                 headers=running.robot_headers)
 
-        pids = list(running.pids.values())
         with client() as one:
-            before = cpu_seconds(pids)
+            before = cpu_by_process(running.pids)
             figures = time_calls(one, body, repeats)
-            figures["stack_cpu_ms_per_request"] = round((cpu_seconds(pids) - before) / (repeats + 1) * 1e3, 1)
+            figures.update(cpu_per_request(before, cpu_by_process(running.pids), repeats + 1))
         load = []
         for clients in levels:
-            before = cpu_seconds(pids)
+            before = cpu_by_process(running.pids)
             load.append(run_concurrency(client, body, clients, calls))
-            load[-1]["stack_cpu_ms_per_request"] = round((cpu_seconds(pids) - before) / load[-1]["requests"] * 1e3, 1)
+            load[-1].update(cpu_per_request(before, cpu_by_process(running.pids), load[-1]["requests"]))
         memory = {name: rss_bytes(pid) for name, pid in running.pids.items()}
     return figures, memory, load
 
@@ -250,7 +261,8 @@ def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str
     if cpu_ms:  # throughput can grow with robots only until the cores are full: ceiling = cores / CPU per request
         console.print(f"CPU of all processes per request: {cpu_ms:.0f} ms at {http['p50_ms']:.0f} ms p50: on {cores} "
                       f"cores, many robots get at most {cores * 1e3 / cpu_ms:.2f}/s = "
-                      f"{cores * http['p50_ms'] / cpu_ms:.2f}x one robot (target >= 1.8x)")
+                      f"{cores * http['p50_ms'] / cpu_ms:.2f}x one robot (target >= 1.8x); by process: "
+                      + ", ".join(f"{k} {v:.0f}" for k, v in http.get("cpu_ms_per_request_by_process", {}).items()))
     console.print("in process, median CPU time per stage (ms): "
                   + ", ".join(f"{k} {v:.0f}" for k, v in local.get("stages_cpu_ms", {}).items()))
     sizes = Table(title="payload bytes per hop (request / answer)")

@@ -138,6 +138,13 @@ def test_stack_cpu_counts_the_processes_cpu_and_skips_gone_ones():
     assert cpu_seconds([os.getpid()]) >= deadline and cpu_seconds([2**22 + 7]) == 0
 
 
+def test_cpu_per_request_splits_by_process():
+    from reoi.latency import cpu_per_request
+
+    got = cpu_per_request({"gateway": 1.0, "depth": 2.0}, {"gateway": 1.5, "depth": 4.0}, 10)
+    assert got == {"stack_cpu_ms_per_request": 250.0, "cpu_ms_per_request_by_process": {"gateway": 50.0, "depth": 200.0}}
+
+
 def test_the_report_states_the_cpu_ceiling_of_concurrent_robots():
     from rich.console import Console
 
