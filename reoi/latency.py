@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import statistics
 import tempfile
 import time
@@ -32,8 +33,8 @@ from typing import Optional
 
 import typer
 
-TARGET_P50_MS = 750.0
-TARGET_OVERHEAD = 0.10
+TARGET_P50_MS = 450.0
+TARGET_OVERHEAD = 0.05
 TARGET_RSS_GIB = 4.0
 ENCODINGS = ("json", "binary")
 
@@ -47,6 +48,30 @@ def rss_bytes(pid: int) -> int:
     except (FileNotFoundError, ProcessLookupError):
         pass
     return 0
+
+
+def cpu_seconds(pids) -> float:
+    """User + system CPU seconds the processes have used so far (Linux /proc; a process gone counts 0)."""
+    return sum(cpu_by_process({pid: pid for pid in pids}).values())
+
+
+def cpu_by_process(pids: dict[str, int]) -> dict[str, float]:
+    """name -> user + system CPU seconds of that process so far (Linux /proc; 0 when it is gone)."""
+    out = {}
+    for name, pid in pids.items():
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError):
+            out[name] = 0.0
+            continue
+        out[name] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime (stat 14, 15)
+    return out
+
+
+def cpu_per_request(before: dict[str, float], after: dict[str, float], requests: int) -> dict:
+    """CPU ms per request of all processes, and of each, between two cpu_by_process readings."""
+    each = {name: round((after[name] - before[name]) / requests * 1e3, 1) for name in after}
+    return {"stack_cpu_ms_per_request": round(sum(each.values()), 1), "cpu_ms_per_request_by_process": each}
 
 
 def summarize(times_ms: list[float], timings: list[dict]) -> dict:
@@ -87,19 +112,53 @@ def bench_http(body: dict, repeats: int, out: Path, engine: str = "local", encod
                                 headers=running.robot_headers)
 
         with client() as one:
+            before = cpu_by_process(running.pids)
             figures = time_calls(one, body, repeats)
-        load = [run_concurrency(client, body, clients, calls) for clients in levels]
+            figures.update(cpu_per_request(before, cpu_by_process(running.pids), repeats + 1))
+        load = []
+        for clients in levels:
+            before = cpu_by_process(running.pids)
+            load.append(run_concurrency(client, body, clients, calls))
+            load[-1].update(cpu_per_request(before, cpu_by_process(running.pids), load[-1]["requests"]))
         memory = {name: rss_bytes(pid) for name, pid in running.pids.items()}
     return figures, memory, load
 
 
+def cpu_timed_stages(settings):
+    """gateway.local.LocalStages whose every stage call also records its CPU milliseconds (time.thread_time of the
+    worker thread that runs it: what the stage costs, less disturbed by other processes than wall time; torch's
+    extra intra-op threads, with more than one, are not counted) in `.cpu_ms`: stage key -> list, one per call."""
+    from gateway.imagine import STAGE
+    from gateway.local import LocalStages
+
+    class CpuTimedStages(LocalStages):
+        def __init__(self, settings):
+            super().__init__(settings)
+            self.cpu_ms: dict[str, list[float]] = {}
+            for serving in self.servings.values():
+                for method in ("rollout", "segment", "inpaint", "estimate", "identify_distractors", "verify"):
+                    if hasattr(serving, method):
+                        setattr(serving, method, self._charged(getattr(serving, method)))
+
+        def _charged(self, operation):
+            def run(request):
+                start = time.thread_time()
+                try:
+                    return operation(request)
+                finally:
+                    key = STAGE.get() or operation.__name__
+                    self.cpu_ms.setdefault(key, []).append(round((time.thread_time() - start) * 1e3, 1))
+            return run
+
+    return CpuTimedStages(settings)
+
+
 def _in_process_flow():
     from gateway.flow import ReoiFlow
-    from gateway.local import LocalStages
     from shared.settings import Settings
 
     settings = Settings()
-    return ReoiFlow(LocalStages(settings), settings), settings
+    return ReoiFlow(cpu_timed_stages(settings), settings), settings
 
 
 def bench_in_process(body: dict, repeats: int) -> tuple[dict, list[dict]]:
@@ -112,14 +171,18 @@ def bench_in_process(body: dict, repeats: int) -> tuple[dict, list[dict]]:
     request = SelectRequest(**body)
     times, timings = [], []
     for n in range(repeats + 1):
+        if n == 1:
+            flow.stages.cpu_ms.clear()  # the warm-up call is not counted
         start = time.perf_counter()
         answer = asyncio.run(flow.select(request))
         if n:
             times.append((time.perf_counter() - start) * 1e3)
             timings.append(answer.timings_ms)
+    figures = summarize(times, timings)
+    figures["stages_cpu_ms"] = {k: round(statistics.median(v), 1) for k, v in flow.stages.cpu_ms.items()}
     sizing = SizingStages(flow.stages)
     asyncio.run(ReoiFlow(sizing, settings).select(request))
-    return summarize(times, timings), sizing.hops
+    return figures, sizing.hops
 
 
 def _split(text: str, known: tuple[str, ...], what: str) -> list[str]:
@@ -194,6 +257,14 @@ def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str
     console.print(f"HTTP overhead at p50: {overhead:+.1%} (target <= {TARGET_OVERHEAD:.0%}); "
                   f"p50 target {TARGET_P50_MS:.0f} ms")
     console.print("stages of the median HTTP call (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in http["stages_ms"].items()))
+    cpu_ms, cores = http.get("stack_cpu_ms_per_request"), os.cpu_count() or 1
+    if cpu_ms:  # throughput can grow with robots only until the cores are full: ceiling = cores / CPU per request
+        console.print(f"CPU of all processes per request: {cpu_ms:.0f} ms at {http['p50_ms']:.0f} ms p50: on {cores} "
+                      f"cores, many robots get at most {cores * 1e3 / cpu_ms:.2f}/s = "
+                      f"{cores * http['p50_ms'] / cpu_ms:.2f}x one robot (target >= 1.8x); by process: "
+                      + ", ".join(f"{k} {v:.0f}" for k, v in http.get("cpu_ms_per_request_by_process", {}).items()))
+    console.print("in process, median CPU time per stage (ms): "
+                  + ", ".join(f"{k} {v:.0f}" for k, v in local.get("stages_cpu_ms", {}).items()))
     sizes = Table(title="payload bytes per hop (request / answer)")
     for col in ("call", "json", "binary"):
         sizes.add_column(col)
@@ -204,11 +275,12 @@ def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str
     console.print(sizes)
     if load:
         loaded = Table(title="concurrent robots")
-        for col in ("clients", "requests", "200/s", "p50 ms", "p95 ms", "statuses"):
+        for col in ("clients", "requests", "200/s", "p50 ms", "p95 ms", "CPU ms/request", "statuses"):
             loaded.add_column(col)
         for row in load:
             loaded.add_row(str(row["clients"]), str(row["requests"]), str(row["throughput_rps"]), str(row["p50_ms"]),
-                           str(row["p95_ms"]), ", ".join(f"{k}: {v}" for k, v in row["statuses"].items()))
+                           str(row["p95_ms"]), str(row.get("stack_cpu_ms_per_request")),
+                           ", ".join(f"{k}: {v}" for k, v in row["statuses"].items()))
         console.print(loaded)
     console.print("resident memory: " + ", ".join(f"{k} {v / 2**20:.0f} MiB" for k, v in memory.items())
                   + f"; total {total_gib:.2f} GiB (target < {TARGET_RSS_GIB:.0f} GiB)")

@@ -12,11 +12,11 @@ from shared.settings import Settings, get_settings
 
 from services.world_model.backends import load_backend
 from services.world_model.backends.base import WorldModelBackend
-from services.world_model.serving import WorldModelServing
+from services.world_model.serving import WorldModelServing, rollout_batcher
 
 
 def get_serving(request: Request, backend: Annotated[WorldModelBackend, Depends(get_backend)]) -> WorldModelServing:
-    return WorldModelServing(backend, request.app.state.spec)
+    return WorldModelServing(backend, request.app.state.spec, batcher=getattr(request.app.state, "batcher", None))
 
 
 def info_io(spec):
@@ -41,7 +41,10 @@ def roll_out_plans(request: RolloutRequest, serving: ServingDep) -> RolloutRespo
 
 
 def create_app(settings: Settings | None = None, loader: Callable[[Settings], object] = load_backend) -> FastAPI:
-    return create_service_app(
-        "world_model", settings or get_settings(), loader, router,
+    settings = settings or get_settings()
+    app = create_service_app(
+        "world_model", settings, loader, router,
         description="Action-conditioned video prediction: B plans from one observation history.", io=info_io,
     )
+    app.state.batcher = rollout_batcher(settings)  # concurrent requests share rollouts (dynamic batching)
+    return app

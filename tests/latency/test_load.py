@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import itertools
+import os
 import threading
 
 import pytest
@@ -110,3 +111,52 @@ def test_the_hop_bench_times_both_encodings_and_directions():
     for direction, key in (("answer", "answer_bytes"), ("request", "request_bytes")):
         binary, plain = figures[direction]["binary"], figures[direction]["json"]
         assert payload <= binary[key] < plain[key] and binary["p50_ms"] > 0 and plain["p50_ms"] > 0
+
+
+@pytest.mark.slow
+def test_the_in_process_bench_charges_cpu_time_to_every_stage_call():
+    from reoi.demo import make_scene
+    from reoi.latency import bench_in_process
+
+    body = make_scene(plans=2, steps=4).select_body(mode="reoi")
+    figures, hops = bench_in_process(body, repeats=1)
+    cpu = figures["stages_cpu_ms"]
+    wall = figures["stages_ms"]
+    stage_calls = {k for k in wall if k not in ("composite", "total")}
+    assert stage_calls <= set(cpu), f"every stage call is charged: {sorted(cpu)} vs {sorted(wall)}"
+    assert {"rollout_plans", "depth_frames", "verify"} <= set(cpu) and all(v >= 0 for v in cpu.values())
+    assert cpu["rollout_plans"] > 0
+
+
+def test_stack_cpu_counts_the_processes_cpu_and_skips_gone_ones():
+    from reoi.latency import cpu_seconds
+
+    before = cpu_seconds([os.getpid(), 2**22 + 7])  # a pid above Linux's pid_max: gone
+    deadline = before + 0.05
+    while cpu_seconds([os.getpid()]) < deadline:  # burn a little CPU, bounded by the clock ticks it reads
+        sum(range(10_000))
+    assert cpu_seconds([os.getpid()]) >= deadline and cpu_seconds([2**22 + 7]) == 0
+
+
+def test_cpu_per_request_splits_by_process():
+    from reoi.latency import cpu_per_request
+
+    got = cpu_per_request({"gateway": 1.0, "depth": 2.0}, {"gateway": 1.5, "depth": 4.0}, 10)
+    assert got == {"stack_cpu_ms_per_request": 250.0, "cpu_ms_per_request_by_process": {"gateway": 50.0, "depth": 200.0}}
+
+
+def test_the_report_states_the_cpu_ceiling_of_concurrent_robots():
+    from rich.console import Console
+
+    from reoi.latency import ENCODINGS, report
+
+    console = Console(record=True, width=200)
+    http = {"p50_ms": 700.0, "p90_ms": 800.0, "min_ms": 600.0, "stages_ms": {"rollout_plans": 385.0},
+            "stack_cpu_ms_per_request": 950.0}
+    local = {**http, "p50_ms": 680.0, "stages_cpu_ms": {"rollout_plans": 380.0}}
+    hops = [{"call": "rollout", **{e: {"request": 1, "response": 2} for e in ENCODINGS}}]
+    figures = report(console, "reoi", 8, 8, 10, "local", local, {"binary": http}, hops, [], {"gateway": 2**20})
+    text = console.export_text()
+    cores = os.cpu_count() or 1
+    assert f"{cores * 700 / 950:.2f}x one robot" in text and "rollout_plans 380" in text
+    assert figures["http"]["stack_cpu_ms_per_request"] == 950.0

@@ -1,4 +1,5 @@
-"""The embedded backend: our own U-Net trained on simulator renders (`reoi train depth`)."""
+"""The embedded backend: our own U-Net trained on simulator renders (`reoi train depth`), on settings.torch_device
+(images go up through pinned memory, depth comes back in one sync)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,10 @@ from services.depth.backends.base import DepthBackend
 class EmbeddedDepth(DepthBackend):
     name = "embedded"
 
-    def __init__(self, checkpoint: Path, threads: int = 1):
+    def __init__(self, checkpoint: Path, threads: int = 1, device: str = "cpu", chunk: int = 0):
+        """chunk: forward passes of chunk..2*chunk-1 images inside one call (0: all at once). On the CPU
+        cache-sized passes are faster (1024 frames: 13.0 s at once, 5.7 s in passes of 32) and, at 16 images or
+        more a pass, give the same numbers as one pass (smaller passes differ in the last float bits)."""
         import torch
 
         from services.depth.model.checkpoint import load_checkpoint
@@ -20,13 +24,16 @@ class EmbeddedDepth(DepthBackend):
         torch.set_num_threads(threads)
         self._torch = torch
         self._checkpoint = Path(checkpoint)
+        self.device = torch.device(device)
+        self.chunk = chunk
         # channels_last: oneDNN's faster convolution layout on CPU (same numbers; 64 frames 198 -> 143 ms, 1 thread)
-        self.net = load_checkpoint(self._checkpoint).to(memory_format=torch.channels_last)
+        self.net = load_checkpoint(self._checkpoint, device=self.device).to(memory_format=torch.channels_last)
         self.image_size = self.net.cfg.image_size
 
     @classmethod
     def from_settings(cls, settings) -> "EmbeddedDepth":
-        return cls(settings.depth_checkpoint, threads=settings.torch_threads)
+        return cls(settings.depth_checkpoint, threads=settings.torch_threads, device=settings.torch_device,
+                   chunk=settings.depth_chunk_images)
 
     @property
     def model(self) -> str | None:
@@ -42,6 +49,10 @@ class EmbeddedDepth(DepthBackend):
         """images: N,H,W,3 uint8 (H = W = the network's image_size) -> depth: N,H,W float32."""
         if images.shape[1:3] != (self.image_size, self.image_size):
             raise ValueError(f"the embedded depth net takes {self.image_size}x{self.image_size} images")
+        from services.torch_device import to_host, upload
+
+        passes = max(1, len(images) // self.chunk) if self.chunk else 1
         with self._torch.inference_mode():
-            depth = self.net.predict(self._torch.from_numpy(np.require(images, requirements=["C", "W"])))
-        return depth.numpy().astype(np.float32, copy=False)
+            x = upload(images, self.device)
+            depth = self._torch.cat([self.net.predict(part) for part in x.tensor_split(passes)])
+            return to_host({"depth": depth})["depth"].astype(np.float32, copy=False)
