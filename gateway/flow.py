@@ -9,7 +9,9 @@ reason ("stage depth failed", "stage verifier unavailable", ...); a stage's own 
 the log, under the request id. Bad robot input (an observation that is not a PNG/JPEG, or whose header
 declares more than settings.max_image_pixels; plans that do not fit the spec's action space or limits)
 raises TensorDecodeError / RequestValidationError before any stage is called: a 422 (gateway.validation).
-The observation is decoded in a worker thread, never on the event loop.
+The observation is decoded in a worker thread, never on the event loop. A frame of another size is fitted to
+the spec's camera once (gateway.frames); the distractor boxes of the answer are in the robot's own camera
+pixels (mapped back through the crop or letterbox).
 
 `reimagine` (POST /v1/reimagine): the frames the verifier would judge, for inspection; a failed
 stage raises StageError (the route answers 502).
@@ -27,7 +29,8 @@ from gateway.imagine import Imagination, Imaginer, Run
 from gateway import checks
 from gateway.stages import Stages
 from gateway.trust_region import apply_trust_region
-from gateway.validation import check_request, read_observation
+from gateway.frames import FrameMap
+from gateway.validation import check_request, read_camera_frame
 from shared import deadlines
 from shared.client import StageError
 from shared.contracts import (
@@ -60,6 +63,11 @@ def escalation(plans: int, reason: str, code: str, run: Run, start: float, reque
     )
 
 
+def in_camera_pixels(run: Run, camera: FrameMap) -> None:
+    """The run's distractor boxes, found in the fitted H x W frame, in the robot's camera pixels."""
+    run.distractors = [d.model_copy(update={"bbox": camera.box_to_camera(d.bbox)}) for d in run.distractors]
+
+
 def _png_frames(frames: np.ndarray) -> list[list[str]]:
     """frames: K,T,H,W,3 uint8 -> K lists of T base64 PNGs."""
     return [[encode_png(frame) for frame in plan] for plan in frames]
@@ -77,8 +85,8 @@ class ReoiFlow:
         request_id = current_request_id() or new_request_id()
         deadlines.tighten(request.deadline_ms)
         check_request(request, self.spec)
-        observation = await asyncio.to_thread(
-            read_observation, request.observation, self.spec, self.settings.max_image_pixels)
+        observation, camera = await asyncio.to_thread(
+            read_camera_frame, request.observation, self.spec, self.settings.max_image_pixels)
         plans = np.asarray(request.plans, dtype=np.float32)
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)
         run = Run()
@@ -97,11 +105,14 @@ class ReoiFlow:
             frames = await asyncio.to_thread(_png_frames, imagined.frames) if request.return_frames else None
         except StageError as exc:
             log.warning("escalating (%s): stage %s: %s", exc.code, exc.stage, exc.message)
+            in_camera_pixels(run, camera)
             return escalation(len(plans), robot_reason(exc), exc.code, run, start, request_id)
         except Exception:  # noqa: BLE001 - a gateway bug must not become an approval either
             log.exception("escalating (gateway_error): the gateway failed")
+            in_camera_pixels(run, camera)
             return escalation(len(plans), "gateway error", "gateway_error", run, start, request_id)
         run.timings_ms["total"] = round((time.perf_counter() - start) * 1e3, 3)
+        in_camera_pixels(run, camera)
         return SelectResponse(
             decision=answer.decision, selected=answer.selected,
             plans=[PlanResult(**v.model_dump(), frames=None if frames is None else frames[v.index]) for v in answer.verdicts],
@@ -112,13 +123,14 @@ class ReoiFlow:
         start = time.perf_counter()
         deadlines.tighten(request.deadline_ms)
         check_request(request, self.spec)
-        observation = await asyncio.to_thread(
-            read_observation, request.observation, self.spec, self.settings.max_image_pixels)
+        observation, camera = await asyncio.to_thread(
+            read_camera_frame, request.observation, self.spec, self.settings.max_image_pixels)
         plans = np.asarray(request.plans, dtype=np.float32)
         safety = None if request.safety_plan is None else np.asarray(request.safety_plan, dtype=np.float32)
         run = Run()
         imagined = await self.imaginer.imagine(observation, plans, request.proprio, safety, request.mode, run)
         run.timings_ms["total"] = round((time.perf_counter() - start) * 1e3, 3)
+        in_camera_pixels(run, camera)
         return ReimagineResponse(
             mode=request.mode, frames=encode_array(imagined.frames),
             inpainted_observation=None if imagined.inpainted is None else encode_png(imagined.inpainted),

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from fastapi.exceptions import RequestValidationError
 
-from gateway.frames import fit_frame
+from gateway.frames import FrameMap, fit_frame, frame_map
 from shared.spec import TaskSpec
 from shared.tensors import TensorDecodeError, decode_image
 
@@ -21,15 +21,20 @@ def read_observation(data: str, spec: TaskSpec, max_pixels: int | None = None) -
     """The robot's base64 PNG/JPEG of any size and aspect -> H,W,3 uint8 of the spec's camera (gateway.frames:
     cropped or letterboxed as the spec says, antialiased). Without `max_pixels` only the spec's own size is
     accepted. Anything else is a TensorDecodeError naming `observation`."""
+    return read_camera_frame(data, spec, max_pixels)[0]
+
+
+def read_camera_frame(data: str, spec: TaskSpec, max_pixels: int | None = None) -> tuple[np.ndarray, FrameMap]:
+    """As `read_observation`, and the FrameMap from the fitted frame back to the robot's camera pixels."""
     image = decode_image(data, field="observation", max_pixels=max_pixels)  # the header's size is checked first
     height, width = spec.image_shape
-    if image.shape[:2] == (height, width):
-        return image
     h, w = image.shape[:2]
+    if (h, w) == (height, width):
+        return image, FrameMap(h, w)
     if max_pixels is None:
         raise TensorDecodeError(
             "observation", f"image is {w}x{h} pixels, expected {width}x{height} (spec {spec.name!r})")
-    return fit_frame(image, height, width, spec.camera.fit)
+    return fit_frame(image, height, width, spec.camera.fit), frame_map(h, w, height, width, spec.camera.fit)
 
 
 def _fits(plans: list, spec: TaskSpec) -> bool:

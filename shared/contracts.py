@@ -335,7 +335,8 @@ class SelectRequest(BaseModel):
 
 class DistractorOut(BaseModel):
     mask_id: int = Field(description="the distractor's id in the observation's segmentation")
-    bbox: BBox = Field(description="[x0, y0, x1, y1] in pixels of the observation, x1/y1 exclusive")
+    bbox: BBox = Field(description="[x0, y0, x1, y1] in pixels of the observation as the robot sent it, x1/y1 "
+                       "exclusive (mapped back from the spec's H x W frame when the gateway cropped or letterboxed it)")
     score: float = Field(description="how strongly the region degraded in the safety-check rollout, 0..1")
     label: str = Field("object", description="the instance's role label (robot, target, goal, support, object)")
 
