@@ -5,10 +5,11 @@
         if selection.execute:
             robot.run(plans[selection.selected])
 
-`observation` is an H,W,3 uint8 RGB array and `plans` a K,T,A float array in the spec's action space.
-Before the first request the client reads the gateway's `GET /v1/info` and checks every request
-against its spec (image size, K, T, A, per-axis bounds), so a mismatch is a `ClientError` naming the
-field before anything is sent. 429 and 503 answers are retried after their `Retry-After` (else a
+`observation` is an h,w,3 uint8 RGB array of the robot's camera, of any size (the gateway fits it to the
+spec's H x W once, by crop or letterbox, and answers distractor boxes in the robot's pixels), and `plans` a
+K,T,A float array in the spec's action space. Before the first request the client reads the gateway's
+`GET /v1/info` and checks every request against its spec (an RGB uint8 frame, K, T, A, per-axis bounds),
+so a mismatch is a `ClientError` naming the field before anything is sent. 429 and 503 answers are retried after their `Retry-After` (else a
 doubling backoff), at most `retries` times. Every error names the request id (the X-Request-ID the
 client sends), so it can be found in the gateway's log and decision record.
 """
@@ -56,10 +57,9 @@ def check_request(spec: SpecInfo, observation: np.ndarray, plans: np.ndarray, re
     def bad(field: str, message: str) -> ClientError:
         return ClientError(f"{field}: {message} (spec {spec.name!r}, from GET /v1/info)", request_id, field=field)
 
-    want = (spec.image.height, spec.image.width, 3)
-    if observation.dtype != np.uint8 or observation.shape != want:
-        raise bad("observation", f"need an {want[0]}x{want[1]}x3 uint8 RGB array, got {observation.dtype} "
-                  f"{tuple(observation.shape)}")
+    if observation.dtype != np.uint8 or observation.ndim != 3 or observation.shape[2] != 3 or 0 in observation.shape:
+        raise bad("observation", f"need an h x w x 3 uint8 RGB array (any size: the gateway fits it to "
+                  f"{spec.image.height}x{spec.image.width}), got {observation.dtype} {tuple(observation.shape)}")
     action = spec.action
     if plans.ndim != 3 or plans.shape[2] != action.dim:
         raise bad("plans", f"need K,T,{action.dim} ({', '.join(action.names)}), got shape {tuple(plans.shape)}")
@@ -163,7 +163,7 @@ class Client(_Base):
     def select(self, observation: np.ndarray, plans: np.ndarray, instruction: str | None = None, mode: str = "reoi",
                proprio: Any = None, safety_plan: Any = None, return_frames: bool = False,
                validate: bool = True) -> Selection:
-        """Which of the K plans to execute (or escalate). observation: H,W,3 uint8 RGB; plans: K,T,A float."""
+        """Which of the K plans to execute (or escalate). observation: h,w,3 uint8 RGB; plans: K,T,A float."""
         if validate:
             self.info()
         request_id, body = self._prepare(observation, plans, instruction, mode, proprio, safety_plan, return_frames,

@@ -41,7 +41,8 @@ def test_select_returns_a_typed_selection(client):
 
 
 @pytest.mark.parametrize("observation, plans, field", [
-    (np.zeros((48, 64, 3), np.uint8), PLANS, "observation"),
+    (np.zeros((48, 64), np.uint8), PLANS, "observation"),
+    (np.zeros((48, 64, 4), np.uint8), PLANS, "observation"),
     (scene().astype(np.float32), PLANS, "observation"),
     (scene(), PLANS[..., :2], "plans"),
     (scene(), np.repeat(PLANS, 17, axis=0), "plans"),
@@ -53,6 +54,18 @@ def test_requests_are_checked_against_the_spec_before_sending(client, stages, ob
         client.select(observation=observation, plans=plans)
     assert err.value.field == field and "spec 'kitchen'" in str(err.value) and err.value.request_id in str(err.value)
     assert stages.calls == []                        # nothing reached a stage
+
+
+def test_a_frame_of_another_size_is_sent_and_fitted_by_the_gateway(client, stages):
+    import cv2
+
+    large = cv2.resize(scene(), (224, 224), interpolation=cv2.INTER_NEAREST)
+    small = client.select(observation=scene(), plans=PLANS)
+    selection = client.select(observation=large, plans=PLANS)
+    assert (selection.decision, selection.selected) == (small.decision, small.selected)
+    assert stages.requests("world_model")[-1].observations.shape == [1, 64, 64, 3]
+    scale = 224 / 64                                 # the boxes are in the robot's 224-px pixels
+    assert [d.bbox for d in selection.distractors] == [[round(v * scale) for v in d.bbox] for d in small.distractors]
 
 
 def test_a_gateway_error_names_the_field_and_the_request_id(client):
@@ -135,7 +148,7 @@ def test_async_client(tmp_path):
         async with AsyncClient("http://gw", http=http) as client:
             selection = await client.select(observation=scene(), plans=PLANS)
             with pytest.raises(ClientError, match="observation"):
-                await client.select(observation=scene()[:32], plans=PLANS)
+                await client.select(observation=scene()[..., :2], plans=PLANS)
         await http.aclose()
         return selection
 
