@@ -1,11 +1,14 @@
-# One image definition for all six processes. Two final targets:
+# One image definition for all six processes. Two serving targets, and one for the simulator's tools:
 #   light  gateway, segmentation, inpainting, verifier (no torch)
 #   torch  world_model, depth (adds torch==2.13.0, its CPU or CUDA build chosen by TORCH_VARIANT)
-# The command selects the service:  reoi serve <name>
+#   bench  torch plus the simulator (sim/): reoi bench, reoi demo, reoi sim, reoi train (never served)
+# The command selects the service:  reoi serve <name>. The serving images do not carry sim/: serving code
+# never imports it (tests/spec/test_layering.py), and `reoi` offers the simulator's commands only where it is.
 #
 #   docker build -f docker/Dockerfile --target light -t reoi:light .
 #   docker build -f docker/Dockerfile --target torch -t reoi:torch .                           # CPU wheels
 #   docker build -f docker/Dockerfile --target torch -t reoi:torch-cuda --build-arg TORCH_VARIANT=cu128 .
+#   docker build -f docker/Dockerfile --target bench -t reoi:bench .
 #
 # Every dependency comes from the hash-checked lock files in requirements/ (README: Reproducible
 # installs); the project itself is installed last, without dependencies.
@@ -21,7 +24,6 @@ COPY pyproject.toml README.md ./
 COPY shared ./shared
 COPY services ./services
 COPY gateway ./gateway
-COPY sim ./sim
 COPY reoi ./reoi
 COPY checkpoints ./checkpoints
 COPY specs ./specs
@@ -51,3 +53,10 @@ RUN if [ "$TORCH_VARIANT" = cpu ]; then \
     fi
 USER reoi
 CMD ["reoi", "serve", "world_model"]
+
+FROM torch AS bench
+USER root
+COPY sim ./sim
+RUN pip install --no-deps -e .
+USER reoi
+CMD ["reoi", "bench", "--help"]

@@ -1,7 +1,8 @@
 """The `reoi` console script: one typer app composed of each area's own sub-app.
 
 Sub-apps import their heavy dependencies (torch, cv2) inside the commands, so `reoi --help`
-and `reoi serve segmentation` stay cheap.
+and `reoi serve segmentation` stay cheap. The simulator's commands (`reoi sim`, `reoi bench`) are offered
+only where sim/ is installed: the serving images (docker/Dockerfile light, torch) do not carry it.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from typing import Optional
 import typer
 
 from reoi.errors import ReoiGroup, state
-from sim.cli import app as sim_app
 from services.world_model.cli import train_app
 from services.depth.cli import train_depth_command
 from services.world_model.trust_cli import build_trust_region_command
@@ -22,8 +22,15 @@ from reoi.ray_cli import ray_app
 from reoi.demo import demo
 from reoi.latency import bench_latency
 from reoi.hop_bench import bench_hop
-from sim.bench.cli import bench
 from reoi.settings_table import settings_command
+
+try:
+    from sim.bench.cli import bench
+    from sim.cli import app as sim_app
+except ModuleNotFoundError as exc:   # a serving image: no simulator
+    if exc.name != "sim":
+        raise
+    bench = sim_app = None
 
 app = typer.Typer(help="ReOI: world-model plan verification robust to novel visual distractors.", no_args_is_help=True,
                   cls=ReoiGroup)
@@ -50,7 +57,9 @@ def main(
     state.debug = debug
 
 
-app.add_typer(sim_app, name="sim", help="Kitchen simulator: scenes, datasets, world-model evaluation.")
+if sim_app is not None:
+    app.add_typer(sim_app, name="sim", help="Kitchen simulator: scenes, datasets, world-model evaluation.")
+    app.command()(bench)
 app.add_typer(train_app, name="train", help="Train the embedded models.")
 app.add_typer(keys_app, name="keys", help="Robot API keys and the internal service token.")
 app.add_typer(audit_app, name="audit", help="Check the decision log's hash chain.")
@@ -62,7 +71,6 @@ app.command()(up)
 app.command()(demo)
 app.command("bench-latency")(bench_latency)
 app.command("bench-hop")(bench_hop)
-app.command()(bench)
 app.command("settings")(settings_command)
 
 if __name__ == "__main__":  # pragma: no cover

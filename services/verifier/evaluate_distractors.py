@@ -61,7 +61,7 @@ def _truth(region: np.ndarray, gt_map: np.ndarray) -> str:
 
 def _frame_source(source: str, k: int):
     """-> (name, f(sim, obs0) -> frame_k H,W,3 uint8)."""
-    from gateway.safety import default_safety_plan
+    from shared.safety import default_safety_plan
 
     checkpoint = get_settings().world_model_checkpoint
     if source == "auto":

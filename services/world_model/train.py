@@ -139,7 +139,7 @@ def train(data: Path | list[Path], out: Path, rc: RunConfig, resume: bool = Fals
     elif not resuming:
         rc.model.norm = compute_norm_stats(eps)
         if rc.model.camera_projection == "sim" or rc.model.robot_base == "sim":  # the data's calibrated camera
-            from services.world_model.model.spatial import sim_camera_projection
+            from sim.calibration import sim_camera_projection
 
             rc.model.camera_projection, rc.model.robot_base = sim_camera_projection(rc.model.image_size)
     (out / RUN_CONFIG_FILE).write_text(json.dumps(rc.to_dict(), indent=2) + "\n")

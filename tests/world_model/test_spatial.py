@@ -8,7 +8,8 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from services.world_model.model.config import WorldModelConfig  # noqa: E402
-from services.world_model.model.spatial import SpatialActionFeatures, sim_camera_projection  # noqa: E402
+from services.world_model.model.spatial import SpatialActionFeatures  # noqa: E402
+from sim.calibration import sim_camera_projection  # noqa: E402
 from services.world_model.model.world_model import WorldModel  # noqa: E402
 from sim.camera import Camera  # noqa: E402
 

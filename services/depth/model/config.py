@@ -7,7 +7,9 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from shared.constants import IMAGE_SIZE
+# The shipped kitchen checkpoint's frame size: the default of a config.json that does not name it (checkpoints
+# from before the task spec). services/depth/fit.py compares a checkpoint's size with the spec's camera.
+LEGACY_IMAGE_SIZE = 64
 
 
 @dataclass
@@ -21,7 +23,7 @@ class DepthNetConfig:
     pixel's (x, y) in [-1, 1] and the centred prior to the input.
     """
 
-    image_size: int = IMAGE_SIZE
+    image_size: int = LEGACY_IMAGE_SIZE
     widths: tuple[int, ...] = (8, 16, 32, 64, 96)
     coord_channels: bool = True
     depth_min: float = 0.05

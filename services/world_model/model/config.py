@@ -11,7 +11,10 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from shared.constants import ACTION_DIM, IMAGE_SIZE, PROPRIO_DIM
+# The shipped kitchen checkpoints' shapes: the defaults of a config.json that does not name them (checkpoints
+# from before the task spec). A checkpoint's own fields win, and services/world_model/fit.py compares them
+# with the spec; serving never reads a shape from here.
+LEGACY_IMAGE_SIZE, LEGACY_ACTION_DIM, LEGACY_PROPRIO_DIM = 64, 4, 4
 
 
 @dataclass
@@ -19,10 +22,10 @@ class NormStats:
     """Per-dimension mean/std of actions and proprio over the training set (DINO-WM's normalize_action).
     The defaults are the kitchen's 4-d identity; other dims come with their own lists (or `identity(a, p)`)."""
 
-    action_mean: list[float] = field(default_factory=lambda: [0.0] * ACTION_DIM)
-    action_std: list[float] = field(default_factory=lambda: [1.0] * ACTION_DIM)
-    proprio_mean: list[float] = field(default_factory=lambda: [0.0] * PROPRIO_DIM)
-    proprio_std: list[float] = field(default_factory=lambda: [1.0] * PROPRIO_DIM)
+    action_mean: list[float] = field(default_factory=lambda: [0.0] * LEGACY_ACTION_DIM)
+    action_std: list[float] = field(default_factory=lambda: [1.0] * LEGACY_ACTION_DIM)
+    proprio_mean: list[float] = field(default_factory=lambda: [0.0] * LEGACY_PROPRIO_DIM)
+    proprio_std: list[float] = field(default_factory=lambda: [1.0] * LEGACY_PROPRIO_DIM)
 
     def __post_init__(self) -> None:
         for name in ("action", "proprio"):
@@ -41,9 +44,9 @@ class NormStats:
 class WorldModelConfig:
     """Shapes and sizes of the world model. `P = grid**2` patch tokens of `latent_dim` per frame."""
 
-    image_size: int = IMAGE_SIZE
-    action_dim: int = ACTION_DIM
-    proprio_dim: int = PROPRIO_DIM
+    image_size: int = LEGACY_IMAGE_SIZE
+    action_dim: int = LEGACY_ACTION_DIM
+    proprio_dim: int = LEGACY_PROPRIO_DIM
     grid: int = 8  # patch grid side: P = grid * grid latent tokens per frame
     latent_dim: int = 48  # D: visual feature size per patch
     encoder_channels: tuple[int, ...] = (32, 64)  # conv widths before the last stride-2 conv to `grid`
