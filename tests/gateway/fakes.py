@@ -60,7 +60,7 @@ class FakeStages:
         start = request.observations.to_numpy()[-1]
         plans = request.plans.to_numpy()
         b, t = plans.shape[:2]
-        frames = np.broadcast_to(start, (b, t, S, S, 3)).copy()
+        frames = np.broadcast_to(start, (b, t, *start.shape)).copy()   # at the size it was given
         if self.box_vanishes:
             frames[_is(frames, BOX)] = TABLE
         for i in range(b):

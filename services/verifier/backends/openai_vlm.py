@@ -2,7 +2,8 @@
 
 Distractors (paper, appendix "Novel Distractor Identification"): one chat completion with the paper's
 prompt and its three images -- frame 0, frame k of the safety-check rollout, the numbered mask overlay --
-each a PNG data URL, the 64 px frames upscaled by pixel repetition to FRAME_PX. The answer ("[2, 5, 7]",
+each a PNG data URL at the resolution it was predicted at (frames smaller than FRAME_PX, e.g. the kitchen's
+64 px, are enlarged by whole-pixel repetition; nothing is ever shrunk). The answer ("[2, 5, 7]",
 "Missing patches: [2, 8, 9]", prose around a list) names the flagged masks; numbers that are not ids of
 the request's instances are dropped (logged), and only CANDIDATE_LABELS instances can be flagged (the
 prompt's "objects on the white table": the robot, target, goal and supports never are). An answer with
@@ -41,7 +42,7 @@ from shared.service import BadInput
 from shared.settings import Settings
 from shared.tensors import decode_image, encode_png
 
-FRAME_PX = 256  # side a 64 px frame is upscaled to (nearest) so a VLM can see it
+FRAME_PX = 256  # side a smaller frame (the kitchen's 64 px) is enlarged to, by pixel repetition, so a VLM can see it
 FRAME_GAP_PX = 4  # black column between the sampled frames of a plan's image
 DISTRACTOR_MAX_TOKENS = 256  # "[2, 8, 9]" plus whatever prose a chatty model adds
 VERIFY_MAX_TOKENS = 400  # + VERIFY_TOKENS_PER_PLAN per plan: a JSON judgement per plan and the decision
