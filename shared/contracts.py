@@ -74,7 +74,7 @@ class StageHealth(BaseModel):
         "closed", description="its circuit breaker: closed (calls go through), open (escalate at once), half_open "
         "(one probe call decides)")
     consecutive_failures: int = Field(0, description="failures or timeouts in a row, since the last success")
-    rejected: int = Field(0, description="requests escalated at once while the breaker was open")
+    rejected: int = Field(0, description="number of requests escalated at once while the breaker was open")
     error: str | None = Field(None, description="why the stage is not ready, as its /readyz said (or why it could "
                               "not be asked)")
 
@@ -95,7 +95,7 @@ class Readiness(BaseModel):
 class TensorInfo(BaseModel):
     name: str = Field(description="the request or response field")
     datatype: str = Field(description="numpy dtype of the array (uint8, int32, float32), or png for a base64 image")
-    shape: list[int] = Field(description="dimensions, -1 where one varies from request to request")
+    shape: list[int] = Field(description="dimensions in elements, outermost first, -1 where one varies from request to request")
     description: str = Field("", description="what the array holds, with units")
 
 
@@ -108,8 +108,8 @@ class ActionInfo(BaseModel):
     dim: int = Field(description="A: values per action")
     names: list[str] = Field(description="per axis: its name")
     units: list[str] = Field(description="per axis: its unit")
-    low: list[float] = Field(description="per axis: smallest allowed value")
-    high: list[float] = Field(description="per axis: largest allowed value")
+    low: list[float] = Field(description="per axis: smallest allowed value, in that axis' unit (`units`)")
+    high: list[float] = Field(description="per axis: largest allowed value, in that axis' unit (`units`)")
 
 
 class PlanLimitsInfo(BaseModel):
@@ -145,7 +145,7 @@ class ServiceInfo(BaseModel):
 
 class RolloutRequest(BaseModel):
     observations: Tensor = Field(description="N_h,H,W,3 uint8: observation history, oldest first (1..3 frames)")
-    proprio: Proprio | None = Field(None, description="gripper x,y,z,closed at the last observation")
+    proprio: Proprio | None = Field(None, description="the robot's state at the last observation, in the spec's proprio names and units (kitchen: gripper x, y, z in metres, closed 0/1)")
     plans: Tensor = Field(description="B,T,4 float32 action plans, rolled out in one batch")
     return_latents: bool = Field(False, description="also return the predicted patch latents")
     return_trust: bool = Field(False, description="also check each (observation, plan) against the trust region")

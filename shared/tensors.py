@@ -50,7 +50,7 @@ class Tensor(BaseModel):
     """An n-d array: `data` is base64 of the C-order little-endian bytes."""
 
     dtype: DType = Field(description="element type of the array")
-    shape: list[int] = Field(max_length=8, description="dimensions, outermost first (at most 8)")
+    shape: list[int] = Field(max_length=8, description="dimensions in elements, outermost first (at most 8)")
     data: str = Field(description="base64 of the array's C-order little-endian bytes")
     _array: np.ndarray | None = PrivateAttr(None)  # the array itself (encode_array, or a view of a binary body)
 
