@@ -112,3 +112,19 @@ def test_serving_images_do_not_copy_the_simulator(target):
 def test_the_bench_image_has_the_simulator():
     stage = _stage((ROOT / "docker" / "Dockerfile").read_text(), "bench")
     assert stage.startswith("FROM torch AS bench") and re.search(r"^COPY sim \./sim$", stage, re.M)
+
+
+@pytest.mark.parametrize("service", ["world_model", "segmentation", "inpainting", "depth", "verifier"])
+def test_each_service_keeps_its_backends_in_one_registry(service):
+    """name -> "module:attr", every entry importable; no serving module picks a backend by comparing names."""
+    import importlib
+
+    registry = importlib.import_module(f"services.{service}.backends")
+    assert registry.KNOWN_BACKENDS == tuple(registry.BACKENDS)
+    for name, target in registry.BACKENDS.items():
+        module, _, attr = target.partition(":")
+        assert callable(getattr(importlib.import_module(module), attr)), (name, target)
+    chooses = re.compile(rf"{service}_backend\s*(==|!=|in\b)")
+    bad = [str(p.relative_to(ROOT)) for p in serving_files()
+           if p.parent.name != "backends" and chooses.search(p.read_text())]
+    assert bad == []
