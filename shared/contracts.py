@@ -343,7 +343,8 @@ class DistractorOut(BaseModel):
 
 class PlanResult(PlanVerdict):
     reason_code: ReasonCode = Field("verified", description="why this verdict, stable for programs (see ReasonCode)")
-    frames: list[str] | None = Field(None, description="base64 PNG per step of the judged rollout (if asked)")
+    frames: list[str] | None = Field(None, description="base64 PNG per step of the judged rollout, H x W pixels as "
+                                     "the spec's camera (if asked)")
 
 
 class SelectResponse(BaseModel):
@@ -374,7 +375,9 @@ class ReimagineRequest(BaseModel):
 class ReimagineResponse(BaseModel):
     mode: Mode = Field(description="the mode the frames were imagined in")
     frames: Tensor = Field(description="K,T,H,W,3 uint8 (composited in reoi mode)")
-    inpainted_observation: str | None = Field(None, description="base64 PNG, reoi mode with distractors only")
+    inpainted_observation: str | None = Field(None, description="base64 PNG of the observation as the stages saw it "
+                                              "(the spec's H x W) with the distractors inpainted; reoi mode with "
+                                              "distractors only")
     distractors: list[DistractorOut] = Field(description="novel distractors found in the observation (reoi mode)")
     timings_ms: dict[str, float] = Field(description="milliseconds per stage call, and `total`")
     request_id: str = Field(description="the request's id (also the X-Request-ID header)")

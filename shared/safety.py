@@ -44,6 +44,7 @@ def default_safety_plan(proprio: list[float] | None, steps: int, spec: TaskSpec 
     spec = spec or spec_of(get_settings())
     rule = spec.safety_plan
     plan = np.repeat(held_pose(proprio, spec)[None], steps, axis=0)
-    lift = spec.action.names.index(rule.lift_axis)
-    plan[:, lift] += rule.lift * np.arange(1, steps + 1)
+    if rule.rule == "hold_and_lift":     # any other rule (the push branch's `hold`) only holds the pose
+        lift = spec.action.names.index(rule.lift_axis)
+        plan[:, lift] += rule.lift * np.arange(1, steps + 1)
     return np.clip(plan, spec.action.low, spec.action.high).astype(np.float32)
