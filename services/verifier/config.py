@@ -71,7 +71,8 @@ class DistractorConfig:
     main_piece_labels: tuple[str, ...] = ("target",)   # labels whose largest piece may be the novel one too (a green
     # box bigger than the pepper)
     split_labels: tuple[str, ...] = ("robot",)   # instances whose novel pixels on the table are split off (split_pieces)
-    split_ratio: float = 0.9
+    split_ratio: float = 0.9   # seeds of a split piece; it grows over pixels under novelty >= split_grow_ratio
+    split_grow_ratio: float = 0.8   # calibrated on generator seeds 0-15 x scene seeds 3000-3019 (0.9: as before)
     merge_px: int = 2            # proposed pieces this close to each other are one region (fragments of one object)
 
     def __post_init__(self) -> None:
@@ -83,7 +84,7 @@ class DistractorConfig:
         if not 0.0 <= self.novelty_quantile <= 1.0:
             raise ValueError(f"novelty_quantile must be in [0, 1], got {self.novelty_quantile}")
         for name in ("colour_full_delta_e", "table_delta_e", "ssim_sigma", "novelty_ratio", "propose_ratio",
-                     "propose_delta_e", "detached_ratio", "split_ratio"):
+                     "propose_delta_e", "detached_ratio", "split_ratio", "split_grow_ratio"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not self.reference_blur_sigmas or min(self.reference_blur_sigmas) < 0:

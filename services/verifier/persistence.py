@@ -209,16 +209,21 @@ def detached_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: n
 
 def split_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: np.ndarray, table: np.ndarray,
                  cfg: DistractorConfig) -> list[np.ndarray]:
-    """Pixels of a split_labels instance (the robot) on the table under novelty >= split_ratio, in 8-connected
-    pieces of propose_min_px or more: an object touching the arm that the segmentation joined to it (issue 14
-    item 4: two checker crates against the robot's base)."""
+    """Pixels of a split_labels instance (the robot) on the table under novelty >= split_ratio (the seeds), grown
+    (hysteresis) over that instance's pixels on the table under novelty >= split_grow_ratio, in 8-connected pieces
+    of propose_min_px or more: an object touching the arm that the segmentation joined to it (issue 14 item 4: two
+    checker crates against the robot's base; the patch map is coarse, so its novelty fades towards the crate's edge)."""
     out = []
     for inst in instances:
         if inst.label not in cfg.split_labels:
             continue
-        cut = (id_map == inst.id) & table & (novelty_px >= cfg.split_ratio)
-        count, labels, stats, _ = cv2.connectedComponentsWithStats(cut.astype(np.uint8), connectivity=8)
-        out += [labels == i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= cfg.propose_min_px]
+        own = (id_map == inst.id) & table
+        seeds = own & (novelty_px >= cfg.split_ratio)
+        grow = own & (novelty_px >= min(cfg.split_ratio, cfg.split_grow_ratio))
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(grow.astype(np.uint8), connectivity=8)
+        for i in sorted(set(np.unique(labels[seeds]).tolist()) - {0}):
+            if stats[i, cv2.CC_STAT_AREA] >= cfg.propose_min_px:
+                out.append(labels == i)
     return out
 
 
