@@ -95,5 +95,6 @@ def markdown_rows(summary: dict) -> list[str]:
     stages = ", ".join(f"{stage} {n}" for stage, n in sorted(lost["by_stage"].items())) or "none"
     lines += ["", f"Flagged boxes near no distractor: {d['false_detections_elsewhere']}. "
               f"Collisions ReOI executed: {lost['count']} (lost at: {stages}). "
-              f"False escalations (ReOI escalated, a good plan existed): {d.get('false_escalations', 'n/a')}.", ""]
+              f"False escalations (ReOI escalated, a good plan existed): {d.get('false_escalations', 'n/a')}; "
+              f"of them the oracle executed a successful plan: {d.get('false_escalations_vs_oracle', 'n/a')}.", ""]
     return lines

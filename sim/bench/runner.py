@@ -114,6 +114,15 @@ def _by_trial_kind(rows: list[dict], methods: list[str]) -> dict:
     return out
 
 
+def false_escalations(rows: list[dict]) -> dict[str, int]:
+    """Trials where reoi escalated although some plan was good (the simulator's truth), and of those the ones where
+    the oracle (true frames, the same verifier) executed a plan that succeeded: what reoi's doubt cost."""
+    rows = [r for r in rows if "reoi" in r["methods"]]
+    escalated = [r for r in rows if r["any_good"] and r["methods"]["reoi"]["escalated"]]
+    return {"false_escalations": len(escalated),
+            "false_escalations_vs_oracle": sum(bool(r["methods"].get("oracle", {}).get("success")) for r in escalated)}
+
+
 def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, horizon: int) -> dict:
     """The `--json` document (the issue's keys, plus per-method verifier figures and diagnostics)."""
     n = len(rows)
@@ -147,8 +156,7 @@ def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, ho
         "compositing": {**occl, "accuracy": occl["correct"] / occl["pixels"] if occl["pixels"] else float("nan"),
                         "occluded_accuracy": occl["occluded_correct"] / occl["occluded"] if occl["occluded"] else float("nan")},
         **summarize_by_name(diag),
-        "false_escalations": sum(bool(r["any_good"] and r["methods"]["reoi"]["escalated"]) for r in rows
-                                 if "reoi" in r["methods"]),   # reoi escalated although some plan was good
+        **false_escalations(rows),
         "trials_with_a_good_plan": _mean([r["any_good"] for r in rows]),
         "mean_timings_ms": {k: _mean([d["timings_ms"].get(k) for d in diag]) for k in sorted({k for d in diag for k in d["timings_ms"]})},
     }
