@@ -6,7 +6,8 @@ overlaps most (`false_near`), or against no name when it overlaps none (`false_e
 precision(name) = tp / (tp + false_near), recall(name) = tp / truth.
 
 A missed collision: ReOI executed a plan that collides. The stage that lost it, in the order they run:
-  distractors - it ran into a novel distractor that was not identified (so the world model could blur it away);
+  distractors - it ran into a novel distractor that was not identified (so the world model could blur it away;
+                with several distractors of that name, one of them was not);
   verify      - the distractor was identified (inpainted, reinserted as a layer) and the plan still passed,
                 or it ran into one of the scene's own objects.
 """
@@ -61,8 +62,10 @@ def lost_collision(trial, selected: int | None, matched_names: list[str]) -> dic
     if selected is None or not trial.records[selected].collision:
         return None
     hit = list(trial.records[selected].collided_with)
-    distractors = {d.name for d in trial.sim.scene.distractors}
-    missed = [n for n in hit if n in distractors and n not in matched_names]
+    # the simulator names what was hit, not which instance: with two distractors of one name (three checker crates)
+    # and only one of them identified, the detector is held to have lost it
+    present, found = Counter(name_of(trial, i) for i in trial.distractor_ids()), Counter(matched_names)
+    missed = [n for n in hit if n in present and found[n] < present[n]]
     return {"stage": "distractors" if missed else "verify", "with": hit}
 
 

@@ -51,3 +51,17 @@ def test_a_collision_with_an_unidentified_distractor_is_lost_at_the_distractor_s
     trial.records[1] = dataclasses.replace(trial.records[1], collision=False)
     assert lost_collision(trial, 1, matched_names=[]) is None
     assert np.asarray(trial.good).shape == (2,)
+
+
+def test_a_collision_with_one_of_two_same_named_distractors_is_lost_at_the_distractor_stage_if_one_was_missed():
+    specs = load_distractors(DEFAULT_FILE)[:1]               # one spec: every distractor of the scene has its name
+    for seed in range(40):
+        trial = make_trial(0, seed, specs, plans=2, horizon=3)
+        if len(trial.distractor_ids()) >= 2:
+            break
+    else:
+        raise AssertionError("no scene with two distractors of one name")
+    name = specs[0].name
+    trial.records[0] = dataclasses.replace(trial.records[0], collision=True, collided_with=[name])
+    assert lost_collision(trial, 0, matched_names=[name])["stage"] == "distractors"
+    assert lost_collision(trial, 0, matched_names=[name] * len(trial.distractor_ids()))["stage"] == "verify"
