@@ -1,0 +1,76 @@
+# The second shipped embodiment (sim/push/): top-down planar pushing in the spirit of DINO-WM's PushT.
+# A round pusher pushes a square block into a goal zone painted on a 0.6 x 0.6 m table; novel
+# distractors on the table must not be touched. sim/push/scene.py holds the same numbers.
+name: push
+description: Top-down camera over a 0.6 x 0.6 m table; a round pusher with 2-D waypoint actions pushes a block into a goal zone.
+
+camera:
+  height: 96            # pixels
+  width: 96             # pixels
+  fit: crop
+  # Orthographic top-down view: u = 48 + 160 x, v = 48 - 160 y (160 px per metre, the table fills the
+  # frame); the third row makes it a valid homogeneous 3x4 world (metres) -> pixel matrix (w = 1).
+  projection:
+    - [160.0, 0.0, 0.0, 48.0]
+    - [0.0, -160.0, 0.0, 48.0]
+    - [0.0, 0.0, 0.0, 1.0]
+
+# A waypoint of the pusher's centre in the table frame (origin at the table centre, x to the right,
+# y up in the image), metres.
+action:
+  axes:
+    - {name: x, unit: m, low: -0.3, high: 0.3}
+    - {name: y, unit: m, low: -0.3, high: 0.3}
+  step: >-
+    move the pusher in a straight line toward the waypoint (at most max_step_m metres); a block the
+    pusher disk runs into is pushed along (it translates and turns), anything else it touches is a collision
+  max_step_m: 0.1
+
+proprio:
+  names: [x, y]   # the pusher's centre (metres, table frame)
+
+plans:
+  max_plans: 32   # K
+  max_steps: 32   # T
+
+labels:
+  - {name: pusher, role: robot, prompts: [pusher, robot]}
+  - {name: block, role: target, prompts: [block]}
+  - {name: goal zone, role: goal, prompts: [goal zone]}
+  - {name: object, role: object, prompts: [object]}
+
+instruction: Push the block into the goal zone without touching anything else.
+
+# The pusher holds still where it is for T steps; without proprio, held at home (the simulator's start).
+safety_plan:
+  rule: hold
+  home: [0.0, -0.22]
+
+verifier:
+  task_rule: push_to_zone
+  reference_px: 64
+  distractors:
+    threshold: 0.4
+    w_structure: 0.0
+    w_table: 0.0
+    colour_full_delta_e: 40.0
+    table_delta_e: 12.0
+    ssim_sigma: 1.5
+    ring_px: 3
+    min_area_px: 4
+    reference_blur_sigmas: [0.0, 0.5, 0.8, 1.1, 1.5, 2.0]
+  geometry:
+    touch_px: 1
+    # push_to_zone: success when at least this share of the last predicted frame's block pixels lie in
+    # the goal zone; collision when the pusher's or the block's mask comes within collision_margin_m of
+    # a distractor's mask in any frame
+    in_zone_frac: 0.6
+    collision_margin_m: 0.01
+    min_target_px: 4
+    clearance_px: 8.0
+    w_clearance: 0.8
+
+# Top-down: camera 1.0 m above the table; the tallest thing (the pusher) tops out 0.04 m above it.
+depth:
+  near_m: 0.9
+  far_m: 1.05
