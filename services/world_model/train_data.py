@@ -154,6 +154,8 @@ GRASP_ATTEMPT_Z = 0.10   # metres: a gripper closing below this height may grasp
 def gripper_events(actions: np.ndarray, proprio: np.ndarray, max_close_z: float = GRASP_ATTEMPT_Z) -> np.ndarray:
     """actions: N,T,4, proprio: N,T+1,4 -> N,T bool: action t is a grasp attempt (closes an open gripper
     below max_close_z: it grasps or misses) or a release (opens a closed gripper: what it holds drops)."""
+    if actions.shape[-1] < 4 or proprio.shape[-1] < 4:      # no gripper (a planar pusher): no grasp events
+        return np.zeros(actions.shape[:2], bool)
     close = actions[..., 3] > GRIPPER_CLOSE_THRESHOLD
     was_closed = proprio[:, :-1, 3] > GRIPPER_CLOSE_THRESHOLD
     return (close & ~was_closed & (actions[..., 2] < max_close_z)) | (~close & was_closed)

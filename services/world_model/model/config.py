@@ -71,6 +71,13 @@ class WorldModelConfig:
     robot_base: list[float] | str | None = None
     spatial_sigma_px: float = 4.0
     spatial_features: int = 2  # 2: waypoint + arm segment; 3: + where the gripper is when the action starts
+    # What the action and proprio entries are (the kitchen's defaults: x, y, z, gripper): the first
+    # `position_dims` entries of both are the end effector's position in metres (sub-steps split moves along
+    # them, spatial features project them); entry `gripper_index` of both is the gripper (command / closed,
+    # thresholded at 0.5), None when the robot has none (e.g. a planar pusher: position_dims 2, gripper None).
+    position_dims: int = 3
+    gripper_index: int | None = 3
+    max_step_m: float = 0.45  # the farthest one action moves the end effector (sub-steps cap moves at it)
 
     def __post_init__(self) -> None:
         if isinstance(self.norm, dict):
@@ -103,6 +110,16 @@ class WorldModelConfig:
                 raise ValueError("camera_projection must be a 3x4 matrix")
             if not isinstance(self.robot_base, list) or len(self.robot_base) != 3:
                 raise ValueError("robot_base must be [x, y, z] when camera_projection is set")
+        if not 1 <= self.position_dims <= min(self.action_dim, self.proprio_dim):
+            raise ValueError(f"position_dims must be in 1..min(action_dim, proprio_dim), got {self.position_dims}")
+        if self.gripper_index is not None and not self.position_dims <= self.gripper_index < min(
+                self.action_dim, self.proprio_dim):
+            raise ValueError(f"gripper_index must be None or an action/proprio entry after the position, got "
+                             f"{self.gripper_index}")
+        if self.max_step_m <= 0:
+            raise ValueError("max_step_m must be > 0")
+        if self.camera_projection is not None and self.position_dims != 3:
+            raise ValueError("spatial action features (camera_projection) need 3-d positions (position_dims 3)")
         if self.spatial_features not in (2, 3):
             raise ValueError("spatial_features must be 2 or 3")
         if self.spatial_sigma_px <= 0:

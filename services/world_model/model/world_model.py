@@ -66,7 +66,7 @@ class WorldModel(nn.Module):
         emb = self.action_encoder(self.norm_action(actions))
         if self.spatial is None:
             return emb
-        first = actions[:, :1, :3] if start is None else start
+        first = actions[:, :1, :3] if start is None else start  # spatial features need 3-d positions (config)
         starts = torch.cat([first, actions[:, :-1, :3]], 1)
         p = self.cfg.num_patches
         return torch.cat([emb[:, :, None].expand(-1, -1, p, -1), self.spatial(actions, starts)], -1)
@@ -135,8 +135,10 @@ class WorldModel(nn.Module):
         if not 1 <= ht <= n:
             raise ValueError(f"obs_history must have 1..{n} frames, got {ht}")
         vis = self.encode(obs_history)
-        prop = self.denorm_proprio(self.proprio_head(vis))  # B,Ht,4
-        prop[..., 3] = (prop[..., 3] > 0.5).float()
+        prop = self.denorm_proprio(self.proprio_head(vis))  # B,Ht,proprio_dim
+        g = self.cfg.gripper_index
+        if g is not None:
+            prop[..., g] = (prop[..., g] > 0.5).float()
         if proprio0 is not None:
             prop[:, -1] = proprio0
             if ht == 1:
@@ -148,7 +150,7 @@ class WorldModel(nn.Module):
         vis, prop = vis[:, idx], prop[:, idx]
         hold = prop[:, :1].expand(-1, n - ht, -1)  # padded frames: stay where frame 0 is
         acts = torch.cat([hold, acts], 1)
-        hist_emb = self.embed_actions(acts, prop[:, :1, :3])
+        hist_emb = self.embed_actions(acts, prop[:, :1, : self.cfg.position_dims])
         return vis, self.proprio_encoder(self.norm_proprio(prop)), hist_emb, prop[:, -1]
 
     @torch.inference_mode()
@@ -165,8 +167,9 @@ class WorldModel(nn.Module):
         vis, prop_emb, hist_act, last = self.history_inputs(obs_history, proprio0, history_actions)
         keep = list(range(actions.shape[1]))
         if substep_m:  # None or 0: one pass per action
-            actions, keep = subdivide(actions, last, substep_m)
-        act_emb = torch.cat([hist_act, self.embed_actions(actions, last[:, None, :3])], 1)
+            cfg = self.cfg
+            actions, keep = subdivide(actions, last, substep_m, cfg.position_dims, cfg.gripper_index, cfg.max_step_m)
+        act_emb = torch.cat([hist_act, self.embed_actions(actions, last[:, None, : self.cfg.position_dims])], 1)
         _, _, lat, prop = self.unroll(vis, prop_emb, act_emb, need_first=False)
         lat, prop = lat[:, keep], prop[:, keep]
         frames = self.decode(lat)  # B,T,3,H,W
