@@ -4,7 +4,8 @@ The paper rolls out a plan the world model has seen countless times, so whatever
 rollout is the scene's fault, not the plan's. The spec's rule `hold_and_lift` (kitchen) holds the
 robot where it is (every axis but `lift_axis` unchanged; the gripper axis keeps the gripper's state)
 and raises `lift_axis` by `lift` per step, capped at the action space's bounds: it never moves toward
-the table or any object. Without proprioception the pose is unknown, so it holds the spec's `home`.
+the table or any object. The rule `hold` (a planar pusher: nothing to lift) holds every axis where the robot
+is for every step. Without proprioception the pose is unknown, so it holds the spec's `home`.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ def default_safety_plan(proprio: list[float] | None, steps: int, spec: TaskSpec 
     spec = spec or spec_of(get_settings())
     rule = spec.safety_plan
     plan = np.repeat(held_pose(proprio, spec)[None], steps, axis=0)
-    lift = spec.action.names.index(rule.lift_axis)
-    plan[:, lift] += rule.lift * np.arange(1, steps + 1)
+    if rule.rule == "hold_and_lift":
+        lift = spec.action.names.index(rule.lift_axis)
+        plan[:, lift] += rule.lift * np.arange(1, steps + 1)
     return np.clip(plan, spec.action.low, spec.action.high).astype(np.float32)

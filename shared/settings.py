@@ -59,8 +59,14 @@ class Settings(BaseSettings):
         0.12, ge=0, description="embedded: split plan moves longer than this (metres) into sub-steps the model "
         "predicts in turn (services/world_model/model/substeps.py); 0: one model step per plan step")
     segmentation_backend: str = Field("opencv", description="segmentation backend: opencv or sam2")
+    segmentation_prototypes: Path | None = Field(
+        None, description="opencv segmentation and the plane depth backend: the colour-prototype JSON of the known "
+        "classes (default: services/segmentation/backends/prototypes.json, the kitchen's; a spec names its own in "
+        "its `settings:` section)")
     inpainting_backend: str = Field("opencv", description="inpainting backend: opencv (Telea) or learned (LaMa / diffusers)")
-    depth_backend: str = Field("embedded", description="depth backend: embedded or depth_anything")
+    depth_backend: str = Field(
+        "embedded", description="depth backend: embedded, depth_anything, or plane (a top-down camera over a flat "
+        "table: the spec's depth.plane heights per role, services/depth/README.md)")
     depth_checkpoint: Path = Field(REPO_ROOT / "checkpoints" / "depth", description="embedded depth network: checkpoint folder")
     verifier_backend: str = Field("geometric", description="verifier backend: geometric or openai (an OpenAI-compatible VLM)")
     # learned backends (docs/BACKENDS.md): model files come from local paths only, never a hub
@@ -183,6 +189,30 @@ class Settings(BaseSettings):
         if not value.startswith(("http://", "https://")):
             raise ValueError(f"must be an http(s) URL, got {value!r}")
         return value.rstrip("/")
+
+    @model_validator(mode="after")
+    def _spec_defaults(self) -> "Settings":
+        """The spec's `settings:` section (shared.spec.SPEC_SETTINGS) fills the fields the environment, a .env
+        file or the caller left unset; relative paths are the repository's (REPO_ROOT). A spec that does not load
+        is left to `spec_of`, which names the file and the field where the process needs it."""
+        from pydantic import TypeAdapter
+
+        from shared.spec import SpecError, load_spec
+
+        try:
+            given = load_spec(self.spec).settings
+        except SpecError:
+            return self
+        for name, value in given.items():
+            if name in self.model_fields_set:
+                continue
+            field = type(self).model_fields[name]
+            value = TypeAdapter(field.annotation).validate_python(value)
+            if isinstance(value, Path) and not value.is_absolute():
+                value = REPO_ROOT / value
+            setattr(self, name, value)
+            self.model_fields_set.discard(name)   # still a default: a copy of these settings takes the spec's again
+        return self
 
     @model_validator(mode="after")
     def _depth_range(self) -> "Settings":

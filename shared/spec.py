@@ -29,6 +29,14 @@ ROLES = ("robot", "target", "goal", "support", "object")
 goes), support (surfaces things rest on), object (anything else: a possible distractor)."""
 
 
+SPEC_SETTINGS = (
+    "world_model_backend", "world_model_checkpoint", "world_model_substep_m", "segmentation_backend",
+    "segmentation_prototypes", "inpainting_backend", "depth_backend", "depth_checkpoint", "verifier_backend",
+)
+"""The settings a spec's `settings:` section may give defaults for (shared.settings applies them): which backend
+each stage runs and the checkpoints and data files it loads, so one embodiment's files ship with its spec."""
+
+
 class SpecError(ValueError):
     """A spec that cannot be used; the message names the file and the field."""
 
@@ -124,16 +132,25 @@ class Label(_Strict):
 
 
 class SafetyPlan(_Strict):
-    rule: Literal["hold_and_lift"] = Field(
-        description="hold_and_lift: keep every axis but `lift_axis`, raise that one `lift` per step (capped)")
-    lift_axis: str = Field(description="the axis the safety-check plan raises")
-    lift: float = Field(ge=0, description="rise per step, in the lift axis' unit")
+    rule: Literal["hold_and_lift", "hold"] = Field(
+        description="hold_and_lift: keep every axis but `lift_axis`, raise that one `lift` per step (capped); "
+        "hold: keep every axis where the robot is for every step (a planar pusher: nothing to lift)")
+    lift_axis: str | None = Field(None, description="hold_and_lift: the axis the safety-check plan raises")
+    lift: float = Field(0.0, ge=0, description="hold_and_lift: rise per step, in the lift axis' unit")
     home: list[float] = Field(description="the pose held when the request has no proprio (one value per axis)")
+
+    @model_validator(mode="after")
+    def _lift(self) -> "SafetyPlan":
+        if self.rule == "hold_and_lift" and self.lift_axis is None:
+            raise ValueError("rule hold_and_lift needs lift_axis")
+        return self
 
 
 class Verifier(_Strict):
-    task_rule: Literal["pick_and_place"] = Field(
-        description="pick_and_place: the target must be carried by the robot and end in the goal")
+    task_rule: Literal["pick_and_place", "push_to_zone"] = Field(
+        description="pick_and_place: the target must be carried by the robot and end in the goal; push_to_zone: "
+        "the target (pushed, top-down camera) must end mostly inside the goal zone, and neither robot nor target may "
+        "touch an object (services/verifier/push_rule.py)")
     reference_px: int = Field(
         ge=8, description="pixel thresholds below are given at this min(H, W); scaled to the camera's")
     distractors: dict[str, Any] = Field(
@@ -142,9 +159,32 @@ class Verifier(_Strict):
         default_factory=dict, description="services.verifier.config.GeometryConfig fields (px at reference_px; m)")
 
 
+class PlaneDepth(_Strict):
+    """A top-down camera over a flat table: depth = camera_height_m - the height of what a pixel shows."""
+
+    camera_height_m: float = Field(gt=0, description="depth of the table plane (camera height above it), metres")
+    heights_m: dict[str, float] = Field(
+        default_factory=dict, description="height above the table of each role's top surface, metres (roles not "
+        "named: 0, the table); the robot's must be the largest, it is above everything it touches")
+
+    @model_validator(mode="after")
+    def _roles(self) -> "PlaneDepth":
+        unknown = sorted(set(self.heights_m) - set(ROLES))
+        if unknown:
+            raise ValueError(f"heights_m: unknown roles {unknown}, known: {list(ROLES)}")
+        if any(not 0 <= h < self.camera_height_m for h in self.heights_m.values()):
+            raise ValueError("heights_m: every height must be in [0, camera_height_m)")
+        return self
+
+    def height_of(self, role: str) -> float:
+        return float(self.heights_m.get(role, 0.0))
+
+
 class DepthRange(_Strict):
     near_m: float = Field(gt=0, description="depth of the nearest scene point, metres")
     far_m: float = Field(gt=0, description="depth of the farthest scene point, metres")
+    plane: PlaneDepth | None = Field(
+        None, description="the `plane` depth backend's geometry (top-down camera over a flat table); unused otherwise")
 
     @model_validator(mode="after")
     def _order(self) -> "DepthRange":
@@ -167,11 +207,17 @@ class TaskSpec(_Strict):
     safety_plan: SafetyPlan
     verifier: Verifier
     depth: DepthRange
+    settings: dict[str, Any] = Field(
+        default_factory=dict, description="this spec's defaults of REOI_* settings (SPEC_SETTINGS: backends, "
+        "checkpoint and data paths relative to the repository root); a value set in the environment still wins")
 
     @model_validator(mode="after")
     def _consistent(self) -> "TaskSpec":
         names = self.action.names
-        if self.safety_plan.lift_axis not in names:
+        unknown = sorted(set(self.settings) - set(SPEC_SETTINGS))
+        if unknown:
+            raise ValueError(f"settings: {unknown} cannot be set by a spec; these can: {list(SPEC_SETTINGS)}")
+        if self.safety_plan.lift_axis is not None and self.safety_plan.lift_axis not in names:
             raise ValueError(f"safety_plan.lift_axis {self.safety_plan.lift_axis!r} is not one of the axes {list(names)}")
         if len(self.safety_plan.home) != self.action.dim:
             raise ValueError(f"safety_plan.home has {len(self.safety_plan.home)} values for {self.action.dim} axes")
