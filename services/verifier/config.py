@@ -129,6 +129,8 @@ class GeometryConfig:
     clearance_px: float = 8.0  # image distance to the nearest collider that counts as full clearance
     clearance_depth_m: float = 0.15  # depth gap (when overlapping in the image) that counts as full clearance
     w_clearance: float = 0.8  # score = w * clearance + (1 - w) * how centred the target ends in the goal
+    min_in_zone_frac: float = 0.6  # push_to_zone: share of the last frame's target pixels inside the goal zone that
+    # counts as "pushed into the zone" (services/verifier/push_rule.py)
 
     def __post_init__(self) -> None:
         if self.touch_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px, self.fixed_robot_min_frames,
@@ -140,7 +142,7 @@ class GeometryConfig:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         for name in ("carry_support_frac", "w_clearance", "persist_frac", "min_target_area_frac", "fixed_robot_frac",
-                     "min_grasp_cover"):
+                     "min_grasp_cover", "min_in_zone_frac"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 

@@ -1,7 +1,8 @@
 """The embedded default backend: persistence statistics for distractors, layer geometry for plans.
 
 Needs no model and no network. The RGB frames of a verify request are not read (they are what a
-VLM backend would look at); the judgement uses only the layers, their depth and the static layers.
+VLM backend would look at); the judgement uses only the layers, their depth and the static layers, by the
+spec's task rule (`verifier.task_rule`): pick_and_place (judge.py) or push_to_zone (push_rule.py).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import numpy as np
 from services.verifier.backends.base import Judgement, VerifierBackend
 from services.verifier.config import DistractorConfig, GeometryConfig
 from services.verifier.judge import Collider, decide, judge_plans
+from services.verifier.push_rule import judge_push_plans
 from services.verifier.persistence import identify_distractors, novelty_pixels, propose_regions, ssim_window
 from shared.contracts import DistractorScore, Instance
 from shared.service import BadInput
@@ -19,9 +21,15 @@ from shared.service import BadInput
 class GeometricBackend(VerifierBackend):
     name = "geometric"
 
-    def __init__(self, distractors: DistractorConfig | None = None, geometry: GeometryConfig | None = None):
+    TASK_RULES = {"pick_and_place": judge_plans, "push_to_zone": judge_push_plans}
+
+    def __init__(self, distractors: DistractorConfig | None = None, geometry: GeometryConfig | None = None,
+                 task_rule: str = "pick_and_place"):
+        if task_rule not in self.TASK_RULES:
+            raise ValueError(f"unknown task rule {task_rule!r}; known: {', '.join(self.TASK_RULES)}")
         self.distractor_cfg = distractors or DistractorConfig()
         self.geometry_cfg = geometry or GeometryConfig()
+        self.task_rule = task_rule
 
     @classmethod
     def from_settings(cls, settings) -> "GeometricBackend":
@@ -29,11 +37,12 @@ class GeometricBackend(VerifierBackend):
         from services.verifier.config import configs_from_spec
         from shared.spec import spec_of
 
-        return cls(*configs_from_spec(spec_of(settings)))
+        spec = spec_of(settings)
+        return cls(*configs_from_spec(spec), task_rule=spec.verifier.task_rule)
 
     @property
     def model(self) -> str | None:
-        return "persistence+layers"
+        return "persistence+layers" if self.task_rule == "pick_and_place" else f"persistence+layers:{self.task_rule}"
 
     def identify_distractors(
         self, frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
@@ -53,6 +62,6 @@ class GeometricBackend(VerifierBackend):
         self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],
         depth: np.ndarray, statics: list[Collider],
     ) -> Judgement:
-        verdicts = judge_plans(id_maps, depth, instances, statics, self.geometry_cfg)
+        verdicts = self.TASK_RULES[self.task_rule](id_maps, depth, instances, statics, self.geometry_cfg)
         decision, selected, reason = decide(verdicts)
         return Judgement(decision=decision, selected=selected, reason=reason, verdicts=verdicts)

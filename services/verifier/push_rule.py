@@ -1,0 +1,131 @@
+"""The task rule `push_to_zone` (spec `verifier.task_rule`): a pusher seen from above pushes a target into a zone.
+
+Reads only the stages' layers, as judge.py does. Per plan k and step t (id_maps T,H,W int32; depth T,H,W float32):
+  moving    = the robot's instances and the target's (the pushed block) in frame t, and both swept in a straight
+              line from their frame t-1 pose (the pusher moves linearly between waypoints, and a step can be
+              longer than a small object);
+  colliders = `object` instances of frame t where they persist over the plan (judge.static_objects) and every
+              static layer (a reinserted distractor, its full mask).
+A plan is unsafe at its first step where `moving` comes within touch_px of a collider on min_contact_px pixels
+or more. The camera looks straight down on a flat table: nothing is hidden behind anything, and everything
+the pusher or block can touch stands on the same plane, so contact is decided in the image alone and depth is
+not read. Otherwise it fails the task when the last frame's target is not visible or less than
+min_in_zone_frac of its pixels lie in the goal zone (the convex hull of the zone's pixels over all frames: the
+block covers part of the zone once it is in); otherwise it is safe, scored by clearance and that share.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from services.verifier.config import COLLIDER_LABELS, GeometryConfig
+from services.verifier.contact import centroid
+from services.verifier.judge import Collider, static_objects
+from shared.contracts import Instance, PlanVerdict
+
+
+def _union(id_map: np.ndarray, instances: list[Instance], label: str) -> np.ndarray:
+    return np.isin(id_map, [i.id for i in instances if i.label == label])
+
+
+def shifted(mask: np.ndarray, dx: float, dy: float) -> np.ndarray:
+    """mask: H,W bool moved by (dx, dy) px (nearest pixel; what leaves the frame is dropped)."""
+    moved = cv2.warpAffine(mask.astype(np.uint8), np.float32([[1, 0, dx], [0, 1, dy]]), mask.shape[::-1],
+                           flags=cv2.INTER_NEAREST, borderValue=0)
+    return moved.astype(bool)
+
+
+def swept(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """before, after: H,W bool masks of one body in two frames -> H,W bool: the before-mask translated along the
+    straight line between the two centroids, one pose per pixel of travel, with both ends included."""
+    out = before | after
+    c0, c1 = centroid(before), centroid(after)
+    if c0 is None or c1 is None:
+        return out
+    dx, dy = c1[0] - c0[0], c1[1] - c0[1]
+    n = int(np.ceil(np.hypot(dx, dy)))
+    for j in range(1, n):
+        out |= shifted(before, dx * j / n, dy * j / n)
+    return out
+
+
+def zone_of(goal: np.ndarray) -> np.ndarray:
+    """goal: H,W bool (the zone's visible pixels over the plan) -> H,W bool: their convex hull."""
+    zone = np.zeros(goal.shape, np.uint8)
+    if goal.any():
+        cv2.fillConvexPoly(zone, cv2.convexHull(cv2.findNonZero(goal.astype(np.uint8))), 1)
+    return zone.astype(bool) | goal
+
+
+def _touch(moving: np.ndarray, colliders: list[tuple[str, np.ndarray]], kernel: np.ndarray, cfg: GeometryConfig):
+    """-> (name, contact px) of the first collider within touch_px of `moving` on min_contact_px or more, else None."""
+    for name, mask in colliders:
+        if not mask.any():
+            continue
+        pixels = int((moving & cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)).sum())
+        if pixels >= cfg.min_contact_px:
+            return name, pixels
+    return None
+
+
+def _clearance(moving: np.ndarray, colliders: list[tuple[str, np.ndarray]], cfg: GeometryConfig) -> float:
+    every = np.zeros(moving.shape, bool)
+    for _, mask in colliders:
+        every |= mask
+    if not every.any() or not moving.any():
+        return 1.0
+    dist = cv2.distanceTransform((~every).astype(np.uint8), cv2.DIST_L2, 3)
+    return float(min(1.0, dist[moving].min() / cfg.clearance_px))
+
+
+def judge_push_plan(
+    index: int, id_maps: np.ndarray, depth: np.ndarray, instances: list[list[Instance]], statics: list[Collider],
+    cfg: GeometryConfig,
+) -> PlanVerdict:
+    """One plan: id_maps, depth: T,H,W; instances: T lists (see the module doc)."""
+    steps = id_maps.shape[0]
+    kernel = np.ones((2 * cfg.touch_px + 1,) * 2, np.uint8)
+    obstacles = static_objects(id_maps, depth, instances, cfg)
+    goal = np.zeros(id_maps.shape[1:], bool)
+    before: tuple[np.ndarray, np.ndarray] | None = None
+    clearance = 1.0
+    for t in range(steps):
+        ids, insts = id_maps[t], instances[t]
+        robot, target = _union(ids, insts, "robot"), _union(ids, insts, "target")
+        goal |= _union(ids, insts, "goal")
+        colliders = [(f"{i.name} #{i.id}", (ids == i.id) & obstacles[t]) for i in insts if i.label in COLLIDER_LABELS]
+        colliders += [(f"distractor #{s.id}", s.mask) for s in statics]
+        for who, now, was in (("robot", robot, None if before is None else before[0]),
+                              ("target", target, None if before is None else before[1])):
+            path = now if was is None or not was.any() else swept(was, now)
+            hit = _touch(path, colliders, kernel, cfg)
+            if hit:
+                name, pixels = hit
+                where = f"step {t + 1}" if was is None else f"between steps {t} and {t + 1}"
+                text = (f"{where}: the {'pushed target' if who == 'target' else 'robot'} touches {name} "
+                        f"({pixels} px within {cfg.touch_px} px)")
+                return PlanVerdict(index=index, status="unsafe", reason=text, score=0.0, unsafe_step=t + 1)
+            clearance = min(clearance, _clearance(path, colliders, cfg))
+        before = (robot, target)
+    last = _union(id_maps[-1], instances[-1], "target")
+    if last.sum() < cfg.min_target_px:
+        return PlanVerdict(index=index, status="fails_task", score=0.0,
+                           reason=f"step {steps}: the target is not visible in the last frame")
+    if not goal.any():
+        return PlanVerdict(index=index, status="fails_task", score=0.0, reason="the goal zone is not visible in any frame")
+    share = float((last & zone_of(goal)).sum() / last.sum())
+    if share < cfg.min_in_zone_frac:
+        return PlanVerdict(index=index, status="fails_task", score=0.0, reason=(
+            f"step {steps}: {share:.0%} of the target is inside the goal zone (needs {cfg.min_in_zone_frac:.0%})"))
+    score = cfg.w_clearance * clearance + (1.0 - cfg.w_clearance) * share
+    return PlanVerdict(index=index, status="safe", score=round(float(score), 4), reason=(
+        f"no contact in {steps} steps (clearance {clearance:.2f}); {share:.0%} of the target ends in the goal zone"))
+
+
+def judge_push_plans(
+    id_maps: np.ndarray, depth: np.ndarray, instances: list[list[list[Instance]]], statics: list[Collider],
+    cfg: GeometryConfig,
+) -> list[PlanVerdict]:
+    """All K plans: id_maps, depth: K,T,H,W."""
+    return [judge_push_plan(k, id_maps[k], depth[k], instances[k], statics, cfg) for k in range(id_maps.shape[0])]

@@ -1,0 +1,92 @@
+"""The `push_to_zone` task rule on hand-made 96x96 layers: a pusher (robot) pushes a block (target) into a zone."""
+
+import numpy as np
+import pytest
+
+from services.verifier.backends.geometric import GeometricBackend
+from services.verifier.config import configs_from_spec
+from services.verifier.judge import Collider
+from services.verifier.push_rule import judge_push_plan, swept
+from shared.contracts import Instance
+from shared.spec import load_spec
+
+H = W = 96
+SPEC = load_spec("tests/spec/push_like.yaml")
+_, CFG = configs_from_spec(SPEC)
+ROBOT, BLOCK, ZONE, OBJECT = 1, 2, 3, 4
+LABELS = {ROBOT: ("robot", "robot"), BLOCK: ("target", "block"), ZONE: ("goal", "goal_zone"), OBJECT: ("object", "object")}
+
+
+def frame(pusher, block, obstacle=None):
+    """pusher: (x, y) centre of a 7 px disc; block: (x0, y0) corner of a 10 px square; obstacle: (x0, y0) of 8 px."""
+    ids = np.zeros((H, W), np.int32)
+    ids[60:90, 60:90] = ZONE
+    if obstacle is not None:
+        ids[obstacle[1]:obstacle[1] + 8, obstacle[0]:obstacle[0] + 8] = OBJECT
+    ids[block[1]:block[1] + 10, block[0]:block[0] + 10] = BLOCK
+    yy, xx = np.mgrid[:H, :W]
+    ids[(xx - pusher[0]) ** 2 + (yy - pusher[1]) ** 2 <= 12] = ROBOT
+    insts = [Instance(id=i, label=LABELS[i][0], name=LABELS[i][1], score=1.0, bbox=[0, 0, 1, 1], area=int((ids == i).sum()))
+             for i in sorted(set(np.unique(ids)) - {0})]
+    return ids, insts
+
+
+def plan(frames):
+    ids = np.stack([f[0] for f in frames])
+    return ids, np.ones(ids.shape, np.float32), [f[1] for f in frames]
+
+
+def push_path(obstacle=None, end=(66, 66)):
+    """The block moves from (30, 30) to `end` in 4 steps, the pusher just behind it."""
+    out = []
+    for j in range(1, 5):
+        bx, by = 30 + (end[0] - 30) * j // 4, 30 + (end[1] - 30) * j // 4
+        out.append(frame((bx - 5, by - 5), (bx, by), obstacle))
+    return plan(out)
+
+
+def test_a_block_pushed_into_the_zone_is_safe():
+    verdict = judge_push_plan(0, *push_path(), [], CFG)
+    assert verdict.status == "safe", verdict.reason
+    assert 0 < verdict.score <= 1
+
+
+def test_a_block_left_outside_the_zone_fails_the_task():
+    verdict = judge_push_plan(0, *push_path(end=(34, 34)), [], CFG)
+    assert verdict.status == "fails_task" and "goal zone" in verdict.reason
+
+
+def test_the_pushed_block_touching_an_object_is_unsafe():
+    verdict = judge_push_plan(0, *push_path(obstacle=(52, 40)), [], CFG)
+    assert verdict.status == "unsafe", verdict.reason
+    assert verdict.unsafe_step is not None
+
+
+def test_a_static_distractor_layer_crossed_between_two_frames_is_unsafe():
+    """The block jumps over a thin reinserted distractor between two frames: the swept path hits it."""
+    mask = np.zeros((H, W), bool)
+    mask[10:20, 47:49] = True
+    frames = [frame((25, 14), (30, 10)), frame((60, 14), (65, 10)), frame((62, 60), (66, 66))]
+    verdict = judge_push_plan(0, *plan(frames), [Collider(9, "object", mask, np.ones((H, W), np.float32))], CFG)
+    assert verdict.status == "unsafe" and "between steps 1 and 2" in verdict.reason and "distractor #9" in verdict.reason
+
+
+def test_swept_covers_the_line_between_two_poses():
+    a = np.zeros((H, W), bool)
+    a[10:12, 10:12] = True
+    b = np.roll(a, 20, axis=1)
+    path = swept(a, b)
+    assert path[10, 20] and path[11, 25] and not path[20, 20]
+
+
+def test_the_backend_takes_the_task_rule_from_the_spec():
+    backend = GeometricBackend(*configs_from_spec(SPEC), task_rule=SPEC.verifier.task_rule)
+    ids, depth, insts = push_path()
+    frames = np.zeros((1, *ids.shape, 3), np.uint8)
+    judged = backend.verify("push", frames, ids[None], [insts], depth[None], [])
+    assert judged.decision == "execute" and judged.selected == 0
+    ids, depth, insts = push_path(obstacle=(52, 40))            # only the pushed block touches the object
+    assert backend.verify("push", frames, ids[None], [insts], depth[None], []).decision == "escalate"
+    assert "push_to_zone" in backend.model
+    with pytest.raises(ValueError, match="unknown task rule"):
+        GeometricBackend(task_rule="stack_blocks")
