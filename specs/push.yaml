@@ -24,7 +24,7 @@ action:
   step: >-
     move the pusher in a straight line toward the waypoint (at most max_step_m metres); a block the
     pusher disk runs into is pushed along (it translates and turns), anything else it touches is a collision
-  max_step_m: 0.1
+  max_step_m: 0.12
 
 proprio:
   names: [x, y]   # the pusher's centre (metres, table frame)
@@ -60,17 +60,28 @@ verifier:
     min_area_px: 4
     reference_blur_sigmas: [0.0, 0.5, 0.8, 1.1, 1.5, 2.0]
   geometry:
+    # push_to_zone (services/verifier/push_rule.py): success when at least min_in_zone_frac of the last
+    # predicted frame's block pixels lie in the goal zone; collision when the pusher's or the block's mask
+    # comes within touch_px of an object's mask in any frame (planar: depth is not consulted)
     touch_px: 1
-    # push_to_zone: success when at least this share of the last predicted frame's block pixels lie in
-    # the goal zone; collision when the pusher's or the block's mask comes within collision_margin_m of
-    # a distractor's mask in any frame
-    in_zone_frac: 0.6
-    collision_margin_m: 0.01
     min_target_px: 4
+    min_in_zone_frac: 0.6
     clearance_px: 8.0
     w_clearance: 0.8
 
-# Top-down: camera 1.0 m above the table; the tallest thing (the pusher) tops out 0.04 m above it.
+# Top-down: camera 1.0 m above the table; nothing occludes anything but the pusher, which is above all it
+# touches, so depth is camera height minus a per-role height (the `plane` depth backend; exact here:
+# sim/push/scene.py renders these heights, every push distractor file has height 0.03).
 depth:
   near_m: 0.9
-  far_m: 1.05
+  far_m: 1.0
+  plane:
+    camera_height_m: 1.0
+    heights_m: {robot: 0.04, target: 0.03, goal: 0.0, object: 0.03}
+
+# Per-spec defaults of REOI_* settings (the environment still wins); paths relative to the repo root.
+settings:
+  world_model_checkpoint: checkpoints/push/world_model
+  world_model_substep_m: 0
+  depth_backend: plane
+  segmentation_prototypes: checkpoints/push/prototypes.json
