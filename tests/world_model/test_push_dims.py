@@ -48,3 +48,24 @@ def test_config_refuses_a_gripper_inside_the_position_or_outside_the_vector():
 
 def test_no_grasp_events_without_a_gripper():
     assert not gripper_events(np.ones((2, 3, 2), np.float32), np.ones((2, 4, 2), np.float32)).any()
+
+
+TOP_DOWN = [[160.0, 0.0, 0.0, 48.0], [0.0, -160.0, 0.0, 48.0], [0.0, 0.0, 0.0, 1.0]]
+
+
+def test_planar_spatial_features_project_points_on_the_table():
+    from services.world_model.model.spatial import SpatialActionFeatures
+
+    cfg = planar_config(camera_projection=TOP_DOWN, robot_base=[0.0, 0.0, 0.0], spatial_features=3)
+    spatial = SpatialActionFeatures(cfg)
+    uv = spatial.project(torch.tensor([[0.1, 0.1]]))
+    assert torch.allclose(uv, torch.tensor([[64.0, 32.0]]))
+    feats = spatial(torch.tensor([[[0.1, 0.1]]]), torch.tensor([[[0.0, 0.0]]]))
+    assert feats.shape == (1, 1, 144, 3)
+    hottest = int(feats[0, 0, :, 0].argmax())        # the patch whose centre is nearest (64, 32): row 3, col 7
+    assert divmod(hottest, 12) == (3, 7)
+    torch.manual_seed(0)
+    runtime = WorldModelRuntime(WorldModel(cfg))
+    obs = np.zeros((1, 96, 96, 3), np.uint8)
+    out = runtime.rollout_numpy(obs, np.zeros((2, 3, 2), np.float32), np.zeros(2, np.float32), substep_m=0.05)
+    assert out["frames"].shape == (2, 3, 96, 96, 3)

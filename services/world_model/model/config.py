@@ -118,8 +118,9 @@ class WorldModelConfig:
                              f"{self.gripper_index}")
         if self.max_step_m <= 0:
             raise ValueError("max_step_m must be > 0")
-        if self.camera_projection is not None and self.position_dims != 3:
-            raise ValueError("spatial action features (camera_projection) need 3-d positions (position_dims 3)")
+        if self.camera_projection is not None and self.position_dims not in (2, 3):
+            raise ValueError("spatial action features (camera_projection) need 2-d (on the table, z = 0) or 3-d "
+                             "positions (position_dims 2 or 3)")
         if self.spatial_features not in (2, 3):
             raise ValueError("spatial_features must be 2 or 3")
         if self.spatial_sigma_px <= 0:

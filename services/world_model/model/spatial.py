@@ -7,7 +7,9 @@ the camera's calibration in the config, each patch token also gets
   arm:   the same of the distance from c to the image segment from the arm's mount to uv,
   start: (spatial_features=3) the point heat of where the gripper is when the action starts,
 so "draw the gripper here, the arm along there, bring what the gripper holds from there" is local or one
-attention hop. Shapes: actions B,T,4 raw (x, y, z, g), starts B,T,3 -> features B,T,P,spatial_features.
+attention hop. Shapes: actions B,T,A raw (kitchen: x, y, z, g), starts B,T,position_dims -> features
+B,T,P,spatial_features. The first cfg.position_dims action entries are the position; 2-d positions are
+points on the table plane (z = 0), e.g. a top-down pusher's.
 """
 
 from __future__ import annotations
@@ -31,9 +33,12 @@ class SpatialActionFeatures(nn.Module):
         self.register_buffer("base_uv", self.project(torch.tensor(cfg.robot_base, dtype=torch.float32)))  # 2
         self.inv_two_sigma2 = 1.0 / (2 * cfg.spatial_sigma_px**2)
         self.with_start = cfg.spatial_features == 3
+        self.position_dims = cfg.position_dims
 
     def project(self, xyz: torch.Tensor) -> torch.Tensor:
-        """xyz: ...,3 world metres -> ...,2 pixel (u right, v down)."""
+        """xyz: ...,3 world metres (or ...,2 on the table plane, z = 0) -> ...,2 pixel (u right, v down)."""
+        if xyz.shape[-1] < 3:
+            xyz = torch.cat([xyz, xyz.new_zeros(*xyz.shape[:-1], 3 - xyz.shape[-1])], -1)
         h = torch.cat([xyz, torch.ones_like(xyz[..., :1])], -1) @ self.projection.T
         return h[..., :2] / h[..., 2:].clamp_min(1e-3)
 
@@ -44,13 +49,14 @@ class SpatialActionFeatures(nn.Module):
 
     def forward(self, actions: torch.Tensor, starts: torch.Tensor | None = None) -> torch.Tensor:
         """actions: B,T,4 raw; starts: B,T,3 gripper positions when each action starts -> B,T,P,S."""
-        uv = self.project(actions[..., :3])[..., None, :]  # B,T,1,2
+        pd = self.position_dims
+        uv = self.project(actions[..., :pd])[..., None, :]  # B,T,1,2
         seg = uv - self.base_uv  # B,T,1,2
         rel = self.centres - self.base_uv  # P,2
         t = ((rel * seg).sum(-1) / (seg * seg).sum(-1).clamp_min(1e-6)).clamp(0, 1)  # B,T,P
         closest = self.base_uv + t[..., None] * seg
         arm = ((self.centres - closest) ** 2).sum(-1)
-        feats = [self.heat(actions[..., :3]), torch.exp(-arm * self.inv_two_sigma2)]
+        feats = [self.heat(actions[..., :pd]), torch.exp(-arm * self.inv_two_sigma2)]
         if self.with_start:
             if starts is None:
                 raise ValueError("spatial_features=3 needs the gripper's start positions")

@@ -66,8 +66,9 @@ class WorldModel(nn.Module):
         emb = self.action_encoder(self.norm_action(actions))
         if self.spatial is None:
             return emb
-        first = actions[:, :1, :3] if start is None else start  # spatial features need 3-d positions (config)
-        starts = torch.cat([first, actions[:, :-1, :3]], 1)
+        pd = self.cfg.position_dims
+        first = actions[:, :1, :pd] if start is None else start
+        starts = torch.cat([first, actions[:, :-1, :pd]], 1)
         p = self.cfg.num_patches
         return torch.cat([emb[:, :, None].expand(-1, -1, p, -1), self.spatial(actions, starts)], -1)
 
