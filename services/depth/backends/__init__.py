@@ -10,6 +10,7 @@ from services.depth.backends.base import DepthBackend
 BACKENDS = {
     "embedded": "services.depth.backends.embedded:EmbeddedDepth",
     "depth_anything": "services.depth.backends.depth_anything:DepthAnythingDepth",
+    "plane": "services.depth.backends.plane:PlaneDepth",
 }
 KNOWN_BACKENDS = tuple(BACKENDS)
 

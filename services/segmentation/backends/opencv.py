@@ -24,6 +24,8 @@ Instances are numbered 1..n by label (shared.constants.LABELS order), then by de
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 
@@ -52,8 +54,9 @@ _KNOWN_MARGIN = np.ones((5, 5), np.uint8)   # dilating known instances by it: pa
 class OpenCVSegmentation(SegmentationBackend):
     name = "opencv"
 
-    def __init__(self, prototypes: Prototypes | None = None, max_distance: float = MAX_DISTANCE):
+    def __init__(self, prototypes: Prototypes | None = None, max_distance: float = MAX_DISTANCE, source: str | None = None):
         self.prototypes = prototypes or Prototypes.load()
+        self._source = source
         self.colours = ColourModel(self.prototypes, max_distance)
         self.max_distance = max_distance
         classes = self.prototypes.classes
@@ -69,9 +72,18 @@ class OpenCVSegmentation(SegmentationBackend):
         self._group_of_class[UNKNOWN] = self._unknown_group
         self._table_kernel = np.ones((TABLE_CLOSE_PX, TABLE_CLOSE_PX), np.uint8)
 
+    @classmethod
+    def from_settings(cls, settings) -> "OpenCVSegmentation":
+        """The colour prototypes of `settings.segmentation_prototypes` (a spec's own), else the kitchen's."""
+        if settings.segmentation_prototypes is None:
+            return cls()
+        path = Path(settings.segmentation_prototypes)
+        return cls(Prototypes.load(path), source=path.name)
+
     @property
     def model(self) -> str:
-        return f"colour-prototypes({len(self.prototypes.classes)} classes, max_distance={self.max_distance:g})"
+        source = f", {self._source}" if self._source else ""
+        return f"colour-prototypes({len(self.prototypes.classes)} classes, max_distance={self.max_distance:g}{source})"
 
     def spec_mismatches(self, spec) -> list[str]:
         """The spec's labels (all but the catch-all `object` role) must be instances these colour prototypes
