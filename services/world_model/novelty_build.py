@@ -6,7 +6,8 @@ scene seeds `seed`, `seed`+1, ...: the first frame and the frames after each ste
 bank is built the same way from its own encoder) are reduced to a greedy coreset of `size` latents.
 Threshold: the `quantile` of the highest patch distance per frame over `calib_scenes` other clean scenes
 (seeds `calib_seed`...), so about 1 - quantile of clean frames have one patch above ratio 1.0.
-No distractor file is read: nothing here can tune on a report set.
+No distractor file is read: nothing here can tune on a report set. Another embodiment passes its own clean
+frames: `build_bank(backend, cfg, frames=fn)` with fn(seed, scenes, stride) -> F,H,W,3 uint8 (e.g. sim/push's).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -63,9 +65,12 @@ def encode_all(backend, frames: np.ndarray, batch: int = 64) -> np.ndarray:
     return np.concatenate([backend.encode_patches(frames[i:i + batch]) for i in range(0, len(frames), batch)])
 
 
-def build_bank(backend, cfg: BankConfig, log=print) -> NoveltyBank:
+def build_bank(backend, cfg: BankConfig, log=print,
+               frames: Callable[[int, int, int], np.ndarray] | None = None) -> NoveltyBank:
+    """frames(seed, scenes, stride) -> F,H,W,3 uint8 clean frames (default: the kitchen simulator's clean_frames)."""
+    frames = frames or clean_frames
     started = time.perf_counter()
-    patches = encode_all(backend, clean_frames(cfg.seed, cfg.scenes, cfg.frame_stride))
+    patches = encode_all(backend, frames(cfg.seed, cfg.scenes, cfg.frame_stride))
     grid = tuple(int(v) for v in patches.shape[1:3])
     flat = patches.reshape(-1, patches.shape[-1])
     log(f"{len(flat)} patch latents ({patches.shape[0]} frames of {cfg.scenes} scenes, grid {grid}, "
@@ -73,7 +78,7 @@ def build_bank(backend, cfg: BankConfig, log=print) -> NoveltyBank:
     keep = greedy_coreset(flat, cfg.size, cfg.coreset_seed)
     bank = flat[keep]
     log(f"coreset: {len(bank)} latents ({bank.nbytes / 2**20:.2f} MB) in {time.perf_counter() - started:.1f} s")
-    calib = encode_all(backend, clean_frames(cfg.calib_seed, cfg.calib_scenes, cfg.frame_stride))
+    calib = encode_all(backend, frames(cfg.calib_seed, cfg.calib_scenes, cfg.frame_stride))
     per_frame = nearest_distances(calib.reshape(-1, calib.shape[-1]), bank).reshape(len(calib), -1).max(1)
     threshold = float(np.quantile(per_frame, cfg.quantile))
     log(f"threshold {threshold:.4f} = q{cfg.quantile:g} of the highest patch distance of {len(calib)} clean frames")

@@ -69,3 +69,23 @@ def test_planar_spatial_features_project_points_on_the_table():
     obs = np.zeros((1, 96, 96, 3), np.uint8)
     out = runtime.rollout_numpy(obs, np.zeros((2, 3, 2), np.float32), np.zeros(2, np.float32), substep_m=0.05)
     assert out["frames"].shape == (2, 3, 96, 96, 3)
+
+
+def test_a_novelty_bank_from_another_embodiments_clean_frames():
+    from services.world_model.novelty_build import BankConfig, build_bank
+
+    class Patches:
+        name, model = "stub", "stub"
+
+        def encode_patches(self, frames):
+            return frames[:, ::48, ::48].astype(np.float32)          # F,2,2,3 "patches"
+
+    asked = []
+
+    def frames(seed, scenes, stride):
+        asked.append(seed)
+        return np.random.default_rng(seed).integers(0, 255, (scenes, 96, 96, 3), dtype=np.uint8)
+
+    bank = build_bank(Patches(), BankConfig(scenes=3, seed=0, calib_scenes=2, calib_seed=100, size=5),
+                      log=lambda *_: None, frames=frames)
+    assert asked == [0, 100] and bank.grid == (2, 2) and len(bank.bank) == 5
