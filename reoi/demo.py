@@ -57,17 +57,16 @@ class DemoScene:
         return [(r.rgb, r.record) for r in (self.sim.rollout(plan) for plan in self.plans)]
 
 
-def make_scene(seed: int = DEMO_SEED, plans: int = DEMO_PLANS, steps: int = DEMO_STEPS) -> DemoScene:
-    """A simulator scene with novel distractors and `plans` candidate plans of `steps` actions."""
-    from sim.distractor_spec import load_distractors
-    from sim.plans import sample_plans
-    from sim.simulator import Simulator
+def make_scene(seed: int | None = None, plans: int = DEMO_PLANS, steps: int = DEMO_STEPS) -> DemoScene:
+    """A scene of the current spec's simulator (sim/embodiments.py: the kitchen's, or push's) with novel
+    distractors from its default file and `plans` candidate plans of `steps` actions; seed None: its demo seed."""
+    from sim.embodiments import current
 
-    sim = Simulator.from_seed(seed, distractors=load_distractors(DISTRACTOR_FILE))
-    obs = sim.observe()
-    sampled, modes = sample_plans(sim.scene.layout, plans, np.random.default_rng(seed), horizon=steps, start=obs.proprio[:3])
-    proprio = [round(float(v), 4) for v in obs.proprio]
-    return DemoScene(sim=sim, observation=obs.rgb, proprio=proprio, plans=sampled, modes=modes)
+    emb = current()
+    seed = emb.demo_seed if seed is None else seed
+    distractors = DISTRACTOR_FILE if emb.name == "kitchen" else emb.distractors
+    sim, observation, proprio, sampled, modes = emb.demo_scene(seed, plans, steps, distractors)
+    return DemoScene(sim=sim, observation=observation, proprio=proprio, plans=sampled, modes=modes)
 
 
 # ---- running it --------------------------------------------------------------------------------
@@ -89,7 +88,7 @@ def _without_frames(answer: dict) -> dict:
     return {**answer, "plans": plans}
 
 
-def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: float = 300.0) -> dict:
+def run_demo(seed: int | None = None, out_dir: Path = OUT_DIR, ready_timeout_s: float = 300.0) -> dict:
     """Start the stack, ask once, write request.json / decision.json / report.html; -> the decision."""
     import httpx
 
@@ -125,7 +124,8 @@ def run_demo(seed: int = DEMO_SEED, out_dir: Path = OUT_DIR, ready_timeout_s: fl
 
 
 def demo(
-    seed: int = typer.Option(DEMO_SEED, help="simulator scene seed (the default scene's distractor is detected)"),
+    seed: int = typer.Option(None, help="simulator scene seed (default: the spec's demo scene, whose distractor "
+                             f"is detected; kitchen {DEMO_SEED})"),
     out: Path = typer.Option(OUT_DIR, help="folder for request.json, decision.json, report.html, images/ and logs/"),
     spec: SpecOption = None,
 ) -> None:

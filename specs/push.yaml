@@ -34,7 +34,7 @@ plans:
   max_steps: 32   # T
 
 labels:
-  - {name: pusher, role: robot, prompts: [pusher, robot]}
+  - {name: robot, role: robot, prompts: [pusher, robot]}   # the round pusher (instance "robot" in the prototypes)
   - {name: block, role: target, prompts: [block]}
   - {name: goal zone, role: goal, prompts: [goal zone]}
   - {name: object, role: object, prompts: [object]}

@@ -17,7 +17,6 @@ from pathlib import Path
 import typer
 
 from shared.settings import REPO_ROOT, Settings
-from sim.distractor_spec import DEFAULT_FILE
 
 REPORT_TRIALS = 3          # trials whose frames go into the HTML report
 DEFAULT_REPORT = REPO_ROOT / "out" / "bench"
@@ -51,20 +50,24 @@ def open_system(gateway: str | None, in_process: bool, log_dir: Path, api_key: s
 
 
 async def run_benchmark(system, trials: int, seed: int, distractors: Path, plans: int, horizon: int,
-                        progress: bool = True) -> tuple[dict, list]:
-    """-> (summary dict, TrialOutputs); the first REPORT_TRIALS keep their frames for the report."""
+                        progress: bool = True, trial_maker=None) -> tuple[dict, list]:
+    """-> (summary dict, TrialOutputs); the first REPORT_TRIALS keep their frames for the report.
+    `trial_maker`: the embodiment's make_trial (sim.embodiments; default the current spec's)."""
     from tqdm import tqdm
 
     from sim.bench.methods import Methods
     from sim.bench.runner import run_trial, summarize
     from sim.bench.trials import trial_seeds
     from sim.distractor_spec import load_distractors
+    from sim.embodiments import current
 
+    trial_maker = trial_maker or current().make_trial
     specs, methods, outputs = load_distractors(distractors), Methods(system), []
     start = time.perf_counter()
     try:
         for i, s in enumerate(tqdm(trial_seeds(seed, trials), desc="trials", disable=not progress)):
-            outputs.append(await run_trial(i, s, specs, plans, horizon, methods, keep=i < REPORT_TRIALS))
+            outputs.append(await run_trial(i, s, specs, plans, horizon, methods, keep=i < REPORT_TRIALS,
+                                           trial_maker=trial_maker))
     finally:
         await system.aclose()
     summary = summarize([o.row for o in outputs], seed, str(distractors), plans, horizon)
@@ -78,8 +81,9 @@ async def run_benchmark(system, trials: int, seed: int, distractors: Path, plans
 def bench(
     trials: int = typer.Option(50, help="random task configurations"),
     seed: int = typer.Option(0, help="master seed: the trials' scene seeds are drawn from it"),
-    distractors: Path = typer.Option(DEFAULT_FILE, exists=True, dir_okay=False,
-                                     help="distractor file (sim/distractors/*.json)"),
+    distractors: Path = typer.Option(None, exists=True, dir_okay=False,
+                                     help="distractor file (default: the spec's simulator's default.json: "
+                                     "sim/distractors/ for the kitchen, sim/push/distractors/ for push)"),
     plans: int = typer.Option(8, help="K candidate plans per trial"),
     horizon: int = typer.Option(8, help="T steps per plan"),
     json_out: Path = typer.Option(None, "--json", help="write the summary JSON here"),
@@ -89,14 +93,16 @@ def bench(
     api_key: str = typer.Option(None, envvar="REOI_API_KEY", help="robot key for --gateway (`reoi keys add NAME`)"),
     progress: bool = typer.Option(True, help="show a progress bar"),
     spec: str = typer.Option(None, "--spec", help="task spec: a name in specs/ or a YAML path (default REOI_SPEC, "
-                             "else kitchen); the simulator's scenes are the kitchen's"),
+                             "else kitchen); its simulator (sim/embodiments.py) makes the scenes"),
 ) -> None:
     """Reproduce the paper's Table 1 (prediction quality) and Table 2 (planning) in simulation."""
     from reoi.spec_option import apply_spec
     from sim.bench.report import print_tables, write_html
 
-    apply_spec(spec)
+    from sim.embodiments import current
 
+    apply_spec(spec)
+    distractors = distractors or current().distractors
     report.mkdir(parents=True, exist_ok=True)
     with open_system(gateway, in_process, report, api_key) as system:
         summary, outputs = asyncio.run(run_benchmark(system, trials, seed, distractors, plans, horizon, progress))

@@ -115,17 +115,19 @@ def target_centroid(frame: np.ndarray) -> tuple[float, float] | None:
     return float(xs.mean()), float(ys.mean())
 
 
-def target_end_errors(pred: np.ndarray, truth: np.ndarray) -> tuple[list[float], int, int]:
+def target_end_errors(pred: np.ndarray, truth: np.ndarray, centroid=None) -> tuple[list[float], int, int]:
     """pred, truth: K,T,H,W,3 -> (per plan whose true last frame shows the target: pixel distance between the
     predicted and true target centroids in the last frame, lost = how many of those predictions show no target,
-    visible = how many plans counted). Says whether the world model moved the target where it really goes."""
+    visible = how many plans counted). Says whether the world model moved the target where it really goes.
+    `centroid`: frame -> target centroid or None (default target_centroid, the kitchen's pepper)."""
+    centroid = centroid or target_centroid
     errors, lost, visible = [], 0, 0
     for p, t in zip(pred, truth):
-        ct = target_centroid(t[-1])
+        ct = centroid(t[-1])
         if ct is None:
             continue
         visible += 1
-        cp = target_centroid(p[-1])
+        cp = centroid(p[-1])
         if cp is None:
             lost += 1
         else:

@@ -40,7 +40,7 @@ def _quality(pred: np.ndarray, trial: Trial) -> dict:
     masks = (trial.true_instances >= FIRST_DISTRACTOR_ID).reshape(-1, *truth.shape[2:4])
     id_p, id_t = M.inpaint_out(flat_p, M.dilate_masks(masks)), M.inpaint_out(flat_t, M.dilate_masks(masks))
     s_full = M.ssim(flat_p, flat_t).reshape(k, t)
-    ends, lost, visible = M.target_end_errors(pred, truth)
+    ends, lost, visible = M.target_end_errors(pred, truth, trial.target_centroid)
     return {"target_end_error_px": float(np.mean(ends)) if ends else float("nan"),
             "target_lost_rate": lost / visible if visible else float("nan"),"ssim_full": float(s_full.mean()), "ssim_id": float(M.ssim(id_p, id_t).mean()),
             "psnr_full": float(M.psnr(flat_p, flat_t).mean()), "psnr_id": float(M.psnr(id_p, id_t).mean()),
@@ -77,8 +77,10 @@ def _diagnostics(trial: Trial, reoi: Choice, composited: np.ndarray, inpainted: 
     return out
 
 
-async def run_trial(index: int, seed: int, specs, plans: int, horizon: int, methods: Methods, keep: bool) -> TrialOutput:
-    trial = make_trial(index, seed, specs, plans, horizon)
+async def run_trial(index: int, seed: int, specs, plans: int, horizon: int, methods: Methods, keep: bool,
+                    trial_maker=make_trial) -> TrialOutput:
+    """`trial_maker`: the embodiment's make_trial (sim.embodiments; default the kitchen's)."""
+    trial = trial_maker(index, seed, specs, plans, horizon)
     choices = await methods.run(trial)
     frames, inpainted = {}, None
     for mode in PREDICTORS:

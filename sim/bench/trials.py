@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -32,6 +32,7 @@ class Trial:
     true_depth: np.ndarray       # K,T,H,W float32
     records: list[EpisodeRecord]  # per plan: what executing it does
     clean_observation: np.ndarray  # H,W,3 uint8: the same scene without its distractors
+    target_centroid: Callable[[np.ndarray], tuple[float, float] | None] | None = None  # None: the kitchen's pepper
 
     @property
     def good(self) -> np.ndarray:
@@ -84,3 +85,13 @@ def make_trial(index: int, seed: int, specs, plans: int, horizon: int) -> Trial:
         true_depth=np.stack([r.depth for r in rolls]).astype(np.float32), records=[r.record for r in rolls],
         clean_observation=clean.observe().rgb,
     )
+
+
+def demo_scene(seed: int, plans: int, steps: int, distractor_file):
+    """The kitchen's demo scene -> (simulator at the observed state, observation, proprio, plans K,T,4, modes)."""
+    from sim.distractor_spec import load_distractors
+
+    sim = Simulator.from_seed(seed, distractors=load_distractors(distractor_file))
+    obs = sim.observe()
+    sampled, modes = sample_plans(sim.scene.layout, plans, np.random.default_rng(seed), horizon=steps, start=obs.proprio[:3])
+    return sim, obs.rgb, [round(float(v), 4) for v in obs.proprio], sampled, modes

@@ -18,16 +18,16 @@ GRID_M = 0.002            # resolution of the distractor clearance map
 _GRID = int(round(2 * S.TABLE_HALF / GRID_M))
 
 
-def clearance_map(scene: S.PushScene) -> np.ndarray | None:
-    """_GRID,_GRID float32: metres from each cell to the nearest distractor (0 inside one), or None."""
-    if not scene.distractors:
-        return None
-    occ = np.zeros((_GRID, _GRID), np.uint8)
+def clearance_maps(scene: S.PushScene) -> list[np.ndarray]:
+    """Per distractor, _GRID,_GRID float32: metres from each cell to it (0 inside it)."""
+    maps = []
     for d in scene.distractors:
+        occ = np.zeros((_GRID, _GRID), np.uint8)
         outline = footprint(d)
         pts = np.stack([(outline[:, 0] + S.TABLE_HALF) / GRID_M, (S.TABLE_HALF - outline[:, 1]) / GRID_M], -1)
         cv2.fillPoly(occ, [np.round(pts * 16).astype(np.int32)], 1, shift=4)
-    return cv2.distanceTransform((occ == 0).astype(np.uint8), cv2.DIST_L2, 5) * GRID_M
+        maps.append(cv2.distanceTransform((occ == 0).astype(np.uint8), cv2.DIST_L2, 5) * GRID_M)
+    return maps
 
 
 def _lookup(cmap: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -42,10 +42,8 @@ def _block_outline(block: tuple[float, float, float], per_side: int = 12) -> np.
     return np.concatenate([corners[i] + t * (corners[(i + 1) % 4] - corners[i]) for i in range(4)])
 
 
-def touches(cmap: np.ndarray | None, pusher: np.ndarray, block: tuple[float, float, float], margin: float = 0.0) -> bool:
-    """Whether the pusher disk or the block comes within `margin` metres of a distractor."""
-    if cmap is None:
-        return False
+def touches(cmap: np.ndarray, pusher: np.ndarray, block: tuple[float, float, float], margin: float = 0.0) -> bool:
+    """Whether the pusher disk or the block comes within `margin` metres of the distractor of `cmap`."""
     if _lookup(cmap, pusher) <= S.PUSHER_RADIUS + margin:
         return True
     return bool((_lookup(cmap, _block_outline(block)) <= margin + GRID_M * 0.5).any())
@@ -97,19 +95,18 @@ def cap(start: np.ndarray, waypoint: np.ndarray) -> np.ndarray:
     return target
 
 
-def step(scene: S.PushScene, waypoint: np.ndarray, cmap: np.ndarray | None, margin: float = 0.0) -> bool:
-    """Moves scene's pusher (and block) one action in place -> whether a distractor was touched."""
+def step(scene: S.PushScene, waypoint: np.ndarray, cmaps: list[np.ndarray], margin: float = 0.0) -> set[int]:
+    """Moves scene's pusher (and block) one action in place -> indices of the distractors touched."""
     start = np.asarray(scene.pusher, dtype=np.float64)
     end = cap(start, waypoint)
     n = max(1, int(np.ceil(np.hypot(*(end - start)) / SUBSTEP_M)))
-    hit = False
+    hit: set[int] = set()
     block = scene.block
     direction = (end - start) / max(float(np.hypot(*(end - start))), 1e-12)
     for j in range(1, n + 1):
         p = start + (end - start) * (j / n)
         block = resolve(p, block, direction)
         block = resolve(p, block, direction)
-        if cmap is not None and not hit:
-            hit = touches(cmap, p, block, margin)
+        hit |= {i for i, cmap in enumerate(cmaps) if i not in hit and touches(cmap, p, block, margin)}
     scene.pusher, scene.block = (float(end[0]), float(end[1])), block
     return hit

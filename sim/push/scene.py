@@ -30,7 +30,7 @@ REACH = TABLE_HALF - PUSHER_RADIUS  # the pusher's centre stays within [-REACH, 
 IN_ZONE_FRAC = 0.6                # success: this share of the block's area ends inside the goal zone
 
 TABLE_ID, PUSHER_ID, BLOCK_ID, GOAL_ID = 0, 1, 2, 3
-FIRST_DISTRACTOR_ID = 10
+FIRST_DISTRACTOR_ID = 7                # the kitchen's (sim.scene), so the bench's masks read both
 
 TABLE_RGB = (206, 202, 192)
 PUSHER_RGB = (40, 84, 206)
