@@ -101,3 +101,50 @@ def distractors_command(
 from services.world_model.evaluate import eval_world_model  # noqa: E402
 
 app.command("eval-world-model")(eval_world_model)
+
+
+@app.command("push-generate")
+def push_generate(
+    out: Path = typer.Option(..., help="output directory (manifest.json + shard_XXX.npz, push shapes: 96x96, 2-d)"),
+    demos: int = typer.Option(1500, help="scripted pushes and bench-sampler plans (kind 0)"),
+    explore: int = typer.Option(700, help="random waypoint trajectories (kind 1)"),
+    steps: int = typer.Option(12, help="actions per trajectory (T); T+1 frames"),
+    seed: int = typer.Option(0, help="master seed (scene seeds are drawn from it)"),
+) -> None:
+    """Write a push training dataset (sim/push/dataset.py; no distractors: those stay novel)."""
+    from sim.push.dataset import write_dataset
+
+    manifest = write_dataset(out, demos, explore, steps=steps, seed=seed)
+    typer.echo(f"wrote {manifest.episodes} push episodes x {steps} steps in {len(manifest.shards)} shards to {out}")
+
+
+@app.command("push-eval-world-model")
+def push_eval_world_model(
+    checkpoint: Path = typer.Option(Path("checkpoints/push/world_model"), help="push world-model checkpoint folder"),
+    scenes: int = typer.Option(24, help="held-out scenes"),
+    distractors: Path = typer.Option(Path("sim/push/distractors/default.json"), help="novel distractor file"),
+    data: Optional[Path] = typer.Option(None, help="training data whose scene seeds are excluded"),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="write the metrics here"),
+    strip: Path = typer.Option(Path("out/push_wm_strip.png"), help="PNG strip: truth/prediction, without/with distractors"),
+    threads: int = typer.Option(1, help="torch intra-op threads"),
+) -> None:
+    """Push world model vs the push simulator, 8 steps: SSIM per step, without and with novel distractors."""
+    import json
+
+    from sim.push.evaluate import evaluate
+    from services.world_model.evaluate import save_strip
+
+    report, arrays = evaluate(checkpoint, scenes, 8, distractors, data, threads)
+    ind, wd = report["in_distribution"], report["with_distractors"]
+    for t in range(8):
+        typer.echo(f"step {t + 1}: SSIM {ind['ssim_by_step'][t]:.3f} in distribution, {wd['ssim_by_step'][t]:.3f} with "
+                   f"distractors; distractor-region MAE {ind['distractor_region_mae_by_step'][t]:.1f} / "
+                   f"{wd['distractor_region_mae_by_step'][t]:.1f}")
+    typer.echo(f"block in the last frame: shown {ind['block_shown_last_frame']:.2f}, error "
+               f"{ind['block_error_px_last_frame']:.1f} px (in distribution)")
+    strip.parent.mkdir(parents=True, exist_ok=True)
+    typer.echo(f"wrote {save_strip(arrays, strip)}")
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(report, indent=2) + "\n")
+        typer.echo(f"wrote {json_out}")
