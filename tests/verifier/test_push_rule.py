@@ -90,3 +90,21 @@ def test_the_backend_takes_the_task_rule_from_the_spec():
     assert "push_to_zone" in backend.model
     with pytest.raises(ValueError, match="unknown task rule"):
         GeometricBackend(task_rule="stack_blocks")
+
+
+def test_rims_meeting_only_at_a_corner_do_not_touch():
+    from services.verifier.push_rule import disc
+
+    assert disc(1).tolist() == [[0, 1, 0], [1, 1, 1], [0, 1, 0]] and disc(0).tolist() == [[1]]
+    robot = np.zeros((H, W), bool)
+    robot[10:14, 10:14] = True
+    corner = np.zeros((H, W), bool)
+    corner[14:18, 14:18] = True                          # diagonal neighbour of the robot's corner pixel only
+    ids = np.where(robot, ROBOT, 0).astype(np.int32)
+    insts = [Instance(id=ROBOT, label="robot", name="robot", score=1.0, bbox=[10, 10, 14, 14], area=16)]
+    layer = Collider(9, "object", corner, np.ones((H, W), np.float32))
+    verdict = judge_push_plan(0, ids[None], np.ones((1, H, W), np.float32), [insts], [layer], CFG)
+    assert verdict.status != "unsafe", verdict.reason
+    layer = Collider(9, "object", np.roll(robot, 4, axis=0), np.ones((H, W), np.float32))   # shares a 4-px edge
+    verdict = judge_push_plan(0, ids[None], np.ones((1, H, W), np.float32), [insts], [layer], CFG)
+    assert verdict.status == "unsafe"
