@@ -66,3 +66,20 @@ def test_a_bad_spec_leaves_the_settings_to_spec_of(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("name: [")
     assert Settings(spec=str(path)).depth_backend == "embedded"
+
+
+def test_the_shipped_push_spec_names_its_files_and_its_stages_fit_it():
+    from services.depth.backends.plane import PlaneDepth
+    from services.segmentation.backends.opencv import OpenCVSegmentation
+    from services.verifier.backends.geometric import GeometricBackend
+
+    push = load_spec("push")
+    settings = Settings(spec="push")
+    assert settings.world_model_checkpoint == REPO_ROOT / "checkpoints" / "push" / "world_model"
+    assert settings.depth_backend == "plane" and settings.segmentation_prototypes.is_file()
+    assert PlaneDepth.from_settings(settings).spec_mismatches(push) == []
+    assert OpenCVSegmentation.from_settings(settings).spec_mismatches(push) == []
+    assert GeometricBackend.from_settings(settings).task_rule == "push_to_zone"
+    kitchen = Settings(spec="kitchen")                      # the kitchen keeps its own defaults
+    assert kitchen.world_model_checkpoint == REPO_ROOT / "checkpoints" / "world_model"
+    assert kitchen.segmentation_prototypes is None and kitchen.depth_backend == "embedded"
