@@ -81,3 +81,21 @@ def test_the_spec_picks_the_plane_backend_and_the_servings_take_96_px(settings):
     out = load_serving("inpainting", settings, SPEC).inpaint(InpaintRequest(images=images, masks=encode_array(mask)))
     filled = out.images.to_numpy("images")[0]
     assert filled.shape == (96, 96, 3) and abs(int(filled[25, 65, 1]) - 203) < 20   # the object is gone
+
+
+def test_a_blurred_block_rim_joins_the_block_with_mix_rims():
+    """A world model's blurred block: a ring of red-and-table mixes around it, far from both colours."""
+    import dataclasses
+
+    image = scene()
+    ring = np.zeros((96, 96), bool)
+    ring[27:43, 27:43] = True
+    ring[30:40, 30:40] = False
+    image[ring] = (0.5 * np.array([221, 115, 29]) + 0.5 * np.array([205, 203, 196])).astype(np.uint8)
+    plain = OpenCVSegmentation(Prototypes.load(PROTOTYPES))
+    mixed = OpenCVSegmentation(dataclasses.replace(Prototypes.load(PROTOTYPES), mix_rims=True))
+    for backend, rim_label in ((plain, "object"), (mixed, "target")):
+        ids, instances = backend.segment(image[None])
+        labels = {i.id: i.label for i in instances[0]}
+        assert labels[int(ids[0][28, 35])] == rim_label
+    assert sum(i.label == "object" for i in mixed.segment(image[None])[1][0]) == 1      # the purple object stays

@@ -33,6 +33,7 @@ class Prototypes:
     classes: tuple[Prototype, ...]
     instance_labels: dict[str, str]          # instance name -> label (shared.constants.LABELS)
     shade_range: tuple[float, float]
+    mix_rims: bool = False                   # an unknown blob of mixes of a touching instance's colour is its rim
 
     @classmethod
     def load(cls, path: Path = PROTOTYPES_FILE) -> "Prototypes":
@@ -49,7 +50,7 @@ class Prototypes:
                 raise ValueError(f"{path}: class {proto.name} names unknown instance {proto.instance!r}")
             if proto.max_shade is not None and not low < proto.max_shade <= high:
                 raise ValueError(f"{path}: class {proto.name} has max_shade {proto.max_shade} outside ({low}, {high}]")
-        return cls(classes, dict(data["instances"]), tuple(data["shade_range"]))
+        return cls(classes, dict(data["instances"]), tuple(data["shade_range"]), bool(data.get("mix_rims", False)))
 
     @property
     def instance_names(self) -> tuple[str, ...]:

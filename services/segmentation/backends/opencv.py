@@ -46,9 +46,26 @@ TABLE_CLOSE_PX = 5        # closing kernel of the table mask before its hull
 TEXTURE_WINDOW = 5        # px: window of the unknown-colour density ...
 TEXTURE_DENSITY = 0.4     # ... at which scattered unknown pixels are a patterned object, kept through the opening
 OBJECT_NAME = "object"
+MIX_DISTANCE = 16.0       # RGB units: a pixel this close to the segment between two known colours is their mix ...
+MIX_SHARE = 0.85          # ... and a blob with this share of such mixes of a touching instance's colour is its rim
 
 _CROSS3 = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 _KNOWN_MARGIN = np.ones((5, 5), np.uint8)   # dilating known instances by it: pattern pixels must be >= 3 px away
+
+
+def mix_residual(pixels: np.ndarray, own: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """pixels: M,3, own: A,3, others: C,3 float -> M: each pixel's RGB distance to the nearest segment between
+    one of `own` and one of `others` (an edge pixel covering both surfaces has a colour on that segment)."""
+    best = np.full(len(pixels), np.inf, np.float32)
+    for a in own:
+        for b in others:
+            span = a - b
+            length = float(span @ span)
+            if length < 1.0:
+                continue
+            t = np.clip((pixels - b) @ span / length, 0.0, 1.0)
+            best = np.minimum(best, np.linalg.norm(pixels - (b + t[:, None] * span), axis=1))
+    return best
 
 
 class OpenCVSegmentation(SegmentationBackend):
@@ -71,6 +88,9 @@ class OpenCVSegmentation(SegmentationBackend):
         self._unknown_group = len(self._names) + 1
         self._group_of_class[UNKNOWN] = self._unknown_group
         self._table_kernel = np.ones((TABLE_CLOSE_PX, TABLE_CLOSE_PX), np.uint8)
+        self._class_rgb = np.array([p.rgb for p in classes], np.float32)                      # C,3
+        self._instance_rgb = {name: np.array([p.rgb for p in classes if p.instance == name], np.float32)
+                              for name in self._names}
 
     @classmethod
     def from_settings(cls, settings) -> "OpenCVSegmentation":
@@ -129,6 +149,23 @@ class OpenCVSegmentation(SegmentationBackend):
         flood = np.zeros((free.shape[0] + 2, free.shape[1] + 2), np.uint8)
         cv2.floodFill(free, flood, (0, 0), 2)                                # 2 = reachable from outside
         return free[1:-1, 1:-1] != 2
+
+    def _mix_owner(self, image: np.ndarray, mask: np.ndarray, found: list) -> int | None:
+        """With the prototypes' `mix_rims` (a flat-lit scene, e.g. the push spec's): the index in `found` of the
+        known instance touching an unknown component whose pixels are mostly mixes (within MIX_DISTANCE of the
+        segment between two colours) of that instance's colour and another known colour, or None. A world model's
+        blurred block is a ring of red-and-table mixes, far from both and from BLUR_DISTANCE's test."""
+        if not self.prototypes.mix_rims:
+            return None
+        pixels = image[mask].astype(np.float32)                                   # M,3
+        best, best_share = None, 0.0
+        for n, (label, name, known_mask, _) in enumerate(found):
+            if label == "object" or not contact(mask, known_mask):
+                continue
+            share = float((mix_residual(pixels, self._instance_rgb[name], self._class_rgb) < MIX_DISTANCE).mean())
+            if share > best_share:
+                best, best_share = n, share
+        return best if best_share >= MIX_SHARE else None
 
     def _blur_owner(self, mask: np.ndarray, distance: np.ndarray, found: list) -> int | None:
         """The index in `found` of the known instance an unknown component is a blurred part of, or None.
@@ -218,6 +255,8 @@ class OpenCVSegmentation(SegmentationBackend):
                 continue
             mask = labels == c
             owner = self._blur_owner(mask, distance, found)
+            if owner is None:
+                owner = self._mix_owner(image, mask, found)
             if owner is not None:                                            # a blurred rim, not an object
                 label, name, known_mask, score = found[owner]
                 found[owner] = (label, name, known_mask | mask, score)
