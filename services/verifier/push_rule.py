@@ -4,8 +4,10 @@ Reads only the stages' layers, as judge.py does. Per plan k and step t (id_maps 
   moving    = the robot's instances and the target's (the pushed block) in frame t, and both swept in a straight
               line from their frame t-1 pose (the pusher moves linearly between waypoints, and a step can be
               longer than a small object);
-  colliders = `object` instances of frame t where they persist over the plan (judge.static_objects) and every
-              static layer (a reinserted distractor, its full mask).
+  colliders = `object` instances of frame t where they persist over the plan (judge.static_objects) and were
+              already there in the plan's first frame (an obstacle on the table does not appear mid-push; what
+              does is the world model's smear of the moving block: a blur the segmentation cannot place), and
+              every static layer (a reinserted distractor or observed object, its full mask).
 A plan is unsafe at its first step where `moving` comes within touch_px (Euclidean: at 1 px the 4 side
 neighbours, not the diagonal ones) of a collider on min_contact_px pixels or more. The camera looks straight down on a flat table: nothing is hidden behind anything, and everything
 the pusher or block can touch stands on the same plane, so contact is decided in the image alone and depth is
@@ -95,6 +97,7 @@ def judge_push_plan(
     steps = id_maps.shape[0]
     kernel = disc(cfg.touch_px)
     obstacles = static_objects(id_maps, depth, instances, cfg)
+    obstacles &= obstacles[:1]                       # there from the first frame on
     goal = np.zeros(id_maps.shape[1:], bool)
     before: tuple[np.ndarray, np.ndarray] | None = None
     clearance = 1.0

@@ -108,3 +108,17 @@ def test_rims_meeting_only_at_a_corner_do_not_touch():
     layer = Collider(9, "object", np.roll(robot, 4, axis=0), np.ones((H, W), np.float32))   # shares a 4-px edge
     verdict = judge_push_plan(0, ids[None], np.ones((1, H, W), np.float32), [insts], [layer], CFG)
     assert verdict.status == "unsafe"
+
+
+def test_an_object_that_appears_mid_push_beside_the_block_is_no_obstacle():
+    """The world model's smear of a moving block reads as an `object` next to it from some frame on; an obstacle on
+    the table is there from the first frame (test_the_pushed_block_touching_an_object_is_unsafe)."""
+    ids, depth, insts = push_path()
+    for t in (2, 3):
+        bx = int(np.argwhere(ids[t] == BLOCK)[:, 1].max()) + 1
+        by = int(np.argwhere(ids[t] == BLOCK)[:, 0].min())
+        ids[t][by:by + 6, bx:bx + 3] = OBJECT
+        insts[t] = insts[t] + [Instance(id=OBJECT, label="object", name="object", score=1.0, bbox=[bx, by, bx + 3, by + 6],
+                                        area=18)]
+    verdict = judge_push_plan(0, ids, depth, insts, [], CFG)
+    assert verdict.status == "safe", verdict.reason
