@@ -114,11 +114,13 @@ def test_an_object_that_appears_mid_push_beside_the_block_is_no_obstacle():
     """The world model's smear of a moving block reads as an `object` next to it from some frame on; an obstacle on
     the table is there from the first frame (test_the_pushed_block_touching_an_object_is_unsafe)."""
     ids, depth, insts = push_path()
-    for t in (2, 3):
-        bx = int(np.argwhere(ids[t] == BLOCK)[:, 1].max()) + 1
-        by = int(np.argwhere(ids[t] == BLOCK)[:, 0].min())
-        ids[t][by:by + 6, bx:bx + 3] = OBJECT
-        insts[t] = insts[t] + [Instance(id=OBJECT, label="object", name="object", score=1.0, bbox=[bx, by, bx + 3, by + 6],
-                                        area=18)]
+    assert (ids[1][48:58, 48:58] == BLOCK).all()
+    for t in (1, 2, 3):                                  # beside the block at step 2, then left behind
+        ids[t][48:55, 58:62] = OBJECT
+        insts[t] = insts[t] + [Instance(id=OBJECT, label="object", name="object", score=1.0, bbox=[58, 48, 62, 55],
+                                        area=28)]
     verdict = judge_push_plan(0, ids, depth, insts, [], CFG)
     assert verdict.status == "safe", verdict.reason
+    ids[0][48:55, 58:62] = OBJECT                        # there from the first frame: an obstacle the block touches
+    insts[0] = insts[0] + [insts[1][-1]]
+    assert judge_push_plan(0, ids, depth, insts, [], CFG).status == "unsafe"
