@@ -50,9 +50,10 @@ def open_system(gateway: str | None, in_process: bool, log_dir: Path, api_key: s
 
 
 async def run_benchmark(system, trials: int, seed: int, distractors: Path, plans: int, horizon: int,
-                        progress: bool = True, trial_maker=None) -> tuple[dict, list]:
+                        progress: bool = True, trial_maker=None, trust_missing: str | None = None) -> tuple[dict, list]:
     """-> (summary dict, TrialOutputs); the first REPORT_TRIALS keep their frames for the report.
-    `trial_maker`: the embodiment's make_trial (sim.embodiments; default the current spec's)."""
+    `trial_maker`: the embodiment's make_trial (sim.embodiments; default the current spec's); `trust_missing`:
+    why trust_region is left out from the start (a local world model without a region), None: ask the gateway."""
     from tqdm import tqdm
 
     from sim.bench.methods import Methods
@@ -63,6 +64,7 @@ async def run_benchmark(system, trials: int, seed: int, distractors: Path, plans
 
     trial_maker = trial_maker or current().make_trial
     specs, methods, outputs = load_distractors(distractors), Methods(system), []
+    methods.trust_missing = trust_missing
     start = time.perf_counter()
     try:
         for i, s in enumerate(tqdm(trial_seeds(seed, trials), desc="trials", disable=not progress)):
@@ -104,8 +106,15 @@ def bench(
     apply_spec(spec)
     distractors = distractors or current().distractors
     report.mkdir(parents=True, exist_ok=True)
+    local = Settings()
+    checkpoint = local.world_model_checkpoint
+    trust_missing = None   # a local embedded world model without a trust region: mode trust_region is left out
+    if (gateway is None and local.world_model_backend == "embedded" and (checkpoint / "config.json").exists()
+            and not (checkpoint / "trust_region.safetensors").exists()):
+        trust_missing = f"no trust region in {checkpoint} (build one: `reoi train trust-region`)"
     with open_system(gateway, in_process, report, api_key) as system:
-        summary, outputs = asyncio.run(run_benchmark(system, trials, seed, distractors, plans, horizon, progress))
+        summary, outputs = asyncio.run(run_benchmark(system, trials, seed, distractors, plans, horizon, progress,
+                                                     trust_missing=trust_missing))
     print_tables(summary)
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)

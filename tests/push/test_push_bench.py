@@ -68,6 +68,7 @@ def test_one_push_trial_in_process(spec_env, tmp_path):
     assert result.exit_code == 0, result.output
     s = json.loads(out.read_text())
     assert s["trials"] == 1 and s["distractors_file"].endswith("sim/push/distractors/default.json")
-    assert {"direct", "reoi", "oracle"} <= set(s["planning"])
+    assert set(s["planning"]) == {"direct", "reoi", "oracle"}    # push ships no trust region: left out
+    assert s["trust_region_mode"].startswith("left out: no trust region")
     assert len(s["prediction_quality"]["reoi"]["ssim_full_by_step"]) == 8
     assert np.asarray(s["rows"][0]["methods"]["oracle"]["statuses"]).shape == (4,)
