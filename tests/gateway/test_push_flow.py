@@ -20,7 +20,7 @@ from shared.contracts import ReimagineRequest, SelectRequest
 from shared.settings import Settings
 from tests.services.test_push_stages import PROTOTYPES, scene
 
-SPEC = "tests/spec/push_like.yaml"
+SPEC = str(Path(__file__).resolve().parents[1] / "spec" / "push_like.yaml")
 
 
 @pytest.fixture(scope="module")

@@ -15,8 +15,9 @@ from shared.settings import Settings
 from shared.spec import load_spec
 from shared.tensors import encode_array
 
-SPEC = load_spec("tests/spec/push_like.yaml")
 PROTOTYPES = Path(__file__).resolve().parents[1] / "spec" / "push_like_prototypes.json"
+SPEC_PATH = str(PROTOTYPES.with_name("push_like.yaml"))
+SPEC = load_spec(SPEC_PATH)
 
 
 def scene() -> np.ndarray:
@@ -32,7 +33,7 @@ def scene() -> np.ndarray:
 
 @pytest.fixture
 def settings():
-    return Settings(spec="tests/spec/push_like.yaml", segmentation_prototypes=PROTOTYPES)
+    return Settings(spec=SPEC_PATH, segmentation_prototypes=PROTOTYPES)
 
 
 def test_segmentation_finds_the_push_roles_at_96_px(settings):

@@ -1,5 +1,7 @@
 """Spec fields a second embodiment needs: the `hold` safety rule, `push_to_zone`, plane depth, per-spec settings."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -7,7 +9,7 @@ from gateway.safety import default_safety_plan
 from shared.settings import REPO_ROOT, Settings
 from shared.spec import SpecError, load_spec, parse_spec, spec_path
 
-PUSH_LIKE = "tests/spec/push_like.yaml"
+PUSH_LIKE = str(Path(__file__).resolve().with_name("push_like.yaml"))
 TEXT = spec_path(PUSH_LIKE).read_text()
 
 

@@ -1,5 +1,7 @@
 """The `push_to_zone` task rule on hand-made 96x96 layers: a pusher (robot) pushes a block (target) into a zone."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ from shared.contracts import Instance
 from shared.spec import load_spec
 
 H = W = 96
-SPEC = load_spec("tests/spec/push_like.yaml")
+SPEC = load_spec(Path(__file__).resolve().parents[1] / "spec" / "push_like.yaml")
 _, CFG = configs_from_spec(SPEC)
 ROBOT, BLOCK, ZONE, OBJECT = 1, 2, 3, 4
 LABELS = {ROBOT: ("robot", "robot"), BLOCK: ("target", "block"), ZONE: ("goal", "goal_zone"), OBJECT: ("object", "object")}
