@@ -68,8 +68,9 @@ class WorldModel(nn.Module):
         emb = self.action_encoder(self.norm_action(actions))
         if self.spatial is None:
             return emb
-        first = actions[:, :1, :3] if start is None else start
-        starts = torch.cat([first, actions[:, :-1, :3]], 1)
+        pd = self.cfg.position_dims
+        first = actions[:, :1, :pd] if start is None else start
+        starts = torch.cat([first, actions[:, :-1, :pd]], 1)
         p = self.cfg.num_patches
         return torch.cat([emb[:, :, None].expand(-1, -1, p, -1), self.spatial(actions, starts)], -1)
 
@@ -148,8 +149,10 @@ class WorldModel(nn.Module):
         if not 1 <= ht <= n:
             raise ValueError(f"obs_history must have 1..{n} frames, got {ht}")
         vis = self.encode(obs_history)
-        prop = self.denorm_proprio(self.proprio_head(vis))  # B,Ht,4
-        prop[..., 3] = (prop[..., 3] > 0.5).float()
+        prop = self.denorm_proprio(self.proprio_head(vis))  # B,Ht,proprio_dim
+        g = self.cfg.gripper_index
+        if g is not None:
+            prop[..., g] = (prop[..., g] > 0.5).float()
         if proprio0 is not None:
             prop[:, -1] = proprio0
             if ht == 1:
@@ -161,7 +164,7 @@ class WorldModel(nn.Module):
         vis, prop = vis[:, idx], prop[:, idx]
         hold = prop[:, :1].expand(-1, n - ht, -1)  # padded frames: stay where frame 0 is
         acts = torch.cat([hold, acts], 1)
-        hist_emb = self.embed_actions(acts, prop[:, :1, :3])
+        hist_emb = self.embed_actions(acts, prop[:, :1, : self.cfg.position_dims])
         return vis, self.proprio_encoder(self.norm_proprio(prop)), hist_emb, prop[:, -1]
 
     @torch.inference_mode()
@@ -186,14 +189,16 @@ class WorldModel(nn.Module):
         bounds = [0, *itertools.accumulate(segments or [b])]
         if bounds[-1] != b:
             raise ValueError(f"segments {segments} do not sum to the batch of {b} plans")
+        cfg = self.cfg
         groups: dict[tuple[int, ...], list[int]] = {}
         for lo, hi in zip(bounds[:-1], bounds[1:]):
-            counts = tuple(substep_counts(actions[lo:hi], last[lo:hi], substep_m))
+            counts = tuple(substep_counts(actions[lo:hi], last[lo:hi], substep_m, cfg.position_dims, cfg.max_step_m))
             groups.setdefault(counts, []).extend(range(lo, hi))
         parts = []
         for counts, rows in groups.items():
             pick = slice(None) if len(groups) == 1 else torch.tensor(rows, device=actions.device)
-            sub, keep = subdivide(actions[pick], last[pick], substep_m, list(counts))
+            sub, keep = subdivide(actions[pick], last[pick], substep_m, list(counts), dims=cfg.position_dims,
+                                  gripper=cfg.gripper_index, max_step=cfg.max_step_m)
             parts.append((rows, self._predict_frames(vis[pick], prop_emb[pick], hist_act[pick], last[pick], sub, keep,
                                                        decode_chunk)))
         if len(parts) == 1:
@@ -203,9 +208,9 @@ class WorldModel(nn.Module):
 
     def _predict_frames(self, vis: torch.Tensor, prop_emb: torch.Tensor, hist_act: torch.Tensor, last: torch.Tensor,
                         sub_actions: torch.Tensor, keep: list[int], decode_chunk: int | None = None) -> dict[str, torch.Tensor]:
-        """history_inputs' outputs, the (sub-)actions B,S,4 predicted in turn and the T indices of the plan's
+        """history_inputs' outputs, the (sub-)actions B,S,A predicted in turn and the T indices of the plan's
         steps in S -> rollout's dict."""
-        act_emb = torch.cat([hist_act, self.embed_actions(sub_actions, last[:, None, :3])], 1)
+        act_emb = torch.cat([hist_act, self.embed_actions(sub_actions, last[:, None, : self.cfg.position_dims])], 1)
         _, _, lat, prop = self.unroll(vis, prop_emb, act_emb, need_first=False)
         lat, prop = lat[:, keep], prop[:, keep]
         frames = self.decode_in_chunks(lat, decode_chunk)  # B,T,3,H,W
