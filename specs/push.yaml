@@ -48,7 +48,7 @@ safety_plan:
 
 verifier:
   task_rule: push_to_zone
-  reference_px: 64
+  reference_px: 96
   distractors:
     threshold: 0.4
     w_structure: 0.0

@@ -14,7 +14,7 @@ import numpy as np
 from sim.push import plans as P
 from sim.push.simulator import PushSimulator
 
-BANK = {"scenes": 120, "calib_scenes": 40, "size": 3000}   # a 144-patch grid: 120 scenes give ~86k patches
+BANK = {"scenes": 80, "calib_scenes": 30, "size": 2000}   # a 144-patch grid: 80 scenes give ~58k patches
 
 
 def clean_frames(seed: int, scenes: int, stride: int) -> np.ndarray:

@@ -15,6 +15,7 @@ from sim.push import scene as S
 
 CONTACT_M = S.BLOCK_HALF + S.PUSHER_RADIUS    # pusher centre to block centre when pushing a side's middle
 CLEAR_M = S.BLOCK_HALF * 1.45 + S.PUSHER_RADIUS + 0.01   # passing the block farther than this never touches it
+PRE_M = S.BLOCK_HALF * 1.42 + S.PUSHER_RADIUS + 0.006    # pre-push point behind the block: clear of a turned corner
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -32,9 +33,9 @@ def push_path(start, block, aim, overshoot: float = 0.0, side_bias: float = 0.0)
     """Polyline (list of 2-vectors) of a push that brings the block's centre to `aim` (+ overshoot m)."""
     start, b, aim = np.asarray(start, float), np.asarray(block[:2], float), np.asarray(aim, float)
     u = _unit(aim - b)
-    pre = b - u * (CONTACT_M + 0.012)
+    pre = b - u * PRE_M
     pts = [start]
-    if _seg_dist(b, start, pre) < CLEAR_M:   # the block is in the way: go around it on the start's side
+    if _seg_dist(b, start, pre) < min(CLEAR_M, PRE_M - 0.003):   # the block is in the way: around it, start's side
         perp = np.array([-u[1], u[0]])
         side = np.sign(np.dot(start - b, perp)) or 1.0
         if side_bias:

@@ -19,11 +19,11 @@ IMAGE_SIZE = 96
 TABLE_HALF = 0.3                  # m: the table is [-0.3, 0.3]^2
 PX_PER_M = IMAGE_SIZE / (2 * TABLE_HALF)
 MAX_STEP_M = 0.12                 # one action moves the pusher at most this far
-PUSHER_RADIUS = 0.022
+PUSHER_RADIUS = 0.035
 PUSHER_HEIGHT = 0.04
-BLOCK_HALF = 0.035                # the block is a 7 x 7 cm square
+BLOCK_HALF = 0.045                # the block is a 9 x 9 cm square
 BLOCK_HEIGHT = 0.03
-GOAL_HALF = 0.075                 # the goal zone is a 15 x 15 cm square
+GOAL_HALF = 0.09                  # the goal zone is an 18 x 18 cm square
 CAMERA_HEIGHT = 1.0               # m above the table: depth = CAMERA_HEIGHT - height of the top surface
 HOME = (0.0, -0.22)               # the pusher's default start (specs/push.yaml safety_plan.home)
 REACH = TABLE_HALF - PUSHER_RADIUS  # the pusher's centre stays within [-REACH, REACH]^2

@@ -15,21 +15,21 @@ from sim.push import scene as S
 from sim.push.simulator import PushSimulator
 
 SCENE_TRIES = 20
+PUSH_CLEARANCE_M = 0.02    # the straight push passes every distractor at least this far (a clear good plan exists)
 BLOCK_MIN_RED = 120        # a pixel is the block's red when R exceeds this ...
 BLOCK_RED_MARGIN = 70      # ... and G and B by this much (no push palette or distractor colour is that red)
 BLOCK_MIN_PX = 6
 
 
 def trial_scene(seed: int, specs) -> PushSimulator:
-    """Scene `seed` with distractors that leave the straight push to the goal zone free."""
-    sim = None
+    """Scene `seed` with distractors that leave the straight push to the goal zone free by PUSH_CLEARANCE_M."""
+    scene = None
     for attempt in range(SCENE_TRIES):
-        sim = PushSimulator(S.random_scene(np.random.default_rng([seed, attempt]), specs))
-        scene = sim.scene
+        scene = S.random_scene(np.random.default_rng([seed, attempt]), specs)
         straight = P.pace_path(P.push_path(scene.pusher, scene.block, scene.goal), 12, S.MAX_STEP_M)
-        if not sim.rollout(straight).collision:
+        if not PushSimulator(scene, margin=PUSH_CLEARANCE_M).rollout(straight).collision:
             break
-    return sim
+    return PushSimulator(scene)
 
 
 def block_centroid(frame: np.ndarray) -> tuple[float, float] | None:
