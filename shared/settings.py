@@ -113,8 +113,8 @@ class Settings(BaseSettings):
 
     torch_threads: int = Field(
         1, ge=1, description="intra-op threads per torch service process (1 measured best with six processes on two "
-        "busy cores: at 2, an 8x8 rollout took 32.5 s instead of 3.1 s and 64 depth frames 2.4 s instead of 0.9 s, "
-        "the threads waiting on each other)")
+        "cores: K=8, T=8 at 1 thread 736 ms p50 and 1.77 answers/s for 8 robots; with 2 world-model threads 814 ms "
+        "and 0.59/s; docs/performance.md)")
     world_model_torch_threads: int | None = Field(
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
