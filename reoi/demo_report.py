@@ -1,6 +1,6 @@
 """The demo's self-contained HTML report (images as data URLs) and its main images as PNGs.
 
-Inputs are the gateway's JSON answers (dicts) and the demo scene; images are H,W,3 uint8 (64 px,
+Inputs are the gateway's JSON answers (dicts) and the demo scene; images are H,W,3 uint8 (the spec's camera,
 shown enlarged and pixelated).
 """
 
@@ -20,15 +20,24 @@ _CLEARANCE = re.compile(r"clearance (\d+(?:\.\d+)?)")
 
 
 def _geometry():
-    """The geometric verifier's scoring constants and the camera's metres per pixel at the table's centre."""
-    import numpy as np
+    """The geometric verifier's scoring constants for the current spec (its pixel thresholds scaled to the camera)
+    and the camera's metres per pixel at the table's centre (None where the spec has no projection)."""
+    from services.verifier.config import configs_from_spec
+    from shared.settings import get_settings
+    from shared.spec import spec_of
 
-    from services.verifier.config import GeometryConfig
-    from sim.camera import CameraParams
+    spec = spec_of(get_settings())
+    return configs_from_spec(spec)[1], metres_per_pixel(spec.camera.projection)
 
-    cam = CameraParams()
-    distance = float(np.linalg.norm(np.subtract(cam.position, cam.look_at)))
-    return GeometryConfig(), 2 * distance * np.tan(np.radians(cam.fov_deg) / 2) / cam.image_size
+
+def metres_per_pixel(projection: list[list[float]] | None, step_m: float = 0.01) -> float | None:
+    """projection: the spec's 3x4 world (metres, table frame) -> homogeneous pixels; the length on the table of
+    one pixel at the table's centre, along x (None without a projection)."""
+    if projection is None:
+        return None
+    p = np.asarray(projection, np.float64)
+    a, b = p @ [0.0, 0.0, 0.0, 1.0], p @ [step_m, 0.0, 0.0, 1.0]
+    return step_m / float(np.linalg.norm(a[:2] / a[2] - b[:2] / b[2]))
 
 
 def clearance_m(plan: dict) -> float | None:
@@ -40,10 +49,11 @@ def clearance_m(plan: dict) -> float | None:
 
 def score_sentence() -> str:
     cfg, px_m = _geometry()
+    about = "" if px_m is None else f" (about {cfg.clearance_px * px_m:.2f} m)"
     return (f"Score (geometric verifier; 0 for unsafe and failing plans): {cfg.w_clearance:g} &times; clearance + "
             f"{1 - cfg.w_clearance:g} &times; how centred the target ends in the goal (fit), where clearance is the "
             f"smallest robot-obstacle gap over the plan's frames, full (1.0) at a {cfg.clearance_depth_m:g} m depth gap "
-            f"or {cfg.clearance_px:g} px (about {cfg.clearance_px * px_m:.2f} m) in the image; the safe plan with the "
+            f"or {cfg.clearance_px:g} px{about} in the image; the safe plan with the "
             f"highest score is executed.")
 
 
