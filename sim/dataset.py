@@ -80,6 +80,28 @@ def generate_episode(kind: int, scene_seed: int, steps: int, distractors: list[D
     return episode
 
 
+def write_shards(out: Path, kinds: np.ndarray, seeds: np.ndarray, shard_size: int,
+                 make_episode: Callable[[int, int], dict[str, np.ndarray]],
+                 on_episode: Callable[[], None] | None = None) -> list[ShardEntry]:
+    """kinds, seeds: N episode kinds and scene seeds -> shard_000.npz, ... in `out` (each the stacked arrays of
+    up to shard_size episodes from make_episode(kind, scene_seed), plus their `kind` and `scene_seed`)."""
+    shards: list[ShardEntry] = []
+    total = len(kinds)
+    for shard_index, begin in enumerate(range(0, total, shard_size)):
+        end = min(begin + shard_size, total)
+        episodes = []
+        for i in range(begin, end):
+            episodes.append(make_episode(int(kinds[i]), int(seeds[i])))
+            if on_episode:
+                on_episode()
+        arrays = {key: np.stack([e[key] for e in episodes]) for key in episodes[0]}
+        arrays["kind"], arrays["scene_seed"] = kinds[begin:end], seeds[begin:end]
+        name = f"shard_{shard_index:03d}.npz"
+        np.savez_compressed(out / name, **arrays)
+        shards.append(ShardEntry(file=name, episodes=end - begin))
+    return shards
+
+
 def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 24, seed: int = 0, shard_size: int = 100,
                   with_gt: bool = False, distractors: list[DistractorSpec] | None = None,
                   distractor_file: str | None = None, on_episode: Callable[[], None] | None = None,
@@ -93,20 +115,8 @@ def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 24, se
     total = demos + explore
     kinds = np.r_[np.full(demos, KIND_DEMO), np.full(explore, KIND_EXPLORE)].astype(np.int8)
     seeds = episode_seeds(seed, total)
-    shards: list[ShardEntry] = []
-    for shard_index, begin in enumerate(range(0, total, shard_size)):
-        end = min(begin + shard_size, total)
-        episodes = []
-        for i in range(begin, end):
-            episodes.append(generate_episode(int(kinds[i]), int(seeds[i]), steps, distractors, with_gt,
-                                             plan_paced_fraction, modes))
-            if on_episode:
-                on_episode()
-        arrays = {key: np.stack([e[key] for e in episodes]) for key in episodes[0]}
-        arrays["kind"], arrays["scene_seed"] = kinds[begin:end], seeds[begin:end]
-        name = f"shard_{shard_index:03d}.npz"
-        np.savez_compressed(out / name, **arrays)
-        shards.append(ShardEntry(file=name, episodes=end - begin))
+    shards = write_shards(out, kinds, seeds, shard_size, lambda kind, scene_seed: generate_episode(
+        kind, scene_seed, steps, distractors, with_gt, plan_paced_fraction, modes), on_episode)
     manifest = Manifest(steps=steps, episodes=total, seed=seed, kinds={"demo": demos, "explore": explore},
                         shards=shards, with_gt=with_gt, distractors=distractor_file,
                         plan_paced_fraction=plan_paced_fraction, demo_modes=demo_modes)

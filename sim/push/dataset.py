@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from sim.dataset import KIND_DEMO, KIND_EXPLORE, Manifest, ShardEntry, episode_seeds
+from sim.dataset import KIND_DEMO, KIND_EXPLORE, Manifest, episode_seeds, write_shards
 from sim.push import plans as P
 from sim.push import scene as S
 from sim.push.simulator import PushSimulator
@@ -45,19 +45,8 @@ def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 12, se
     total = demos + explore
     kinds = np.r_[np.full(demos, KIND_DEMO), np.full(explore, KIND_EXPLORE)].astype(np.int8)
     seeds = episode_seeds(seed, total)
-    shards = []
-    for index, begin in enumerate(range(0, total, shard_size)):
-        end = min(begin + shard_size, total)
-        episodes = []
-        for i in range(begin, end):
-            episodes.append(generate_episode(int(kinds[i]), int(seeds[i]), steps))
-            if on_episode:
-                on_episode()
-        arrays = {key: np.stack([e[key] for e in episodes]) for key in episodes[0]}
-        arrays["kind"], arrays["scene_seed"] = kinds[begin:end], seeds[begin:end]
-        name = f"shard_{index:03d}.npz"
-        np.savez_compressed(out / name, **arrays)
-        shards.append(ShardEntry(file=name, episodes=end - begin))
+    shards = write_shards(out, kinds, seeds, shard_size,
+                          lambda kind, scene_seed: generate_episode(kind, scene_seed, steps), on_episode)
     manifest = Manifest(image_size=S.IMAGE_SIZE, steps=steps, episodes=total, seed=seed,
                         kinds={"demo": demos, "explore": explore}, shards=shards,
                         action_low=[-S.TABLE_HALF] * 2, action_high=[S.TABLE_HALF] * 2)
