@@ -4,7 +4,8 @@ reoi:   roll out the safety-check plan | segment (with overlay) | depth of the o
         -> verifier /v1/distractors on frame 0 and frame k
         -> none: as direct. Otherwise inpaint the (dilated) distractors, cut their layers from the
            original observation, roll out all K plans from the inpainted observation (one batch),
-           segment | depth all K*T frames (one batch each), composite the layers back in.
+           segment | depth all K*T frames (one batch each), composite the layers back in; or, with
+           settings.gateway_plan_chunk, the same in chunks of plans, pipelined (gateway.pipeline).
         Every other `object` of the observation (not flagged) also goes to the verifier as a static
         obstacle layer (settings.reoi_observed_obstacles): a distractor the detector missed fades in
         the predictions, but the robot must still not drive through it.
@@ -27,8 +28,9 @@ from typing import Any, Awaitable
 import numpy as np
 
 from gateway import checks
-from gateway.compositing import DistractorLayer, composite
+from gateway.compositing import DistractorLayer
 from gateway.layers import cut_layers, inpaint_mask
+from gateway.pipeline import Part, layers_of, pipelined, plan_chunks, rollout_frames
 from gateway.safety import default_safety_plan
 from gateway.stages import Stages
 from shared.contracts import (
@@ -52,13 +54,15 @@ class Run:
     timings_ms: dict[str, float] = field(default_factory=dict)
     distractors: list[DistractorOut] = field(default_factory=list)
 
-    async def timed(self, key: str, awaitable: Awaitable[Any]) -> Any:
+    async def timed(self, key: str, awaitable: Awaitable[Any], add: bool = False) -> Any:
+        """Await it, its wall ms under `key` (add: summed with the key's earlier calls, e.g. a pipeline's chunks)."""
         start, token = time.perf_counter(), STAGE.set(key)
         try:
             return await awaitable
         finally:
             STAGE.reset(token)
-            self.timings_ms[key] = round((time.perf_counter() - start) * 1e3, 3)
+            elapsed = (time.perf_counter() - start) * 1e3 + (self.timings_ms.get(key, 0.0) if add else 0.0)
+            self.timings_ms[key] = round(elapsed, 3)
 
 
 @dataclass
@@ -146,9 +150,7 @@ class Imaginer:
             InpaintRequest(images=obs, masks=encode_array(mask[None]))))
         inpainted = checks.decode("inpainting", filled.images, "images", (1, h, w, 3), "uint8")[0]
         layers = cut_layers(observation, id_map, obs_depth, instances, ids)
-        predicted = await self.predict(inpainted, plans, proprio, run)
-        predicted.frames = await run.timed(
-            "composite", asyncio.to_thread(composite, predicted.frames, predicted.depth, layers))
+        predicted = await self.predict(inpainted, plans, proprio, run, layers=layers)
         predicted.layers, predicted.inpainted, predicted.obstacles = layers, inpainted, obstacles
         return predicted
 
@@ -160,25 +162,31 @@ class Imaginer:
 
     async def predict(
         self, start: np.ndarray, plans: np.ndarray, proprio: list[float] | None, run: Run, trust: bool = False,
+        layers: list[DistractorLayer] | None = None,
     ) -> Imagination:
-        """Roll all K plans out from `start` (one batch), then segment | depth the K*T frames."""
+        """Roll all K plans out from `start`, segment | depth the K*T frames, composite `layers` into them: in one
+        batch each, or pipelined in chunks of settings.gateway_plan_chunk plans (gateway.pipeline; the same arrays)."""
         k, t = plans.shape[:2]
         h, w = start.shape[:2]
-        rollout = await run.timed("rollout_plans", self.stages.rollout(RolloutRequest(
-            observations=encode_array(start[None]), proprio=proprio, plans=encode_array(plans), return_trust=trust)))
-        frames = self._frames(checks.decode("world_model", rollout.frames, "frames", (k, t, h, w, 3), "uint8"))
-        if trust and (rollout.trust is None or len(rollout.trust) != k):
-            raise checks.inconsistent("world_model", f"trust has {len(rollout.trust or [])} results for {k} plans")
-        flat = encode_array(frames.reshape(k * t, h, w, 3))
-        segmented, depth = await gather_or_cancel(
-            run.timed("segment_frames", self.stages.segment(SegmentRequest(images=flat))),
-            run.timed("depth_frames", self.stages.depth(DepthRequest(images=flat))),
-        )
-        id_maps = checks.decode("segmentation", segmented.id_maps, "id_maps", (k * t, h, w), "int32")
-        checks.instance_lists("segmentation", segmented.instances, k * t, id_maps)
-        depths = self._depth(checks.decode("depth", depth.depth, "depth", (k * t, h, w), "float32"))
-        instances = [segmented.instances[i * t:(i + 1) * t] for i in range(k)]
+        layers = layers or []
+        # without the robot's proprio the world model estimates it per row, which is not bit-stable across batch sizes
+        bounds = plan_chunks(k, t, self.settings.gateway_plan_chunk) if proprio is not None else [(0, k)]
+        if len(bounds) > 1:
+            parts = await pipelined(self.stages, run, self.settings, start, plans, proprio, bounds, layers, trust,
+                                    gather_or_cancel)
+        else:
+            rollout = await run.timed("rollout_plans", self.stages.rollout(RolloutRequest(
+                observations=encode_array(start[None]), proprio=proprio, plans=encode_array(plans), return_trust=trust)))
+            frames = rollout_frames(rollout, k, t, h, w, trust, self.settings.min_frame_std)
+            parts = [Part(*await layers_of(self.stages, run, self.settings, frames, layers, gather_or_cancel),
+                          trust=rollout.trust if trust else None)]
+
+        def joined(name: str) -> np.ndarray:
+            arrays = [getattr(part, name) for part in parts]
+            return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+
         return Imagination(
-            frames=frames, id_maps=id_maps.reshape(k, t, h, w), instances=instances,
-            depth=depths.reshape(k, t, h, w), layers=[], trust=rollout.trust if trust else None,
+            frames=joined("frames"), id_maps=joined("id_maps"), depth=joined("depth"),
+            instances=[plan for part in parts for plan in part.instances], layers=[],
+            trust=[r for part in parts for r in part.trust] if trust else None,
         )

@@ -23,6 +23,13 @@ from typing import Any, Callable, Generic, Hashable, TypeVar
 
 from shared import deadlines
 
+# Batch sizes from which the embedded backends' rows come out bit for bit the same in any batch (tested in
+# tests/world_model/test_batched_rollout.py and tests/services/test_stage_batching.py): world-model plans, depth
+# images. Smaller batches differ in the last float bits. The services merge requests only at or above them, and
+# the gateway's pipelined chunks (gateway.pipeline) are never smaller.
+ROW_STABLE_PLANS = 8
+ROW_STABLE_IMAGES = 16
+
 Item = TypeVar("Item")
 Result = TypeVar("Result")
 

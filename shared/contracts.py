@@ -147,6 +147,11 @@ class RolloutRequest(BaseModel):
     observations: Tensor = Field(description="N_h,H,W,3 uint8: observation history, oldest first (1..3 frames)")
     proprio: Proprio | None = Field(None, description="the robot's state at the last observation, in the spec's proprio names and units (kitchen: gripper x, y, z in metres, closed 0/1)")
     plans: Tensor = Field(description="B,T,4 float32 action plans, rolled out in one batch")
+    rows: list[int] | None = Field(
+        None, min_length=2, max_length=2, description="[start, stop): roll out only plans start..stop-1 of `plans` "
+        "(frames, latents and trust of those rows); the other plans still set the sub-steps, which the plans of one "
+        "request share, so the rows' frames equal the whole request's (the gateway's pipelined chunks, "
+        "REOI_GATEWAY_PLAN_CHUNK)")
     return_latents: bool = Field(False, description="also return the predicted patch latents")
     return_trust: bool = Field(False, description="also check each (observation, plan) against the trust region")
     return_novelty: bool = Field(False, description="also score the last observation's encoder patches against the "

@@ -10,7 +10,7 @@ import numpy as np
 from fastapi import HTTPException
 
 from shared import deadlines
-from shared.batching import Batcher
+from shared.batching import ROW_STABLE_IMAGES, Batcher
 from shared.contracts import DepthRequest, DepthResponse, InstanceDepth
 from shared.service import BadInput, check_batch
 from shared.settings import Settings, get_settings
@@ -49,7 +49,7 @@ def estimate_together(items: list[DepthItem]) -> list[np.ndarray]:
 
 # Requests of fewer images run alone: the embedded network's depth comes out bit for bit the same in any forward
 # pass of 16 or more images, while smaller passes differ in the last float bits, so a merge could move a verdict.
-MERGE_FLOOR_IMAGES = 16
+MERGE_FLOOR_IMAGES = ROW_STABLE_IMAGES
 
 
 def _batch_key(item: DepthItem):

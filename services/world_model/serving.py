@@ -14,7 +14,7 @@ import numpy as np
 from fastapi import HTTPException
 
 from shared import deadlines
-from shared.batching import Batcher
+from shared.batching import ROW_STABLE_PLANS, Batcher
 from shared.contracts import RolloutRequest, RolloutResponse, TrustResult
 from shared.service import BadInput, check_batch
 from shared.settings import Settings, get_settings
@@ -88,17 +88,18 @@ def novelty_map(backend: WorldModelBackend, folder: Path | None, observation: np
     return bank.ratio_map(patches)
 
 
-RolloutItem = tuple[WorldModelBackend, np.ndarray, np.ndarray, "np.ndarray | None"]  # backend, observations, plans, proprio
+# backend, observations, plans, proprio, substeps_from (None, or the whole request's plans when plans are rows of it)
+RolloutItem = tuple[WorldModelBackend, np.ndarray, np.ndarray, "np.ndarray | None", "np.ndarray | None"]
 
 
 # Requests of fewer plans run alone: the embedded model's rows come out bit for bit the same in any batch of 8 or
 # more plans, while smaller batches differ in the last float bits (a pixel here and there), so a merge could move
 # a verdict. (The safety-check rollout, one plan, is the small one.)
-MERGE_FLOOR_PLANS = 8
+MERGE_FLOOR_PLANS = ROW_STABLE_PLANS
 
 
 def _batch_key(item: RolloutItem):
-    backend, rest = item[0], item[1:]
+    backend, rest = item[0], item[1:4]
     key = getattr(backend, "batch_key", None)  # a backend that is no WorldModelBackend (a test fake) runs alone
     if key is None or len(item[2]) < MERGE_FLOOR_PLANS:
         return (id(backend), "alone", id(item))
@@ -107,8 +108,8 @@ def _batch_key(item: RolloutItem):
 
 def _roll_out_together(items: list[RolloutItem]) -> list[dict]:
     backend = items[0][0]
-    if len(items) == 1 or not hasattr(backend, "rollout_batch"):
-        return [backend.rollout(*item[1:]) for item in items]
+    if not hasattr(backend, "rollout_batch") or (len(items) == 1 and items[0][4] is None):
+        return [backend.rollout(*item[1:4]) for item in items]
     return backend.rollout_batch([item[1:] for item in items])
 
 
@@ -129,11 +130,13 @@ class WorldModelServing:
         self.max_frames = get_settings().max_rollout_frames if max_frames is None else max_frames
         self.batcher = batcher
 
-    def _roll_out(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> dict:
+    def _roll_out(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None,
+                  substeps_from: np.ndarray | None = None) -> dict:
+        item = (self.backend, observations, plans, proprio, substeps_from)
         if self.batcher is None:
-            return self.backend.rollout(observations, plans, proprio)
+            return _roll_out_together([item])[0]
         try:
-            return self.batcher.submit((self.backend, observations, plans, proprio))
+            return self.batcher.submit(item)
         except deadlines.DeadlinePassed as exc:  # dropped from its batch: nobody waits for the answer any more
             raise HTTPException(status_code=503, detail=str(exc)) from None
 
@@ -145,6 +148,12 @@ class WorldModelServing:
         if not 1 <= len(observations) <= self.backend.max_history:
             raise BadInput("observations", f"need 1..{self.backend.max_history} frames, got {len(observations)}")
         plans = check_plans(request.plans.to_numpy("plans"), self.spec)
+        whole = None
+        if request.rows is not None:
+            lo, hi = request.rows
+            if not 0 <= lo < hi <= len(plans):
+                raise BadInput("rows", f"need 0 <= start < stop <= {len(plans)} (the plans), got [{lo}, {hi}]")
+            whole, plans = plans, plans[lo:hi]
         proprio = None
         if request.proprio is not None:
             proprio = np.asarray(request.proprio, np.float32)
@@ -153,7 +162,7 @@ class WorldModelServing:
                                f"got {proprio.size}")
             if not np.isfinite(proprio).all():
                 raise BadInput("proprio", "must be finite numbers")
-        out = self._roll_out(observations, plans, proprio)
+        out = self._roll_out(observations, plans, proprio, whole)
         latents = obs_latent = None
         if request.return_latents:
             latents, obs_latent = encode_array(out["latents"].astype(np.float32)), encode_array(out["obs_latent"].astype(np.float32))

@@ -31,6 +31,9 @@ class WorldModelBackend(abc.ABC):
         """Requests with equal keys may go to one `rollout_batch` call (shared.batching); default: any."""
         return None
 
-    def rollout_batch(self, requests: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]) -> list[dict[str, np.ndarray]]:
-        """[(observations, plans, proprio), ...] -> one `rollout` answer per request; default: one after another."""
-        return [self.rollout(*request) for request in requests]
+    def rollout_batch(self, requests: list[tuple]) -> list[dict[str, np.ndarray]]:
+        """[(observations, plans, proprio[, substeps_from]), ...] -> one `rollout` answer per request; default: one
+        after another. substeps_from (None, or the whole request's plans when `plans` are some of its rows) matters
+        only to a backend whose plans of one request share state (the embedded one's sub-steps); here rows are
+        rolled out on their own."""
+        return [self.rollout(*request[:3]) for request in requests]

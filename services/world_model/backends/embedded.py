@@ -5,7 +5,8 @@ imported only when this backend is built, with intra-op threads = settings.world
 All B plans go through the model in one batched rollout (the observation history is shared and
 broadcast); moves longer than `substep_m` metres are predicted in sub-steps (model/substeps.py; 0 turns
 that off). `rollout_batch` runs several requests (same history length and steps) in one rollout, each
-with the sub-steps it would get alone.
+with the sub-steps it would get alone; a request may be some rows of a larger one (its 4th entry: the
+larger one's plans, which set the sub-steps), so a rollout split into chunks gives the frames of the whole.
 """
 
 from __future__ import annotations
@@ -62,7 +63,11 @@ class EmbeddedWorldModel(WorldModelBackend):
         """Requests with the same key can share one rollout: history length, steps, and whether proprio is given."""
         return (len(observations), plans.shape[1], proprio is None)
 
-    def rollout_batch(self, requests: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]) -> list[dict[str, np.ndarray]]:
+    def rollout_batch(self, requests: list[tuple]) -> list[dict[str, np.ndarray]]:
+        """[(observations, plans, proprio[, substeps_from]), ...]: substeps_from None or the K,T,4 plans of the
+        whole request whose rows `plans` are (the sub-steps are counted over all of them)."""
+        count_from = [r[3] if len(r) > 3 else None for r in requests]
+        requests = [r[:3] for r in requests]
         if len({self.batch_key(*r) for r in requests}) != 1:
             raise ValueError("rollout_batch: requests differ in history length, steps or proprio (batch_key)")
         sizes = [len(plans) for _, plans, _ in requests]
@@ -73,7 +78,8 @@ class EmbeddedWorldModel(WorldModelBackend):
             plans = np.concatenate([p for _, p, _ in requests])
             proprio = None if requests[0][2] is None else np.concatenate(
                 [np.broadcast_to(np.asarray(q, np.float32), (len(p), np.asarray(q).shape[-1])) for _, p, q in requests])
-        out = self.runtime.rollout_numpy(observations, plans, proprio, substep_m=self.substep_m, segments=sizes)
+        out = self.runtime.rollout_numpy(observations, plans, proprio, substep_m=self.substep_m, segments=sizes,
+                                         count_from=None if all(c is None for c in count_from) else count_from)
         answers, lo = [], 0
         for n in sizes:
             answers.append({

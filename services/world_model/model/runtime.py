@@ -39,12 +39,14 @@ class WorldModelRuntime:
 
     def rollout_numpy(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None = None,
                       history_actions: np.ndarray | None = None, substep_m: float | None = None,
-                      segments: list[int] | None = None) -> dict[str, np.ndarray]:
+                      segments: list[int] | None = None,
+                      count_from: list[np.ndarray | None] | None = None) -> dict[str, np.ndarray]:
         """observations: N_h,H,W,3 uint8 (shared by all plans) or B,N_h,H,W,3 (N_h in 1..num_hist, oldest first);
         plans: B,T,4 float32 raw actions; proprio: 4 or B,4 of the latest frame, or None (estimated);
         history_actions: N_h-1,4 or B,N_h-1,4, or None; substep_m: longest move predicted in one pass
         (model/substeps.py), None or 0: one pass per action; segments: sizes of independent requests batched
-        together (WorldModel.rollout). The inputs go to the device once and the outputs come back in one sync.
+        together (WorldModel.rollout); count_from: per segment, None or the whole request's plans K,T,4 whose
+        rows the segment is (WorldModel.rollout). The inputs go to the device once and the outputs come back in one sync.
         -> dict(frames: B,T,H,W,3 uint8, latents: B,T,P,D float32, proprio: B,T,4 float32, obs_latent: B,P,D float32).
         """
         obs = np.asarray(observations)
@@ -61,8 +63,10 @@ class WorldModelRuntime:
             x = upload(obs, self.device).movedim(-1, -3).float() / 127.5 - 1
             p = self._per_plan(proprio, b, 1)
             h = self._per_plan(history_actions, b, 2)
+            counts = None if count_from is None else [
+                None if c is None else upload(np.asarray(c, np.float32), self.device) for c in count_from]
             out = self.model.rollout(x, p, upload(plans, self.device), h, substep_m=substep_m, segments=segments,
-                                     decode_chunk=self.decode_chunk)
+                                     decode_chunk=self.decode_chunk, count_from=counts)
             return to_host(out)
 
     def _per_plan(self, arr: np.ndarray | None, b: int, ndim: int) -> torch.Tensor | None:

@@ -170,7 +170,8 @@ class WorldModel(nn.Module):
     @torch.inference_mode()
     def rollout(self, obs_history: torch.Tensor, proprio0: torch.Tensor | None, actions: torch.Tensor,
                 history_actions: torch.Tensor | None = None, substep_m: float | None = None,
-                segments: list[int] | None = None, decode_chunk: int | None = None) -> dict[str, torch.Tensor]:
+                segments: list[int] | None = None, decode_chunk: int | None = None,
+                count_from: list[torch.Tensor | None] | None = None) -> dict[str, torch.Tensor]:
         """Batched autoregressive rollout: one predictor pass per step (or sub-step) for all B plans.
 
         obs_history: B,Ht,3,H,W float in [-1,1] (Ht in 1..num_hist); proprio0: B,4 or None;
@@ -178,7 +179,9 @@ class WorldModel(nn.Module):
         sub-steps (model/substeps.py; None or 0: one pass per action); segments: sizes (summing to B)
         of independent requests batched together: each gets the sub-steps it would get alone (the
         plans of one request share them), and those with the same sub-steps share the passes; decode_chunk:
-        frames decoded at a time (decode_in_chunks)
+        frames decoded at a time (decode_in_chunks); count_from: per segment, None or the whole request's
+        plans K,T,4 when the segment is some rows of it (the sub-steps are counted over all K, as the whole
+        request's rollout counts them; the rows share the request's history, so its first row's start stands for all)
         -> dict(frames: B,T,H,W,3 uint8 (frames 1..T after each action), latents: B,T,P,D float,
         proprio: B,T,4 raw predicted proprio, obs_latent: B,P,D of the latest frame).
         """
@@ -191,8 +194,12 @@ class WorldModel(nn.Module):
             raise ValueError(f"segments {segments} do not sum to the batch of {b} plans")
         cfg = self.cfg
         groups: dict[tuple[int, ...], list[int]] = {}
-        for lo, hi in zip(bounds[:-1], bounds[1:]):
-            counts = tuple(substep_counts(actions[lo:hi], last[lo:hi], substep_m, cfg.position_dims, cfg.max_step_m))
+        for n, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
+            acts, start = actions[lo:hi], last[lo:hi]
+            if count_from is not None and count_from[n] is not None:
+                acts = count_from[n]
+                start = last[lo:lo + 1].expand(len(acts), -1)
+            counts = tuple(substep_counts(acts, start, substep_m, cfg.position_dims, cfg.max_step_m))
             groups.setdefault(counts, []).extend(range(lo, hi))
         parts = []
         for counts, rows in groups.items():

@@ -1,0 +1,121 @@
+"""Steps 5-7 of a request, pipelined: roll the K plans out in chunks, and segment | depth | composite chunk i
+while chunk i+1 is rolled out, so the world model's core and the others' are busy at the same time.
+
+    bounds = plan_chunks(k, t, settings.gateway_plan_chunk)   # [(0, 8), (8, 16), ...] or [(0, k)]: not chunked
+    parts = await pipelined(stages, run, settings, start, plans, proprio, bounds, layers, trust)
+
+Each chunk's rollout request carries all K plans and `rows=[lo, hi]` (shared.contracts.RolloutRequest): the world
+model counts the sub-steps over the whole request, as it does unchunked. Chunks are never smaller than the batch
+sizes from which the stages' rows come out bit for bit the same in any batch (shared.batching.ROW_STABLE_PLANS
+plans, ROW_STABLE_IMAGES frames), so the frames, id maps, depth, composited frames and hence the verdicts equal
+the unchunked path's (tests/gateway/test_pipeline.py compares them). The rollouts run one after another (issued
+together, the world model's batcher would merge them back into one batch); a chunk's segment, depth and
+composite run as a task beside the next rollout. Any failure cancels what is still running and re-raises.
+
+Shapes: start H,W,3 uint8; plans K,T,A float32; each Part's arrays are those of its rows (n = hi - lo plans).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from gateway import checks
+from gateway.compositing import DistractorLayer, composite
+from shared.batching import ROW_STABLE_IMAGES, ROW_STABLE_PLANS
+from shared.contracts import DepthRequest, Instance, RolloutRequest, SegmentRequest, TrustResult
+from shared.tensors import encode_array
+
+
+def plan_chunks(plans: int, steps: int, chunk: int) -> list[tuple[int, int]]:
+    """[lo, hi) row ranges of `plans` plans in chunks of at least `chunk` plans (as even as they go), never fewer
+    than ROW_STABLE_PLANS plans or ROW_STABLE_IMAGES frames a chunk; [(0, plans)] when that leaves one chunk
+    (or chunk is 0: off)."""
+    if chunk <= 0:
+        return [(0, plans)]
+    size = max(chunk, ROW_STABLE_PLANS, math.ceil(ROW_STABLE_IMAGES / max(steps, 1)))
+    count = plans // size
+    if count < 2:
+        return [(0, plans)]
+    base, extra = divmod(plans, count)
+    bounds, lo = [], 0
+    for n in range(count):
+        hi = lo + base + (n < extra)
+        bounds.append((lo, hi))
+        lo = hi
+    return bounds
+
+
+@dataclass
+class Part:
+    """What steps 5-7 made of one chunk of plans (n plans of T steps)."""
+
+    frames: np.ndarray                 # n,T,H,W,3 uint8: the predicted frames (composited when there are layers)
+    id_maps: np.ndarray                # n,T,H,W int32 (pre-composite)
+    instances: list[list[list[Instance]]]  # n x T lists
+    depth: np.ndarray                  # n,T,H,W float32 (pre-composite)
+    trust: list[TrustResult] | None
+
+
+def rollout_frames(stage_answer, n: int, t: int, h: int, w: int, trust: bool, min_std: float) -> np.ndarray:
+    """A RolloutResponse of n plans -> its frames n,T,H,W,3 uint8, checked (and its trust results, if asked)."""
+    frames = checks.decode("world_model", stage_answer.frames, "frames", (n, t, h, w, 3), "uint8")
+    frames = checks.frame_statistics("world_model", frames, "frames", min_std)
+    if trust and (stage_answer.trust is None or len(stage_answer.trust) != n):
+        raise checks.inconsistent("world_model", f"trust has {len(stage_answer.trust or [])} results for {n} plans")
+    return frames
+
+
+async def layers_of(stages, run, settings, frames: np.ndarray, layers: list[DistractorLayer],
+                    gather) -> tuple[np.ndarray, np.ndarray, list, np.ndarray]:
+    """frames n,T,H,W,3 -> (frames composited with `layers`, id_maps n,T,H,W, n x T instance lists, depth n,T,H,W):
+    one segment | depth call for all n*T frames, then the z-buffer composite (in a worker thread)."""
+    n, t, h, w = frames.shape[:4]
+    flat = encode_array(frames.reshape(n * t, h, w, 3))
+    segmented, depth = await gather(
+        run.timed("segment_frames", stages.segment(SegmentRequest(images=flat)), add=True),
+        run.timed("depth_frames", stages.depth(DepthRequest(images=flat)), add=True),
+    )
+    id_maps = checks.decode("segmentation", segmented.id_maps, "id_maps", (n * t, h, w), "int32")
+    checks.instance_lists("segmentation", segmented.instances, n * t, id_maps)
+    depths = checks.decode("depth", depth.depth, "depth", (n * t, h, w), "float32")
+    depths = checks.depth_range("depth", depths, settings.depth_min_m, settings.depth_max_m).reshape(n, t, h, w)
+    instances = [segmented.instances[i * t:(i + 1) * t] for i in range(n)]
+    if layers:
+        frames = await run.timed("composite", asyncio.to_thread(composite, frames, depths, layers), add=True)
+    return frames, id_maps.reshape(n, t, h, w), instances, depths
+
+
+async def pipelined(stages, run, settings, start: np.ndarray, plans: np.ndarray, proprio, bounds: list[tuple[int, int]],
+                    layers: list[DistractorLayer], trust: bool, gather) -> list[Part]:
+    """Roll out each chunk of `bounds` in turn; each chunk's layers_of runs beside the next rollout -> the Parts,
+    in order. run.timings_ms gets each stage's summed wall time and `predict`, the wall time of the whole."""
+    t = plans.shape[1]
+    h, w = start.shape[:2]
+    observations, all_plans = encode_array(start[None]), encode_array(plans)
+    began = time.perf_counter()
+
+    async def finish(frames: np.ndarray, answer) -> Part:
+        out, id_maps, instances, depth = await layers_of(stages, run, settings, frames, layers, gather)
+        return Part(out, id_maps, instances, depth, answer.trust if trust else None)
+
+    tasks: list[asyncio.Future] = []
+    try:
+        for lo, hi in bounds:
+            answer = await run.timed("rollout_plans", stages.rollout(RolloutRequest(
+                observations=observations, proprio=proprio, plans=all_plans, rows=[lo, hi], return_trust=trust)),
+                add=True)
+            frames = rollout_frames(answer, hi - lo, t, h, w, trust, settings.min_frame_std)
+            tasks.append(asyncio.ensure_future(finish(frames, answer)))
+        parts = list(await asyncio.gather(*tasks))
+    except BaseException:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        raise
+    run.timings_ms["predict"] = round((time.perf_counter() - began) * 1e3, 3)
+    return parts
