@@ -30,7 +30,7 @@ import numpy as np
 from gateway import checks
 from gateway.compositing import DistractorLayer
 from gateway.layers import cut_layers, inpaint_mask
-from gateway.pipeline import Part, layers_of, pipelined, plan_chunks, rollout_frames
+from gateway.pipeline import pipelined, plan_chunks
 from gateway.safety import default_safety_plan
 from gateway.stages import Stages
 from shared.contracts import (
@@ -167,26 +167,9 @@ class Imaginer:
         """Roll all K plans out from `start`, segment | depth the K*T frames, composite `layers` into them: in one
         batch each, or pipelined in chunks of settings.gateway_plan_chunk plans (gateway.pipeline; the same arrays)."""
         k, t = plans.shape[:2]
-        h, w = start.shape[:2]
-        layers = layers or []
         # without the robot's proprio the world model estimates it per row, which is not bit-stable across batch sizes
         bounds = plan_chunks(k, t, self.settings.gateway_plan_chunk) if proprio is not None else [(0, k)]
-        if len(bounds) > 1:
-            parts = await pipelined(self.stages, run, self.settings, start, plans, proprio, bounds, layers, trust,
-                                    gather_or_cancel)
-        else:
-            rollout = await run.timed("rollout_plans", self.stages.rollout(RolloutRequest(
-                observations=encode_array(start[None]), proprio=proprio, plans=encode_array(plans), return_trust=trust)))
-            frames = rollout_frames(rollout, k, t, h, w, trust, self.settings.min_frame_std)
-            parts = [Part(*await layers_of(self.stages, run, self.settings, frames, layers, gather_or_cancel),
-                          trust=rollout.trust if trust else None)]
-
-        def joined(name: str) -> np.ndarray:
-            arrays = [getattr(part, name) for part in parts]
-            return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
-
-        return Imagination(
-            frames=joined("frames"), id_maps=joined("id_maps"), depth=joined("depth"),
-            instances=[plan for part in parts for plan in part.instances], layers=[],
-            trust=[r for part in parts for r in part.trust] if trust else None,
-        )
+        out = await pipelined(self.stages, run, self.settings, start, plans, proprio, bounds, layers or [], trust,
+                              gather_or_cancel)
+        return Imagination(frames=out.frames, id_maps=out.id_maps, instances=out.instances, depth=out.depth, layers=[],
+                           trust=out.trust)

@@ -2,7 +2,7 @@
 while chunk i+1 is rolled out, so the world model's core and the others' are busy at the same time.
 
     bounds = plan_chunks(k, t, settings.gateway_plan_chunk)   # [(0, 8), (8, 16), ...] or [(0, k)]: not chunked
-    parts = await pipelined(stages, run, settings, start, plans, proprio, bounds, layers, trust)
+    predicted = await pipelined(stages, run, settings, start, plans, proprio, bounds, layers, trust, gather)
 
 Each chunk's rollout request carries all K plans and `rows=[lo, hi]` (shared.contracts.RolloutRequest): the world
 model counts the sub-steps over the whole request, as it does unchunked. Chunks are never smaller than the batch
@@ -12,7 +12,7 @@ the unchunked path's (tests/gateway/test_pipeline.py compares them). The rollout
 together, the world model's batcher would merge them back into one batch); a chunk's segment, depth and
 composite run as a task beside the next rollout. Any failure cancels what is still running and re-raises.
 
-Shapes: start H,W,3 uint8; plans K,T,A float32; each Part's arrays are those of its rows (n = hi - lo plans).
+Shapes: start H,W,3 uint8; plans K,T,A float32; a chunk is rows lo..hi-1 (n = hi - lo plans).
 """
 
 from __future__ import annotations
@@ -51,71 +51,87 @@ def plan_chunks(plans: int, steps: int, chunk: int) -> list[tuple[int, int]]:
 
 
 @dataclass
-class Part:
-    """What steps 5-7 made of one chunk of plans (n plans of T steps)."""
+class Predicted:
+    """What steps 5-7 made of the K plans (T steps each)."""
 
-    frames: np.ndarray                 # n,T,H,W,3 uint8: the predicted frames (composited when there are layers)
-    id_maps: np.ndarray                # n,T,H,W int32 (pre-composite)
-    instances: list[list[list[Instance]]]  # n x T lists
-    depth: np.ndarray                  # n,T,H,W float32 (pre-composite)
+    frames: np.ndarray                 # K,T,H,W,3 uint8: the predicted frames (composited when there are layers)
+    id_maps: np.ndarray                # K,T,H,W int32 (pre-composite)
+    instances: list[list[list[Instance]]]  # K x T lists
+    depth: np.ndarray                  # K,T,H,W float32 (pre-composite)
     trust: list[TrustResult] | None
 
 
-def rollout_frames(stage_answer, n: int, t: int, h: int, w: int, trust: bool, min_std: float) -> np.ndarray:
+def rollout_frames(answer, n: int, t: int, h: int, w: int, trust: bool, min_std: float) -> np.ndarray:
     """A RolloutResponse of n plans -> its frames n,T,H,W,3 uint8, checked (and its trust results, if asked)."""
-    frames = checks.decode("world_model", stage_answer.frames, "frames", (n, t, h, w, 3), "uint8")
+    frames = checks.decode("world_model", answer.frames, "frames", (n, t, h, w, 3), "uint8")
     frames = checks.frame_statistics("world_model", frames, "frames", min_std)
-    if trust and (stage_answer.trust is None or len(stage_answer.trust) != n):
-        raise checks.inconsistent("world_model", f"trust has {len(stage_answer.trust or [])} results for {n} plans")
+    if trust and (answer.trust is None or len(answer.trust) != n):
+        raise checks.inconsistent("world_model", f"trust has {len(answer.trust or [])} results for {n} plans")
     return frames
 
 
-async def layers_of(stages, run, settings, frames: np.ndarray, layers: list[DistractorLayer],
-                    gather) -> tuple[np.ndarray, np.ndarray, list, np.ndarray]:
-    """frames n,T,H,W,3 -> (frames composited with `layers`, id_maps n,T,H,W, n x T instance lists, depth n,T,H,W):
-    one segment | depth call for all n*T frames, then the z-buffer composite (in a worker thread)."""
-    n, t, h, w = frames.shape[:4]
-    flat = encode_array(frames.reshape(n * t, h, w, 3))
-    segmented, depth = await gather(
-        run.timed("segment_frames", stages.segment(SegmentRequest(images=flat)), add=True),
-        run.timed("depth_frames", stages.depth(DepthRequest(images=flat)), add=True),
-    )
+def checked_layers(segmented, depth, n: int, t: int, h: int, w: int, settings) -> tuple[np.ndarray, list, np.ndarray]:
+    """The segment and depth answers of n*T frames -> (id_maps n,T,H,W int32, n x T instance lists, depth n,T,H,W),
+    checked against the request."""
     id_maps = checks.decode("segmentation", segmented.id_maps, "id_maps", (n * t, h, w), "int32")
     checks.instance_lists("segmentation", segmented.instances, n * t, id_maps)
     depths = checks.decode("depth", depth.depth, "depth", (n * t, h, w), "float32")
-    depths = checks.depth_range("depth", depths, settings.depth_min_m, settings.depth_max_m).reshape(n, t, h, w)
+    depths = checks.depth_range("depth", depths, settings.depth_min_m, settings.depth_max_m)
     instances = [segmented.instances[i * t:(i + 1) * t] for i in range(n)]
-    if layers:
-        frames = await run.timed("composite", asyncio.to_thread(composite, frames, depths, layers), add=True)
-    return frames, id_maps.reshape(n, t, h, w), instances, depths
+    return id_maps.reshape(n, t, h, w), instances, depths.reshape(n, t, h, w)
 
 
 async def pipelined(stages, run, settings, start: np.ndarray, plans: np.ndarray, proprio, bounds: list[tuple[int, int]],
-                    layers: list[DistractorLayer], trust: bool, gather) -> list[Part]:
-    """Roll out each chunk of `bounds` in turn; each chunk's layers_of runs beside the next rollout -> the Parts,
-    in order. run.timings_ms gets each stage's summed wall time and `predict`, the wall time of the whole."""
-    t = plans.shape[1]
+                    layers: list[DistractorLayer], trust: bool, gather) -> Predicted:
+    """Roll out each chunk of `bounds` in turn (one chunk [(0, K)]: one batch, no `rows`); each chunk's segment |
+    depth | composite runs beside the next rollout. Every check and copy of the arrays runs in a worker thread, off
+    the event loop; chunks are written into K-sized arrays as they come. run.timings_ms gets each stage's summed
+    wall time and, when chunked, `predict`: the wall time of the whole."""
+    k, t = plans.shape[:2]
     h, w = start.shape[:2]
+    chunked = len(bounds) > 1
     observations, all_plans = encode_array(start[None]), encode_array(plans)
     began = time.perf_counter()
+    if chunked:
+        out = Predicted(np.empty((k, t, h, w, 3), np.uint8), np.empty((k, t, h, w), np.int32), [[] for _ in range(k)],
+                        np.empty((k, t, h, w), np.float32), [] if trust else None)
 
-    async def finish(frames: np.ndarray, answer) -> Part:
-        out, id_maps, instances, depth = await layers_of(stages, run, settings, frames, layers, gather)
-        return Part(out, id_maps, instances, depth, answer.trust if trust else None)
+    async def finish(lo: int, hi: int, frames: np.ndarray) -> Predicted:
+        n = hi - lo
+        flat = encode_array(frames.reshape(n * t, h, w, 3))
+        segmented, depth = await gather(
+            run.timed("segment_frames", stages.segment(SegmentRequest(images=flat)), add=True),
+            run.timed("depth_frames", stages.depth(DepthRequest(images=flat)), add=True),
+        )
+        id_maps, instances, depths = await asyncio.to_thread(checked_layers, segmented, depth, n, t, h, w, settings)
+        if layers:
+            frames = await run.timed("composite", asyncio.to_thread(composite, frames, depths, layers), add=True)
+        if not chunked:
+            return Predicted(frames, id_maps, instances, depths, None)
+
+        def place() -> None:
+            out.frames[lo:hi], out.id_maps[lo:hi], out.depth[lo:hi] = frames, id_maps, depths
+            out.instances[lo:hi] = instances
+        await asyncio.to_thread(place)
+        return out
 
     tasks: list[asyncio.Future] = []
+    trusts: list[TrustResult] = []
     try:
         for lo, hi in bounds:
             answer = await run.timed("rollout_plans", stages.rollout(RolloutRequest(
-                observations=observations, proprio=proprio, plans=all_plans, rows=[lo, hi], return_trust=trust)),
-                add=True)
-            frames = rollout_frames(answer, hi - lo, t, h, w, trust, settings.min_frame_std)
-            tasks.append(asyncio.ensure_future(finish(frames, answer)))
-        parts = list(await asyncio.gather(*tasks))
+                observations=observations, proprio=proprio, plans=all_plans, rows=[lo, hi] if chunked else None,
+                return_trust=trust)), add=True)
+            frames = await asyncio.to_thread(rollout_frames, answer, hi - lo, t, h, w, trust, settings.min_frame_std)
+            trusts += answer.trust if trust else []
+            tasks.append(asyncio.ensure_future(finish(lo, hi, frames)))
+        predicted = (await asyncio.gather(*tasks))[-1]
     except BaseException:
         for task in tasks:
             task.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
         raise
-    run.timings_ms["predict"] = round((time.perf_counter() - began) * 1e3, 3)
-    return parts
+    predicted.trust = trusts if trust else None
+    if chunked:
+        run.timings_ms["predict"] = round((time.perf_counter() - began) * 1e3, 3)
+    return predicted

@@ -85,6 +85,15 @@ def summarize(times_ms: list[float], timings: list[dict]) -> dict:
     }
 
 
+def overlap(stages_ms: dict) -> dict | None:
+    """How much of steps 5-7 ran at the same time in a pipelined request (its timings have `predict`): the summed
+    wall ms of the chunks' rollout, segment, depth and composite calls over predict's wall ms; None if not pipelined."""
+    if not stages_ms.get("predict"):
+        return None
+    busy = sum(stages_ms.get(k, 0.0) for k in ("rollout_plans", "segment_frames", "depth_frames", "composite"))
+    return {"stages_ms": round(busy, 1), "predict_ms": stages_ms["predict"], "overlap": round(busy / stages_ms["predict"], 3)}
+
+
 def time_calls(client, body: dict, repeats: int) -> dict:
     times, timings = [], []
     for n in range(repeats + 1):
@@ -169,17 +178,17 @@ def bench_in_process(body: dict, repeats: int) -> tuple[dict, list[dict]]:
 
     flow, settings = _in_process_flow()
     request = SelectRequest(**body)
-    times, timings = [], []
+    times, timings, cpu = [], [], []
     for n in range(repeats + 1):
-        if n == 1:
-            flow.stages.cpu_ms.clear()  # the warm-up call is not counted
+        flow.stages.cpu_ms.clear()
         start = time.perf_counter()
         answer = asyncio.run(flow.select(request))
-        if n:
+        if n:  # the warm-up call is not counted; a stage called in chunks (gateway.pipeline) counts their sum
             times.append((time.perf_counter() - start) * 1e3)
             timings.append(answer.timings_ms)
+            cpu.append({k: sum(v) for k, v in flow.stages.cpu_ms.items()})
     figures = summarize(times, timings)
-    figures["stages_cpu_ms"] = {k: round(statistics.median(v), 1) for k, v in flow.stages.cpu_ms.items()}
+    figures["stages_cpu_ms"] = {k: round(statistics.median(c.get(k, 0.0) for c in cpu), 1) for k in cpu[0]}
     sizing = SizingStages(flow.stages)
     asyncio.run(ReoiFlow(sizing, settings).select(request))
     return figures, sizing.hops
@@ -257,6 +266,10 @@ def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str
     console.print(f"HTTP overhead at p50: {overhead:+.1%} (target <= {TARGET_OVERHEAD:.0%}); "
                   f"p50 target {TARGET_P50_MS:.0f} ms")
     console.print("stages of the median HTTP call (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in http["stages_ms"].items()))
+    if (lap := overlap(http["stages_ms"])) is not None:
+        console.print(f"pipelined plans (gateway.pipeline): rollout, segment, depth and composite of the chunks "
+                      f"took {lap['stages_ms']:.0f} ms of stage time in {lap['predict_ms']:.0f} ms (overlap "
+                      f"{lap['overlap']:.2f}x)")
     cpu_ms, cores = http.get("stack_cpu_ms_per_request"), os.cpu_count() or 1
     if cpu_ms:  # throughput can grow with robots only until the cores are full: ceiling = cores / CPU per request
         console.print(f"CPU of all processes per request: {cpu_ms:.0f} ms at {http['p50_ms']:.0f} ms p50: on {cores} "
@@ -286,7 +299,7 @@ def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str
                   + f"; total {total_gib:.2f} GiB (target < {TARGET_RSS_GIB:.0f} GiB)")
     return {
         "mode": mode, "plans": plans, "steps": steps, "repeats": repeats, "engine": engine,
-        "http": http, "http_encoding": list(by_encoding)[-1], "http_by_encoding": by_encoding, "in_process": local, "http_overhead": round(overhead, 4),
+        "overlap": overlap(http["stages_ms"]), "http": http, "http_encoding": list(by_encoding)[-1], "http_by_encoding": by_encoding, "in_process": local, "http_overhead": round(overhead, 4),
         "payload_bytes": {"hops": hops, "total": all_hops}, "concurrency": load,
         "rss_bytes": memory, "rss_total_gib": round(total_gib, 3),
     }
