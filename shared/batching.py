@@ -62,6 +62,12 @@ class Batcher(Generic[Item, Result]):
         self.batches = 0                         # batches run so far (for metrics and tests)
         self.last_batch_sizes: list[int] = []    # the item sizes of the latest batch
 
+    @property
+    def queued(self) -> int:
+        """Items waiting for a batch now (not those of the batch that runs)."""
+        with self._cond:
+            return len(self._pending)
+
     def submit(self, item: Item) -> Result:
         """Queue `item`, block until its batch has run -> its result (or the batch's exception)."""
         left = deadlines.remaining_s()

@@ -113,12 +113,28 @@ def _roll_out_together(items: list[RolloutItem]) -> list[dict]:
     return backend.rollout_batch([item[1:] for item in items])
 
 
+# A batch of this many plans or more may take world_model_alone_threads intra-op threads when nothing else waits.
+ALONE_MIN_PLANS = 8
+
+
 def rollout_batcher(settings: Settings) -> Batcher[RolloutItem, dict]:
     """Merges concurrent rollouts (same backend and batch_key) into one `rollout_batch` call, up to
-    world_model_max_batch plans, waiting at most world_model_max_wait_ms for company."""
-    return Batcher(_roll_out_together, max_size=settings.world_model_max_batch,
-                   max_wait_ms=settings.world_model_max_wait_ms, size=lambda item: len(item[2]), key=_batch_key,
-                   name="rollout")
+    world_model_max_batch plans, waiting at most world_model_max_wait_ms for company. With
+    world_model_alone_threads, a batch of ALONE_MIN_PLANS plans or more runs on that many intra-op threads while
+    no other request waits (the backend's `intra_op_threads`, if it has one)."""
+    alone = settings.world_model_alone_threads
+
+    def run(items: list[RolloutItem]) -> list[dict]:
+        backend = items[0][0]
+        threads = getattr(backend, "intra_op_threads", None)
+        if alone and threads is not None and batcher.queued == 0 and sum(len(i[2]) for i in items) >= ALONE_MIN_PLANS:
+            with threads(alone):
+                return _roll_out_together(items)
+        return _roll_out_together(items)
+
+    batcher = Batcher(run, max_size=settings.world_model_max_batch, max_wait_ms=settings.world_model_max_wait_ms,
+                      size=lambda item: len(item[2]), key=_batch_key, name="rollout")
+    return batcher
 
 
 class WorldModelServing:

@@ -11,8 +11,10 @@ larger one's plans, which set the sub-steps), so a rollout split into chunks giv
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -89,6 +91,18 @@ class EmbeddedWorldModel(WorldModelBackend):
             })
             lo += n
         return answers
+
+    @contextlib.contextmanager
+    def intra_op_threads(self, threads: int) -> Iterator[None]:
+        """torch's intra-op threads for the calls inside (this thread's), then back to what they were."""
+        import torch
+
+        before = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(before)
 
     def encode_patches(self, observations: np.ndarray) -> np.ndarray:
         import torch
