@@ -108,3 +108,21 @@ def test_rows_outside_the_plans_are_a_bad_input(local):
         local.servings["world_model"].rollout(RolloutRequest(
             observations=encode_array(scene.observation[None]), plans=encode_array(scene.plans), rows=[4, 9]))
     assert err.value.field == "rows"
+
+
+def test_frame_statistics_flags_the_frames_numpy_std_flags():
+    from gateway import checks
+
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 256, (3, 4, 16, 16, 3), dtype=np.uint8)
+    frames[1, 2] = 7                                   # blank
+    frames[2, 0] = 255                                 # blank at the top of the range
+    frames[2, 1, :, :8] = 100                          # std 0.5 = min_std: not blank (strictly below only)
+    frames[2, 1, :, 8:] = 101
+    with pytest.raises(checks.Implausible) as err:
+        checks.frame_statistics("world_model", frames, "frames", 0.5)
+    assert "2 of 12 frames are blank" in err.value.message
+    flat = frames.reshape(12, -1)
+    assert (flat.std(axis=1) < 0.5).sum() == 2
+    first = frames[0]
+    assert checks.frame_statistics("world_model", first, "frames", 0.5) is first
