@@ -143,7 +143,7 @@ class Settings(BaseSettings):
         8, ge=0, description="gateway: roll the K plans out in chunks of at least this many (never under 8 plans or "
         "16 frames, from which the stages' rows are bit for bit stable), segmenting, depth-estimating and compositing "
         "chunk i while chunk i+1 is rolled out (gateway.pipeline; the same frames and verdicts); fewer than two "
-        "chunks' worth of plans go in one batch; 0: never chunked")
+        "chunks' worth of plans, and requests without proprio, go in one batch; 0: never chunked")
     stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage (raise it above a VLM's worst case)")
     stage_encoding: Literal["binary", "json"] = Field(
         "binary", description="gateway: body of its calls to the stages; binary = a JSON header plus the raw tensor "
