@@ -43,6 +43,19 @@ def test_a_batch_of_requests_answers_as_each_alone(backend):
             np.testing.assert_array_equal(one[key], both[key])
 
 
+def test_requests_without_proprio_share_no_rollout(backend):
+    """Without proprio the start is estimated per row, and rows differ across batch sizes: merged, a request's
+    frames would move."""
+    obs, plans, start = request(3, 16, 3, 0.03)
+    assert backend.batch_key(obs, plans[:8], None) != backend.batch_key(obs, plans[8:], None)
+    assert backend.batch_key(obs, plans[:8], start) == backend.batch_key(obs, plans[8:], start)
+    whole = backend.rollout(obs, plans, None)["frames"]
+    halves = np.concatenate([backend.rollout(obs, plans[:8], None)["frames"], backend.rollout(obs, plans[8:], None)["frames"]])
+    together = np.concatenate([backend.rollout(obs, plans[:8], start)["frames"], backend.rollout(obs, plans[8:], start)["frames"]])
+    assert np.array_equal(backend.rollout(obs, plans, start)["frames"], together)
+    assert not np.array_equal(whole, halves), "else the rule is not needed"
+
+
 def test_requests_that_cannot_share_a_rollout_are_refused_together(backend):
     a, b = request(1, 2, 4, 0.03), request(2, 2, 5, 0.03)
     assert backend.batch_key(*a) != backend.batch_key(*b)

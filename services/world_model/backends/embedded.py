@@ -62,8 +62,10 @@ class EmbeddedWorldModel(WorldModelBackend):
         return self.rollout_batch([(observations, plans, proprio)])[0]
 
     def batch_key(self, observations: np.ndarray, plans: np.ndarray, proprio: np.ndarray | None) -> tuple:
-        """Requests with the same key can share one rollout: history length, steps, and whether proprio is given."""
-        return (len(observations), plans.shape[1], proprio is None)
+        """Requests with the same key can share one rollout: history length and steps, with proprio given. Without
+        it the model estimates the start per row from the history, and those rows are not bit for bit the same
+        across batch sizes (a few pixels differ): such a request shares its rollout with no other."""
+        return (len(observations), plans.shape[1], None if proprio is not None else ("own", id(plans)))
 
     def rollout_batch(self, requests: list[tuple]) -> list[dict[str, np.ndarray]]:
         """[(observations, plans, proprio[, substeps_from]), ...]: substeps_from None or the K,T,4 plans of the
