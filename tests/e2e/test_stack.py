@@ -109,3 +109,25 @@ def test_a_stage_killed_with_sigkill_escalates_until_the_supervisor_restarts_it(
     assert {name: svc.process.pid for name, svc in stack.services.items() if name != "depth"} == others
     answer = _select(stack, body).json()
     assert not any(p["reason"].startswith("stage ") for p in answer["plans"]), "every stage answers again"
+
+
+def test_pipelined_plans_over_http_answer_as_one_batch_in_process(stack):
+    """K=16: two chunks of 8 over HTTP (RolloutRequest.rows on the binary wire), the same verdicts as one batch."""
+    import asyncio
+
+    from gateway.flow import ReoiFlow
+    from gateway.local import LocalStages
+    from shared.contracts import SelectRequest
+    from shared.settings import Settings
+
+    body = make_scene(plans=16, steps=2).select_body(mode="reoi")
+    response = _select(stack, body)
+    assert response.status_code == 200, response.text
+    chunked = SelectResponse.model_validate_json(response.content)
+    assert "predict" in chunked.timings_ms, "the plans went in chunks"
+    settings = Settings(gateway_plan_chunk=0)
+    whole = asyncio.run(ReoiFlow(LocalStages(settings), settings).select(SelectRequest(**body)))
+    assert "predict" not in whole.timings_ms
+    assert (chunked.decision, chunked.selected) == (whole.decision, whole.selected)
+    assert [p.model_dump() for p in chunked.plans] == [p.model_dump() for p in whole.plans]
+    assert [d.model_dump() for d in chunked.distractors] == [d.model_dump() for d in whole.distractors]
