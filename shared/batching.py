@@ -23,6 +23,13 @@ from typing import Any, Callable, Generic, Hashable, TypeVar
 
 from shared import deadlines
 
+# Batch sizes from which the embedded backends' rows come out bit for bit the same in any batch (tested in
+# tests/world_model/test_batched_rollout.py and tests/services/test_stage_batching.py): world-model plans, depth
+# images. Smaller batches differ in the last float bits. The services merge requests only at or above them, and
+# the gateway's pipelined chunks (gateway.pipeline) are never smaller.
+ROW_STABLE_PLANS = 8
+ROW_STABLE_IMAGES = 16
+
 Item = TypeVar("Item")
 Result = TypeVar("Result")
 
@@ -54,6 +61,12 @@ class Batcher(Generic[Item, Result]):
         self._worker: threading.Thread | None = None
         self.batches = 0                         # batches run so far (for metrics and tests)
         self.last_batch_sizes: list[int] = []    # the item sizes of the latest batch
+
+    @property
+    def queued(self) -> int:
+        """Items waiting for a batch now (not those of the batch that runs)."""
+        with self._cond:
+            return len(self._pending)
 
     def submit(self, item: Item) -> Result:
         """Queue `item`, block until its batch has run -> its result (or the batch's exception)."""

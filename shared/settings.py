@@ -118,6 +118,10 @@ class Settings(BaseSettings):
     world_model_torch_threads: int | None = Field(
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
+    world_model_alone_threads: int | None = Field(
+        None, ge=1, description="world model: intra-op threads of a rollout batch of 8 or more plans that runs while "
+        "no other request waits in its batcher (per call; the frames are bit for bit the same at any thread count); "
+        "unset: REOI_WORLD_MODEL_TORCH_THREADS for every call")
     world_model_decode_chunk: int = Field(
         32, ge=0, description="embedded world model: predicted frames decoded at a time: passes of this many to twice as many (0: all at once); the same "
         "frames, and on the CPU cache-sized passes are faster (1024 frames: 3.4 s at once, 2.6 s in passes of 32)")
@@ -135,6 +139,11 @@ class Settings(BaseSettings):
         "larger request runs alone)")
     depth_max_wait_ms: float = Field(
         2.0, ge=0, description="depth: how long a request waits for other requests to share its forward pass")
+    gateway_plan_chunk: int = Field(
+        8, ge=0, description="gateway: roll the K plans out in chunks of at least this many (never under 8 plans or "
+        "16 frames, from which the stages' rows are bit for bit stable), segmenting, depth-estimating and compositing "
+        "chunk i while chunk i+1 is rolled out (gateway.pipeline; the same frames and verdicts); fewer than two "
+        "chunks' worth of plans, and requests without proprio, go in one batch; 0: never chunked")
     stage_timeout_s: float = Field(20.0, gt=0, description="gateway: per-call timeout to a stage (raise it above a VLM's worst case)")
     stage_encoding: Literal["binary", "json"] = Field(
         "binary", description="gateway: body of its calls to the stages; binary = a JSON header plus the raw tensor "
