@@ -101,6 +101,20 @@ def distractor_ids(stage: str, ids: list[int], instances: list[Instance],
     return sorted(set(ids))
 
 
+def distractor_groups(stage: str, groups: list[list[int]], ids: list[int]) -> list[list[int]]:
+    """The stage's groups of flagged ids (pieces of one object) -> every flagged id in exactly one group (the
+    ungrouped alone), ordered by their smallest id; a group naming an unflagged id, or an id twice, is inconsistent."""
+    seen: list[int] = [i for g in groups for i in g]
+    if len(seen) != len(set(seen)) or not set(seen) <= set(ids) or any(len(g) < 2 for g in groups):
+        raise inconsistent(stage, f"groups {groups} are not disjoint groups of 2 or more of the flagged ids {ids}")
+    return sorted([list(g) for g in groups] + [[i] for i in ids if i not in seen], key=min)
+
+
+def union_box(boxes: list[list[int]]) -> list[int]:
+    """[x0, y0, x1, y1] boxes -> the smallest box holding them all."""
+    return [min(b[0] for b in boxes), min(b[1] for b in boxes), max(b[2] for b in boxes), max(b[3] for b in boxes)]
+
+
 def verdicts(stage: str, answer: VerifyResponse, plans: int, steps: int) -> VerifyResponse:
     """One verdict per plan (indices 0..K-1), and `execute` only of a plan judged safe."""
     indices = sorted(v.index for v in answer.verdicts)

@@ -131,8 +131,10 @@ class Imaginer:
         ids = checks.distractor_ids("verifier", flagged.distractor_ids, instances, flagged.scores)
         scores = {s.id: s.score for s in flagged.scores}
         by_id = {inst.id: inst for inst in instances}
-        run.distractors = [
-            DistractorOut(mask_id=i, bbox=by_id[i].bbox, score=scores.get(i, 1.0), label=by_id[i].label) for i in ids
+        run.distractors = [   # one per object: pieces the verifier grouped are one distractor (issue 14)
+            DistractorOut(mask_id=g[0], bbox=checks.union_box([by_id[i].bbox for i in g]),
+                          score=max(scores.get(i, 1.0) for i in g), label=by_id[g[0]].label, parts=g if len(g) > 1 else [])
+            for g in checks.distractor_groups("verifier", flagged.groups, ids)
         ]
         others = [i.id for i in instances if i.label == OBSTACLE_LABEL and i.id not in ids]
         obstacles = cut_layers(observation, id_map, obs_depth, instances, others) if self.settings.reoi_observed_obstacles else []

@@ -259,6 +259,8 @@ class DistractorResponse(BaseModel):
                                    "their own (over background or known instances, never over an `object` one), "
                                    "ids of region_instances, 0 elsewhere")
     region_instances: list[Instance] = Field([], description="the instances of regions (label object), all flagged")
+    groups: list[list[int]] = Field([], description="flagged ids that are pieces of one object (2 or more each, the "
+                                    "largest piece first, no id in two groups): reported as one distractor")
 
 
 class StaticLayer(BaseModel):
@@ -339,6 +341,8 @@ class DistractorOut(BaseModel):
                        "exclusive (mapped back from the spec's H x W frame when the gateway cropped or letterboxed it)")
     score: float = Field(description="how strongly the region degraded in the safety-check rollout, 0..1")
     label: str = Field("object", description="the instance's role label (robot, target, goal, support, object)")
+    parts: list[int] = Field([], description="every segment id of this distractor when it was found in several "
+                             "pieces (mask_id first; bbox covers them all); empty for one piece")
 
 
 class PlanResult(PlanVerdict):

@@ -68,12 +68,19 @@ class DistractorConfig:
     # a detached piece of a known instance (robot, target, goal, support) on the table with median novelty >= this is
     # a known-coloured distractor the segmentation filed under that instance (persistence.detached_pieces)
     detached_ratio: float = 0.7
+    support_detached_ratio: float = 0.8   # the same for a support (board, stove): their detached pieces in clean scenes
+    # (a burner, the board's rim) reach median novelty 0.7-0.8; calibrated on generator seeds 0-31 and 200 clean scenes
     main_piece_labels: tuple[str, ...] = ("target",)   # labels whose largest piece may be the novel one too (a green
     # box bigger than the pepper)
     split_labels: tuple[str, ...] = ("robot",)   # instances whose novel pixels on the table are split off (split_pieces)
     split_ratio: float = 0.9   # seeds of a split piece; it grows over pixels under novelty >= split_grow_ratio
     split_grow_ratio: float = 0.8   # calibrated on generator seeds 0-15 x scene seeds 3000-3019 (0.9: as before)
     merge_px: int = 2            # proposed pieces this close to each other are one region (fragments of one object)
+    # Flagged pieces reported as one distractor (services/verifier/grouping.py): they touch within group_gap_px and
+    # their union's solidity (area / convex hull) is at most group_solidity_drop below the more convex piece's.
+    # Calibrated on generator seeds 0-31 x scene seeds 3000-3039 (services/verifier/README.md); 0 px: no grouping.
+    group_gap_px: int = 1
+    group_solidity_drop: float = 0.15
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
@@ -84,11 +91,14 @@ class DistractorConfig:
         if not 0.0 <= self.novelty_quantile <= 1.0:
             raise ValueError(f"novelty_quantile must be in [0, 1], got {self.novelty_quantile}")
         for name in ("colour_full_delta_e", "table_delta_e", "ssim_sigma", "novelty_ratio", "propose_ratio",
-                     "propose_delta_e", "detached_ratio", "split_ratio", "split_grow_ratio"):
+                     "propose_delta_e", "detached_ratio", "support_detached_ratio", "split_ratio", "split_grow_ratio"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not self.reference_blur_sigmas or min(self.reference_blur_sigmas) < 0:
             raise ValueError("reference_blur_sigmas must be a non-empty tuple of sigmas >= 0")
+        if self.group_gap_px < 0 or not 0.0 <= self.group_solidity_drop <= 1.0:
+            raise ValueError(f"group_gap_px must be >= 0 and group_solidity_drop in [0, 1], got {self.group_gap_px}, "
+                             f"{self.group_solidity_drop}")
         if self.ring_px < 1 or self.min_area_px < 1 or self.propose_min_px < 1:
             raise ValueError("ring_px, min_area_px and propose_min_px must be >= 1")
 

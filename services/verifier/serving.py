@@ -50,9 +50,12 @@ class VerifierServing:
             regions, added, extra = self._regions(frame0, id_map, request.instances, novelty,
                                                   max(ids + [int(id_map.max()), 0]))
             scores = scores + extra
+        flagged = [s.id for s in scores if s.flagged]
+        groups = self.backend.group_distractors(id_map if regions is None else np.where(regions > 0, regions, id_map),
+                                                flagged)
         return DistractorResponse(
-            distractor_ids=[s.id for s in scores if s.flagged], scores=scores, backend=self.backend.name,
-            regions=None if regions is None else encode_array(regions), region_instances=added,
+            distractor_ids=flagged, scores=scores, backend=self.backend.name,
+            regions=None if regions is None else encode_array(regions), region_instances=added, groups=groups,
         )
 
     def _regions(self, frame0: np.ndarray, id_map: np.ndarray, instances: list[Instance], novelty: np.ndarray,

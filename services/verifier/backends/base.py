@@ -46,6 +46,11 @@ class VerifierBackend(ABC):
         instance), from the patch novelty map (H_p,W_p); each becomes a flagged distractor. Default: none."""
         return []
 
+    def group_distractors(self, id_map: np.ndarray, ids: list[int]) -> list[list[int]]:
+        """Flagged ids of id_map (H,W int32, regions included) that are pieces of one object: groups of 2 or more,
+        largest piece first. Default: none (every flagged id is a distractor of its own)."""
+        return []
+
     @abstractmethod
     def verify(
         self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],

@@ -11,6 +11,7 @@ import numpy as np
 
 from services.verifier.backends.base import Judgement, VerifierBackend
 from services.verifier.config import DistractorConfig, GeometryConfig
+from services.verifier.grouping import group_flagged
 from services.verifier.judge import Collider, decide, judge_plans
 from services.verifier.push_rule import judge_push_plans
 from services.verifier.persistence import identify_distractors, novelty_pixels, propose_regions, ssim_window
@@ -57,6 +58,10 @@ class GeometricBackend(VerifierBackend):
     def propose_regions(self, frame0: np.ndarray, id_map: np.ndarray, instances: list[Instance],
                         novelty: np.ndarray) -> list[np.ndarray]:
         return propose_regions(frame0, id_map, novelty_pixels(novelty, id_map.shape), self.distractor_cfg, instances)
+
+    def group_distractors(self, id_map: np.ndarray, ids: list[int]) -> list[list[int]]:
+        cfg = self.distractor_cfg
+        return group_flagged(id_map, ids, cfg.group_gap_px, cfg.group_solidity_drop) if cfg.group_gap_px else []
 
     def verify(
         self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],
