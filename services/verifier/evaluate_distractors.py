@@ -59,6 +59,27 @@ def _truth(region: np.ndarray, gt_map: np.ndarray) -> str:
             "background" if gid == 0 else "other")
 
 
+def box_counts(serving, frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
+               novelty: np.ndarray | None, k: int, gt_map: np.ndarray) -> dict:
+    """The bench's detection metric on one scene (sim.bench.metrics: a flagged box matches a true distractor at IoU
+    >= 0.3), with the boxes the gateway reports: one per flagged segment or region, pieces the verifier grouped one
+    box -> dict(tp, detected, truth)."""
+    from shared.contracts import DistractorRequest
+    from shared.tensors import encode_array
+    from sim.bench import metrics as M
+
+    answer = serving.identify_distractors(DistractorRequest(
+        frame0=encode_array(frame0), frame_k=encode_array(frame_k), id_map=encode_array(id_map.astype(np.int32)),
+        instances=instances, k=k, novelty=None if novelty is None else encode_array(novelty.astype(np.float32))))
+    full = id_map if answer.regions is None else np.where(answer.regions.to_numpy("regions") > 0,
+                                                          answer.regions.to_numpy("regions"), id_map)
+    grouped = {i for g in answer.groups for i in g}
+    pieces = answer.groups + [[i] for i in answer.distractor_ids if i not in grouped]
+    boxes = [M.mask_bbox(np.isin(full, g)) for g in pieces if np.isin(full, g).any()]
+    truth = [M.mask_bbox(gt_map == i) for i in np.unique(gt_map[gt_map >= FIRST_DISTRACTOR_ID])]
+    return M.detection_counts(boxes, truth)
+
+
 def _frame_source(source: str, k: int):
     """-> (name, f(sim, obs0) -> frame_k H,W,3 uint8)."""
     from shared.safety import default_safety_plan
@@ -143,11 +164,14 @@ def main(
         except ImportError:
             if segmentation == "backend":
                 raise
+    from services.verifier.serving import VerifierServing
+
     backend = GeometricBackend()
     cfg = backend.distractor_cfg
-    all_rows = []
+    serving = VerifierServing(backend)
+    all_rows, all_boxes = [], Counter()
     for file_name, specs in _files(distractors, generated):
-        rows, gt_found, gt_total, not_candidate = [], 0, 0, 0
+        rows, gt_found, gt_total, not_candidate, boxes = [], 0, 0, 0, Counter()
         for i in range(scenes):
             sim = Simulator.from_seed(seed + i, specs)
             obs0 = sim.reset()
@@ -158,6 +182,8 @@ def main(
             else:
                 id_map, instances = obs0.instances, gt_instances(obs0.instances, sim.instance_table)
             nov = None if score_novelty is None else score_novelty(obs0.rgb)
+            boxes.update({key: v for key, v in box_counts(serving, obs0.rgb, frame_k, id_map, instances, nov, k,
+                                                          obs0.instances).items() if key != "matched"})
             scores = identify_distractors(obs0.rgb, frame_k, id_map, instances, cfg, k, novelty=nov)
             plain = {s.id: s.score for s in identify_distractors(obs0.rgb, frame_k, id_map, instances, cfg, k)}
             nov_px = None if nov is None else novelty_pixels(nov, id_map.shape)
@@ -189,9 +215,20 @@ def main(
         typer.echo(f"ground-truth distractors not a candidate (segmented as another label, or missed): "
                    f"{not_candidate}/{gt_total}")
         all_rows += rows
+        all_boxes.update(boxes)
+        _box_line(boxes)
+    if len(_files(distractors, generated)) > 1:
+        typer.echo("== all files")
+        _box_line(all_boxes)
     if dump is not None:
         dump.parent.mkdir(parents=True, exist_ok=True)
         dump.write_text(json.dumps(all_rows, indent=1) + "\n")
+
+
+def _box_line(c: Counter) -> None:
+    typer.echo(f"box recall (the bench's metric, IoU >= 0.3, grouped pieces one box): {c['tp']}/{c['truth']} = "
+               f"{c['tp'] / max(1, c['truth']):.3f}; box precision {c['tp']}/{c['detected']} = "
+               f"{c['tp'] / max(1, c['detected']):.3f}")
 
 
 def _report(source: str, seg: str, rows: list[dict], gt_found: int, gt_total: int, backend: GeometricBackend) -> None:

@@ -183,8 +183,9 @@ def merge_touching(pieces: list[np.ndarray], gap_px: int) -> list[np.ndarray]:
 def detached_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: np.ndarray, table: np.ndarray,
                     cfg: DistractorConfig) -> list[np.ndarray]:
     """Pieces of a known instance (robot, target, goal, support) apart from its largest one, on the table, of
-    propose_min_px or more, whose median novelty is >= detached_ratio: an object of a known colour that the
-    segmentation filed under the known instance (an orange box read as part of the arm)."""
+    propose_min_px or more, whose median novelty is >= detached_ratio (support_detached_ratio for a support): an
+    object of a known colour that the segmentation filed under the known instance (an orange box read as part of the
+    arm)."""
     out = []
     for inst in instances:
         if inst.label in CANDIDATE_LABELS:
@@ -200,7 +201,7 @@ def detached_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: n
                 continue
             if stats[i, cv2.CC_STAT_AREA] < cfg.propose_min_px or table[piece].mean() < 0.5:
                 continue
-            if float(np.median(novelty_px[piece])) >= cfg.detached_ratio:
+            if float(np.median(novelty_px[piece])) >= (cfg.support_detached_ratio if inst.label == "support" else cfg.detached_ratio):
                 found.append(piece)
         if len(found) < count - 1:            # never the whole instance: some piece of it stays what it was
             out += found
