@@ -75,7 +75,9 @@ class DistractorConfig:
     split_labels: tuple[str, ...] = ("robot",)   # instances whose novel pixels on the table are split off (split_pieces)
     split_ratio: float = 0.9   # seeds of a split piece; it grows over pixels under novelty >= split_grow_ratio
     split_grow_ratio: float = 0.8   # calibrated on generator seeds 0-15 x scene seeds 3000-3019 (0.9: as before)
-    merge_px: int = 2            # proposed pieces this close to each other are one region (fragments of one object)
+    merge_px: int = 2            # proposed pieces this close to each other are one region (fragments of one object) ...
+    merge_solidity_drop: float = 0.4   # ... when their union's solidity falls by at most this (1: any; generator seeds
+    # 0-31 x scenes 3000-3039: 1 -> 0.4 raised box recall 0.838 -> 0.863, precision 0.843 -> 0.848)
     # Flagged pieces reported as one distractor (services/verifier/grouping.py): they touch within group_gap_px and
     # their union's solidity (area / convex hull) is at most group_solidity_drop below the more convex piece's.
     # Calibrated on generator seeds 0-31 x scene seeds 3000-3039 (services/verifier/README.md); 0 px: no grouping.
@@ -96,9 +98,9 @@ class DistractorConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not self.reference_blur_sigmas or min(self.reference_blur_sigmas) < 0:
             raise ValueError("reference_blur_sigmas must be a non-empty tuple of sigmas >= 0")
-        if self.group_gap_px < 0 or not 0.0 <= self.group_solidity_drop <= 1.0:
-            raise ValueError(f"group_gap_px must be >= 0 and group_solidity_drop in [0, 1], got {self.group_gap_px}, "
-                             f"{self.group_solidity_drop}")
+        if self.group_gap_px < 0 or not 0.0 <= self.group_solidity_drop <= 1.0 or not 0.0 <= self.merge_solidity_drop <= 1.0:
+            raise ValueError(f"group_gap_px must be >= 0, group_solidity_drop and merge_solidity_drop in [0, 1], got "
+                             f"{self.group_gap_px}, {self.group_solidity_drop}, {self.merge_solidity_drop}")
         if self.ring_px < 1 or self.min_area_px < 1 or self.propose_min_px < 1:
             raise ValueError("ring_px, min_area_px and propose_min_px must be >= 1")
 

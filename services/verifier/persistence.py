@@ -18,6 +18,7 @@ from skimage.color import rgb2lab
 from skimage.metrics import structural_similarity
 
 from services.verifier.config import CANDIDATE_LABELS, DistractorConfig
+from services.verifier.grouping import group_pieces
 from shared.contracts import DistractorScore, Instance
 
 
@@ -165,19 +166,22 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
         for piece in pieces:
             taken |= piece
         pieces += [p & ~taken for p in split_pieces(id_map, instances, novelty_px, table, cfg) if (p & ~taken).sum() >= cfg.propose_min_px]
-    return sorted(merge_touching(pieces, cfg.merge_px), key=lambda m: -int(m.sum()))
+    return sorted(merge_touching(pieces, cfg.merge_px, cfg.merge_solidity_drop), key=lambda m: -int(m.sum()))
 
 
-def merge_touching(pieces: list[np.ndarray], gap_px: int) -> list[np.ndarray]:
-    """Pieces closer than gap_px to each other -> one piece (the fragments of one striped object are one object)."""
+def merge_touching(pieces: list[np.ndarray], gap_px: int, max_drop: float = 1.0) -> list[np.ndarray]:
+    """Pieces closer than gap_px to each other -> one piece (the fragments of one striped object are one object), as
+    long as their union stays about as convex as its parts (solidity falling by at most max_drop,
+    `grouping.group_pieces`): the background pieces of two objects side by side stay two."""
     if len(pieces) < 2 or gap_px < 1:
         return pieces
-    union = np.zeros(pieces[0].shape, bool)
-    for piece in pieces:
-        union |= piece
-    kernel = np.ones((2 * gap_px + 1, 2 * gap_px + 1), np.uint8)
-    count, groups = cv2.connectedComponents(cv2.dilate(union.astype(np.uint8), kernel), connectivity=8)
-    return [union & (groups == i) for i in range(1, count)]
+    out = []
+    for group in group_pieces(pieces, gap_px, max_drop):
+        union = pieces[group[0]].copy()
+        for i in group[1:]:
+            union |= pieces[i]
+        out.append(union)
+    return out
 
 
 def detached_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: np.ndarray, table: np.ndarray,
