@@ -83,6 +83,8 @@ class DistractorConfig:
     # Calibrated on generator seeds 0-31 x scene seeds 3000-3039 (services/verifier/README.md); 0 px: no grouping.
     group_gap_px: int = 1
     group_solidity_drop: float = 0.15
+    group_max_piece_px: int = 40   # ... and the smaller has fewer pixels (fragments' smaller piece: <= 31 px in 90 % of
+    # the calibration's same-object pairs; two large solid objects side by side are two)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
@@ -101,8 +103,8 @@ class DistractorConfig:
         if self.group_gap_px < 0 or not 0.0 <= self.group_solidity_drop <= 1.0 or not 0.0 <= self.merge_solidity_drop <= 1.0:
             raise ValueError(f"group_gap_px must be >= 0, group_solidity_drop and merge_solidity_drop in [0, 1], got "
                              f"{self.group_gap_px}, {self.group_solidity_drop}, {self.merge_solidity_drop}")
-        if self.ring_px < 1 or self.min_area_px < 1 or self.propose_min_px < 1:
-            raise ValueError("ring_px, min_area_px and propose_min_px must be >= 1")
+        if self.ring_px < 1 or self.min_area_px < 1 or self.propose_min_px < 1 or self.group_max_piece_px < 1:
+            raise ValueError("ring_px, min_area_px, propose_min_px and group_max_piece_px must be >= 1")
 
 
 @dataclass(frozen=True)
@@ -162,7 +164,7 @@ class GeometryConfig:
 
 # Fields in pixels (scaled with min(H, W) / reference_px) and in pixel counts (scaled with its square).
 PX_LENGTHS = ("ring_px", "ssim_sigma", "touch_px", "carry_shift_px", "grip_px", "clearance_px")
-PX_AREAS = ("min_area_px", "min_contact_px", "min_target_px", "min_robot_part_px")
+PX_AREAS = ("min_area_px", "min_contact_px", "min_target_px", "min_robot_part_px", "group_max_piece_px")
 
 
 def _scaled(cls: type, values: dict, scale: float) -> object:

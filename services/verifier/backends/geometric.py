@@ -61,7 +61,8 @@ class GeometricBackend(VerifierBackend):
 
     def group_distractors(self, id_map: np.ndarray, ids: list[int]) -> list[list[int]]:
         cfg = self.distractor_cfg
-        return group_flagged(id_map, ids, cfg.group_gap_px, cfg.group_solidity_drop) if cfg.group_gap_px else []
+        return (group_flagged(id_map, ids, cfg.group_gap_px, cfg.group_solidity_drop, cfg.group_max_piece_px)
+                if cfg.group_gap_px else [])
 
     def verify(
         self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],
