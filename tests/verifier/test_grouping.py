@@ -43,7 +43,7 @@ def test_a_box_beside_a_thin_spoon_or_far_from_another_stays_apart():
 
 def test_group_flagged_names_ids_largest_first_and_only_groups_of_two_or_more():
     id_map = np.zeros((32, 32), np.int32)
-    id_map[8:12, 8:20] = 3           # small band
+    id_map[10:12, 8:20] = 3          # small band (24 px, under group_max_piece_px)
     id_map[12:20, 8:20] = 9          # large band
     id_map[24:30, 24:30] = 5         # another object, apart
     assert group_flagged(id_map, [3, 5, 9], CFG.group_gap_px, CFG.group_solidity_drop) == [[9, 3]]
@@ -59,6 +59,12 @@ def test_gateway_reports_one_distractor_per_group_and_refuses_bad_groups():
     for bad in ([[3, 7]], [[3, 5], [5, 9]], [[3]]):    # an unflagged id, an id twice, a group of one
         with pytest.raises(StageError):
             checks.distractor_groups("verifier", bad, [3, 5, 9])
+
+
+def test_two_large_solid_objects_side_by_side_stay_two():
+    box, kettle = _mask((slice(4, 14), slice(4, 14))), _mask((slice(4, 14), slice(14, 22)))   # 100 and 80 px
+    assert sorted(group_pieces([box, kettle], 1, CFG.group_solidity_drop, CFG.group_max_piece_px)) == [[0], [1]]
+    assert group_pieces([box, kettle], 1, CFG.group_solidity_drop) == [[0, 1]]   # a rectangle together, without the cap
 
 
 def test_config_refuses_a_negative_gap():
