@@ -70,3 +70,21 @@ def test_two_large_solid_objects_side_by_side_stay_two():
 def test_config_refuses_a_negative_gap():
     with pytest.raises(ValueError, match="group_gap_px"):
         DistractorConfig(group_gap_px=-1)
+
+
+def test_the_verifiers_answer_groups_a_box_split_in_two_segments():
+    from services.verifier.serving import VerifierServing
+    from shared.contracts import DistractorRequest
+    from shared.tensors import encode_array
+    from tests.verifier.test_persistence import BOX, TABLE, _instance, scene
+
+    frame0, id_map, instances = scene()
+    id_map[20:22, 24:40] = 8                      # the box's top band, a segment of its own (32 px)...
+    id_map[20:22, 24:32] = 9                      # ...split again: 16 + 16 px
+    instances += [_instance(8, "object", "object", id_map), _instance(9, "object", "object", id_map)]
+    frame_k = frame0.copy()
+    frame_k[20:34, 24:40] = TABLE                  # the whole box melted into the table
+    answer = VerifierServing(GeometricBackend()).identify_distractors(DistractorRequest(
+        frame0=encode_array(frame0), frame_k=encode_array(frame_k), id_map=encode_array(id_map), instances=instances, k=5))
+    assert {BOX, 8, 9} <= set(answer.distractor_ids)
+    assert answer.groups == [[BOX, 8, 9]] or answer.groups == [[BOX, 9, 8]]
