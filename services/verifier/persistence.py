@@ -18,6 +18,7 @@ from skimage.color import rgb2lab
 from skimage.metrics import structural_similarity
 
 from services.verifier.config import CANDIDATE_LABELS, DistractorConfig
+from services.verifier.grouping import group_pieces
 from shared.contracts import DistractorScore, Instance
 
 
@@ -165,26 +166,30 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
         for piece in pieces:
             taken |= piece
         pieces += [p & ~taken for p in split_pieces(id_map, instances, novelty_px, table, cfg) if (p & ~taken).sum() >= cfg.propose_min_px]
-    return sorted(merge_touching(pieces, cfg.merge_px), key=lambda m: -int(m.sum()))
+    return sorted(merge_touching(pieces, cfg.merge_px, cfg.merge_solidity_drop), key=lambda m: -int(m.sum()))
 
 
-def merge_touching(pieces: list[np.ndarray], gap_px: int) -> list[np.ndarray]:
-    """Pieces closer than gap_px to each other -> one piece (the fragments of one striped object are one object)."""
+def merge_touching(pieces: list[np.ndarray], gap_px: int, max_drop: float = 1.0) -> list[np.ndarray]:
+    """Pieces closer than gap_px to each other -> one piece (the fragments of one striped object are one object), as
+    long as their union stays about as convex as its parts (solidity falling by at most max_drop,
+    `grouping.group_pieces`): the background pieces of two objects side by side stay two."""
     if len(pieces) < 2 or gap_px < 1:
         return pieces
-    union = np.zeros(pieces[0].shape, bool)
-    for piece in pieces:
-        union |= piece
-    kernel = np.ones((2 * gap_px + 1, 2 * gap_px + 1), np.uint8)
-    count, groups = cv2.connectedComponents(cv2.dilate(union.astype(np.uint8), kernel), connectivity=8)
-    return [union & (groups == i) for i in range(1, count)]
+    out = []
+    for group in group_pieces(pieces, gap_px, max_drop):
+        union = pieces[group[0]].copy()
+        for i in group[1:]:
+            union |= pieces[i]
+        out.append(union)
+    return out
 
 
 def detached_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: np.ndarray, table: np.ndarray,
                     cfg: DistractorConfig) -> list[np.ndarray]:
     """Pieces of a known instance (robot, target, goal, support) apart from its largest one, on the table, of
-    propose_min_px or more, whose median novelty is >= detached_ratio: an object of a known colour that the
-    segmentation filed under the known instance (an orange box read as part of the arm)."""
+    propose_min_px or more, whose median novelty is >= detached_ratio (support_detached_ratio for a support): an
+    object of a known colour that the segmentation filed under the known instance (an orange box read as part of the
+    arm)."""
     out = []
     for inst in instances:
         if inst.label in CANDIDATE_LABELS:
@@ -200,7 +205,7 @@ def detached_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: n
                 continue
             if stats[i, cv2.CC_STAT_AREA] < cfg.propose_min_px or table[piece].mean() < 0.5:
                 continue
-            if float(np.median(novelty_px[piece])) >= cfg.detached_ratio:
+            if float(np.median(novelty_px[piece])) >= (cfg.support_detached_ratio if inst.label == "support" else cfg.detached_ratio):
                 found.append(piece)
         if len(found) < count - 1:            # never the whole instance: some piece of it stays what it was
             out += found
