@@ -74,6 +74,8 @@ class DistractorConfig:
     split_ratio: float = 0.9   # seeds of a split piece; it grows over pixels under novelty >= split_grow_ratio
     split_grow_ratio: float = 0.8   # calibrated on generator seeds 0-15 x scene seeds 3000-3019 (0.9: as before)
     merge_px: int = 2            # proposed pieces this close to each other are one region (fragments of one object)
+    propose_solid_px: int = 0    # a proposed piece that an opening with a (2r+1)-px cross erases (a 1-2 px line: the
+    # anti-aliased rim between two known surfaces, e.g. the push goal zone's edge) is dropped; 0 = off (the kitchen)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
@@ -91,6 +93,8 @@ class DistractorConfig:
             raise ValueError("reference_blur_sigmas must be a non-empty tuple of sigmas >= 0")
         if self.ring_px < 1 or self.min_area_px < 1 or self.propose_min_px < 1:
             raise ValueError("ring_px, min_area_px and propose_min_px must be >= 1")
+        if self.propose_solid_px < 0:
+            raise ValueError("propose_solid_px must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -132,24 +136,32 @@ class GeometryConfig:
     w_clearance: float = 0.8  # score = w * clearance + (1 - w) * how centred the target ends in the goal
     min_in_zone_frac: float = 0.6  # push_to_zone: share of the last frame's target pixels inside the goal zone that
     # counts as "pushed into the zone" (services/verifier/push_rule.py)
+    block_from_mass: bool = False  # push_to_zone: where the target's mask is not whole, place the block at the
+    # centroid of the frame's block-coloured mass (services/verifier/push_block.py: a world model's blurred block)
+    block_mass_floor: float = 0.15  # ... a pixel counts towards that mass from this share of block colour on
+    block_min_mass_frac: float = 0.4  # ... and a frame whose mass is below this share of the block's area lost it
+    block_whole_frac: float = 0.8  # ... a target mask of at least this share of the block's area is used as it is
+    target_blur_px: int = 0  # push_to_zone: the pushed target's swept path is eroded by this many px before the
+    # contact test (the predicted block's position error); 0 = off. The pusher's path is never eroded
 
     def __post_init__(self) -> None:
-        if self.touch_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px, self.fixed_robot_min_frames,
+        if self.touch_px < 0 or self.target_blur_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px, self.fixed_robot_min_frames,
                                     self.grasp_min_frames, self.min_robot_part_px) < 1:
-            raise ValueError("touch_px must be >= 0; min_contact_px, min_target_px, grip_px, fixed_robot_min_frames, "
+            raise ValueError("touch_px and target_blur_px must be >= 0; min_contact_px, min_target_px, grip_px, fixed_robot_min_frames, "
                              "grasp_min_frames and min_robot_part_px >= 1")
         for name in ("depth_tol_m", "depth_tol_behind_m", "clearance_px", "clearance_depth_m", "carry_shift_px",
                      "carry_depth_m", "max_local_extent_m", "static_depth_tol_m", "fixed_robot_depth_tol_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         for name in ("carry_support_frac", "w_clearance", "persist_frac", "min_target_area_frac", "fixed_robot_frac",
-                     "min_grasp_cover", "min_in_zone_frac"):
+                     "min_grasp_cover", "min_in_zone_frac", "block_mass_floor", "block_min_mass_frac",
+                     "block_whole_frac"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 # Fields in pixels (scaled with min(H, W) / reference_px) and in pixel counts (scaled with its square).
-PX_LENGTHS = ("ring_px", "ssim_sigma", "touch_px", "carry_shift_px", "grip_px", "clearance_px")
+PX_LENGTHS = ("ring_px", "ssim_sigma", "propose_solid_px", "touch_px", "carry_shift_px", "grip_px", "clearance_px", "target_blur_px")
 PX_AREAS = ("min_area_px", "min_contact_px", "min_target_px", "min_robot_part_px")
 
 

@@ -165,7 +165,15 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
         for piece in pieces:
             taken |= piece
         pieces += [p & ~taken for p in split_pieces(id_map, instances, novelty_px, table, cfg) if (p & ~taken).sum() >= cfg.propose_min_px]
+    if cfg.propose_solid_px:
+        pieces = [p for p in pieces if solid(p, cfg.propose_solid_px)]
     return sorted(merge_touching(pieces, cfg.merge_px), key=lambda m: -int(m.sum()))
+
+
+def solid(piece: np.ndarray, radius: int) -> bool:
+    """piece: H,W bool -> whether some pixel survives an opening with a cross of that radius (a line does not)."""
+    cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (2 * radius + 1, 2 * radius + 1))
+    return bool(cv2.morphologyEx(piece.astype(np.uint8), cv2.MORPH_OPEN, cross).any())
 
 
 def merge_touching(pieces: list[np.ndarray], gap_px: int) -> list[np.ndarray]:

@@ -24,6 +24,7 @@ import numpy as np
 from services.verifier.config import COLLIDER_LABELS, GeometryConfig
 from services.verifier.contact import centroid
 from services.verifier.judge import Collider, static_objects
+from services.verifier.push_block import mass_masks
 from shared.contracts import Instance, PlanVerdict
 
 
@@ -89,13 +90,43 @@ def _clearance(moving: np.ndarray, colliders: list[tuple[str, np.ndarray]], cfg:
     return float(min(1.0, dist[moving].min() / cfg.clearance_px))
 
 
+def _median_rgb(frames: np.ndarray, masks: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """frames: T,H,W,3, masks: T,H,W bool -> T,3 float: each frame's median colour under its mask (else fallback)."""
+    return np.stack([np.median(f[m], 0) if m.sum() >= 8 else fallback for f, m in zip(frames, masks)]).astype(np.float32)
+
+
+def block_targets(frames: np.ndarray, id_maps: np.ndarray, instances: list[list[Instance]], statics: list[Collider],
+                  cfg: GeometryConfig) -> list[np.ndarray]:
+    """T target masks: the segmentation's, or (block_from_mass) the block where its colour's mass is (push_block.py).
+    The background of a pixel is the table's colour (the frame's unlabelled pixels) or, inside the goal zone's hull,
+    the zone's; the robot (dilated 2 px) and the static layers are never block."""
+    targets = [_union(ids, insts, "target") for ids, insts in zip(id_maps, instances)]
+    if not cfg.block_from_mass or frames is None:
+        return targets
+    goals = np.stack([_union(ids, insts, "goal") for ids, insts in zip(id_maps, instances)])
+    zone = zone_of(goals.any(0))
+    table = (id_maps == 0) & ~zone[None]
+    table_rgb = _median_rgb(frames, table, np.median(frames[table], 0) if table.any() else np.zeros(3))
+    goal_rgb = _median_rgb(frames, goals, np.median(frames[goals], 0) if goals.any() else table_rgb[0])
+    background = np.where(zone[None, :, :, None], goal_rgb[:, None, None], table_rgb[:, None, None])
+    still = np.zeros(id_maps.shape[1:], bool)
+    for s in statics:
+        still |= s.mask
+    excluded = [cv2.dilate(_union(ids, insts, "robot").astype(np.uint8), disc(2)).astype(bool) | still
+                for ids, insts in zip(id_maps, instances)]
+    return mass_masks(frames, targets, background, excluded, cfg.block_mass_floor, cfg.block_min_mass_frac,
+                      cfg.block_whole_frac)
+
+
 def judge_push_plan(
     index: int, id_maps: np.ndarray, depth: np.ndarray, instances: list[list[Instance]], statics: list[Collider],
-    cfg: GeometryConfig,
+    cfg: GeometryConfig, frames: np.ndarray | None = None,
 ) -> PlanVerdict:
-    """One plan: id_maps, depth: T,H,W; instances: T lists (see the module doc)."""
+    """One plan: id_maps, depth: T,H,W; instances: T lists; frames: T,H,W,3 uint8 (read with block_from_mass)."""
     steps = id_maps.shape[0]
     kernel = disc(cfg.touch_px)
+    blur = disc(cfg.target_blur_px) if cfg.target_blur_px else None
+    targets = block_targets(frames, id_maps, instances, statics, cfg)
     obstacles = static_objects(id_maps, depth, instances, cfg)
     obstacles &= obstacles[:1]                       # there from the first frame on
     goal = np.zeros(id_maps.shape[1:], bool)
@@ -103,13 +134,15 @@ def judge_push_plan(
     clearance = 1.0
     for t in range(steps):
         ids, insts = id_maps[t], instances[t]
-        robot, target = _union(ids, insts, "robot"), _union(ids, insts, "target")
+        robot, target = _union(ids, insts, "robot"), targets[t]
         goal |= _union(ids, insts, "goal")
         colliders = [(f"{i.name} #{i.id}", (ids == i.id) & obstacles[t]) for i in insts if i.label in COLLIDER_LABELS]
         colliders += [(f"distractor #{s.id}", s.mask) for s in statics]
         for who, now, was in (("robot", robot, None if before is None else before[0]),
                               ("target", target, None if before is None else before[1])):
             path = now if was is None or not was.any() else swept(was, now)
+            if who == "target" and blur is not None:   # the predicted block's position error
+                path = cv2.erode(path.astype(np.uint8), blur).astype(bool)
             hit = _touch(path, colliders, kernel, cfg)
             if hit:
                 name, pixels = hit
@@ -119,7 +152,7 @@ def judge_push_plan(
                 return PlanVerdict(index=index, status="unsafe", reason=text, score=0.0, unsafe_step=t + 1)
             clearance = min(clearance, _clearance(path, colliders, cfg))
         before = (robot, target)
-    last = _union(id_maps[-1], instances[-1], "target")
+    last = targets[-1]
     if last.sum() < cfg.min_target_px:
         return PlanVerdict(index=index, status="fails_task", score=0.0,
                            reason=f"step {steps}: the target is not visible in the last frame")
@@ -136,7 +169,8 @@ def judge_push_plan(
 
 def judge_push_plans(
     id_maps: np.ndarray, depth: np.ndarray, instances: list[list[list[Instance]]], statics: list[Collider],
-    cfg: GeometryConfig,
+    cfg: GeometryConfig, frames: np.ndarray | None = None,
 ) -> list[PlanVerdict]:
-    """All K plans: id_maps, depth: K,T,H,W."""
-    return [judge_push_plan(k, id_maps[k], depth[k], instances[k], statics, cfg) for k in range(id_maps.shape[0])]
+    """All K plans: id_maps, depth: K,T,H,W; frames: K,T,H,W,3 uint8 or None (see judge_push_plan)."""
+    return [judge_push_plan(k, id_maps[k], depth[k], instances[k], statics, cfg, None if frames is None else frames[k])
+            for k in range(id_maps.shape[0])]

@@ -126,3 +126,68 @@ def test_an_object_that_appears_mid_push_beside_the_block_is_no_obstacle():
     ids[0][48:55, 58:62] = OBJECT                        # there from the first frame: an obstacle the block touches
     insts[0] = insts[0] + [insts[1][-1]]
     assert judge_push_plan(0, ids, depth, insts, [], CFG).status == "unsafe"
+
+
+TABLE_RGB, BLOCK_RGB, ZONE_RGB, PUSHER_RGB = (206, 202, 192), (214, 72, 48), (156, 206, 150), (40, 84, 206)
+
+
+def painted(ids: np.ndarray, blurred_block: tuple[int, int] | None = None, sigma: float = 3.0,
+            strength: float = 1.0) -> np.ndarray:
+    """ids: H,W -> H,W,3 uint8 in the push palette; blurred_block: (x0, y0) of a 10 px block drawn as a Gaussian
+    smear (a world model unsure of the pushed block), `strength` its share of the block's colour mass."""
+    rgb = np.empty((H, W, 3), np.float32)
+    rgb[:] = TABLE_RGB
+    for iid, colour in ((ZONE, ZONE_RGB), (BLOCK, BLOCK_RGB), (ROBOT, PUSHER_RGB)):
+        rgb[ids == iid] = colour
+    if blurred_block is not None:
+        import cv2
+
+        share = np.zeros((H, W), np.float32)
+        share[blurred_block[1]:blurred_block[1] + 10, blurred_block[0]:blurred_block[0] + 10] = strength
+        share = cv2.GaussianBlur(share, (0, 0), sigma)[..., None]
+        rgb = (1 - share) * rgb + share * np.float32(BLOCK_RGB)
+    return rgb.round().astype(np.uint8)
+
+
+def smeared_push(end=(66, 66), strength=1.0):
+    """push_path, but the last frame's block is a smear the segmentation left unlabelled (table or zone)."""
+    ids, depth, insts = push_path(end=end)
+    frames = np.stack([painted(i) for i in ids])
+    ids[-1][ids[-1] == BLOCK] = 0
+    inside = (slice(60, 90), slice(60, 90))
+    ids[-1][inside][ids[-1][inside] == 0] = ZONE
+    insts[-1] = [i for i in insts[-1] if i.label != "target"]
+    frames[-1] = painted(ids[-1], blurred_block=end, strength=strength)
+    return ids, depth, insts, frames
+
+
+def test_a_smeared_block_is_found_where_its_colour_mass_is():
+    import dataclasses
+
+    ids, depth, insts, frames = smeared_push()
+    assert judge_push_plan(0, ids, depth, insts, [], CFG, frames).reason.endswith("not visible in the last frame")
+    mass = dataclasses.replace(CFG, block_from_mass=True)
+    verdict = judge_push_plan(0, ids, depth, insts, [], mass, frames)
+    assert verdict.status == "safe" and "ends in the goal zone" in verdict.reason, verdict.reason
+    ids, depth, insts, frames = smeared_push(end=(34, 34))          # smeared outside the zone: still fails
+    verdict = judge_push_plan(0, ids, depth, insts, [], mass, frames)
+    assert verdict.status == "fails_task" and "inside the goal zone" in verdict.reason, verdict.reason
+
+
+def test_a_faded_block_stays_lost_and_the_mass_is_never_the_pusher():
+    import dataclasses
+
+    from services.verifier.push_block import block_share
+
+    mass = dataclasses.replace(CFG, block_from_mass=True)
+    ids, depth, insts, frames = smeared_push(strength=0.25)          # a quarter of the block's colour is left
+    verdict = judge_push_plan(0, ids, depth, insts, [], mass, frames)
+    assert verdict.reason.endswith("not visible in the last frame"), verdict.reason
+    pusher = np.full((1, 1, 3), PUSHER_RGB, np.uint8)                # blue is no mix of table and red
+    assert block_share(pusher, np.full((1, 1, 3), TABLE_RGB, np.float32), np.float32(BLOCK_RGB))[0, 0] == 0.0
+
+
+def test_the_mass_rule_is_off_by_default_and_needs_frames():
+    ids, depth, insts, frames = smeared_push()
+    assert not CFG.block_from_mass
+    assert judge_push_plan(0, ids, depth, insts, [], CFG).status == "fails_task"

@@ -62,6 +62,7 @@ class GeometricBackend(VerifierBackend):
         self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],
         depth: np.ndarray, statics: list[Collider],
     ) -> Judgement:
-        verdicts = self.TASK_RULES[self.task_rule](id_maps, depth, instances, statics, self.geometry_cfg)
+        extra = {"frames": frames} if self.task_rule == "push_to_zone" else {}   # it may read the block's colour
+        verdicts = self.TASK_RULES[self.task_rule](id_maps, depth, instances, statics, self.geometry_cfg, **extra)
         decision, selected, reason = decide(verdicts)
         return Judgement(decision=decision, selected=selected, reason=reason, verdicts=verdicts)
