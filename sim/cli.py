@@ -110,11 +110,13 @@ def push_generate(
     explore: int = typer.Option(700, help="random waypoint trajectories (kind 1)"),
     steps: int = typer.Option(12, help="actions per trajectory (T); T+1 frames"),
     seed: int = typer.Option(0, help="master seed (scene seeds are drawn from it)"),
+    plan_mode_share: float = typer.Option(0.35, min=0.0, max=1.0, help="share of the demos drawn from the bench "
+                                          "sampler's plan modes (sim/push/plans.py MODES) instead of scripted pushes"),
 ) -> None:
     """Write a push training dataset (sim/push/dataset.py; no distractors: those stay novel)."""
     from sim.push.dataset import write_dataset
 
-    manifest = write_dataset(out, demos, explore, steps=steps, seed=seed)
+    manifest = write_dataset(out, demos, explore, steps=steps, seed=seed, plan_mode_share=plan_mode_share)
     typer.echo(f"wrote {manifest.episodes} push episodes x {steps} steps in {len(manifest.shards)} shards to {out}")
 
 

@@ -21,11 +21,11 @@ from sim.push.simulator import PushSimulator
 PLAN_MODE_SHARE = 0.35   # share of demos drawn from the bench sampler's modes (sim.push.plans.MODES)
 
 
-def generate_episode(kind: int, scene_seed: int, steps: int) -> dict[str, np.ndarray]:
+def generate_episode(kind: int, scene_seed: int, steps: int, plan_mode_share: float = PLAN_MODE_SHARE) -> dict[str, np.ndarray]:
     sim = PushSimulator.from_seed(int(scene_seed))
     rng = np.random.default_rng([int(scene_seed), kind])
     if kind == KIND_DEMO:
-        if rng.random() < PLAN_MODE_SHARE:
+        if rng.random() < plan_mode_share:
             mode = P.MODES[int(rng.integers(len(P.MODES)))]
             actions = P.plan_of_mode(mode, sim.scene, rng, steps)
         else:
@@ -39,14 +39,16 @@ def generate_episode(kind: int, scene_seed: int, steps: int) -> dict[str, np.nda
 
 
 def write_dataset(out: str | Path, demos: int, explore: int, steps: int = 12, seed: int = 0, shard_size: int = 200,
-                  on_episode: Callable[[], None] | None = None) -> Manifest:
+                  on_episode: Callable[[], None] | None = None, plan_mode_share: float = PLAN_MODE_SHARE) -> Manifest:
+    """plan_mode_share: the share of demos drawn from the bench sampler's modes (full-pace pushes, misses, short
+    pushes, ...) instead of the scripted pushes."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     total = demos + explore
     kinds = np.r_[np.full(demos, KIND_DEMO), np.full(explore, KIND_EXPLORE)].astype(np.int8)
     seeds = episode_seeds(seed, total)
     shards = write_shards(out, kinds, seeds, shard_size,
-                          lambda kind, scene_seed: generate_episode(kind, scene_seed, steps), on_episode)
+                          lambda kind, scene_seed: generate_episode(kind, scene_seed, steps, plan_mode_share), on_episode)
     manifest = Manifest(image_size=S.IMAGE_SIZE, steps=steps, episodes=total, seed=seed,
                         kinds={"demo": demos, "explore": explore}, shards=shards,
                         action_low=[-S.TABLE_HALF] * 2, action_high=[S.TABLE_HALF] * 2)

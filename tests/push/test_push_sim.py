@@ -120,3 +120,18 @@ def test_the_dataset_is_in_the_trainers_contract(tmp_path):
     assert manifest.image_size == 96 and len(eps) == 4
     assert eps.obs.shape == (4, 4, 96, 96, 3) and eps.actions.shape == (4, 3, 2) and eps.proprio.shape == (4, 4, 2)
     assert np.allclose(eps.proprio[:, 1:], np.clip(eps.proprio[:, 1:], -S.REACH, S.REACH))
+
+
+def test_plan_mode_share_draws_the_demos_from_the_bench_samplers_modes():
+    from sim.push import plans as P
+    from sim.push.dataset import generate_episode
+    from sim.push.simulator import PushSimulator
+
+    seed = 123
+    modes = generate_episode(0, seed, 6, plan_mode_share=1.0)["actions"]
+    scripted = generate_episode(0, seed, 6, plan_mode_share=0.0)["actions"]
+    rng = np.random.default_rng([seed, 0])
+    rng.random()                                             # the share's draw
+    sim = PushSimulator.from_seed(seed)
+    mode = P.MODES[int(rng.integers(len(P.MODES)))]
+    assert np.allclose(modes, P.plan_of_mode(mode, sim.scene, rng, 6)) and not np.allclose(modes, scripted)
