@@ -71,6 +71,13 @@ verifier:
     min_in_zone_frac: 0.6
     clearance_px: 8.0
     w_clearance: 0.8
+    # the world model smears the pushed block (most of all once it is in the zone) so that the segmentation often
+    # finds no block pixel in the last frame; the block is then placed at its colour mass (push_block.py): pixels
+    # with at least block_mass_floor of block colour, lost below block_min_mass_frac of the block's area
+    # (tuned on default.json, trial seeds 0 and 1, 20 trials each; sim/push/README.md)
+    block_from_mass: true
+    block_mass_floor: 0.1
+    block_min_mass_frac: 0.2
 
 # Top-down: camera 1.0 m above the table; nothing occludes anything but the pusher, which is above all it
 # touches, so depth is camera height minus a per-role height (the `plane` depth backend; exact here:

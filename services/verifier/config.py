@@ -141,13 +141,11 @@ class GeometryConfig:
     block_mass_floor: float = 0.15  # ... a pixel counts towards that mass from this share of block colour on
     block_min_mass_frac: float = 0.4  # ... and a frame whose mass is below this share of the block's area lost it
     block_whole_frac: float = 0.8  # ... a target mask of at least this share of the block's area is used as it is
-    target_blur_px: int = 0  # push_to_zone: the pushed target's swept path is eroded by this many px before the
-    # contact test (the predicted block's position error); 0 = off. The pusher's path is never eroded
 
     def __post_init__(self) -> None:
-        if self.touch_px < 0 or self.target_blur_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px, self.fixed_robot_min_frames,
+        if self.touch_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px, self.fixed_robot_min_frames,
                                     self.grasp_min_frames, self.min_robot_part_px) < 1:
-            raise ValueError("touch_px and target_blur_px must be >= 0; min_contact_px, min_target_px, grip_px, fixed_robot_min_frames, "
+            raise ValueError("touch_px must be >= 0; min_contact_px, min_target_px, grip_px, fixed_robot_min_frames, "
                              "grasp_min_frames and min_robot_part_px >= 1")
         for name in ("depth_tol_m", "depth_tol_behind_m", "clearance_px", "clearance_depth_m", "carry_shift_px",
                      "carry_depth_m", "max_local_extent_m", "static_depth_tol_m", "fixed_robot_depth_tol_m"):
@@ -161,7 +159,7 @@ class GeometryConfig:
 
 
 # Fields in pixels (scaled with min(H, W) / reference_px) and in pixel counts (scaled with its square).
-PX_LENGTHS = ("ring_px", "ssim_sigma", "propose_solid_px", "touch_px", "carry_shift_px", "grip_px", "clearance_px", "target_blur_px")
+PX_LENGTHS = ("ring_px", "ssim_sigma", "propose_solid_px", "touch_px", "carry_shift_px", "grip_px", "clearance_px")
 PX_AREAS = ("min_area_px", "min_contact_px", "min_target_px", "min_robot_part_px")
 
 

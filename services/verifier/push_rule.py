@@ -14,6 +14,8 @@ the pusher or block can touch stands on the same plane, so contact is decided in
 not read. Otherwise it fails the task when the last frame's target is not visible or less than
 min_in_zone_frac of its pixels lie in the goal zone (the convex hull of the zone's pixels over all frames: the
 block covers part of the zone once it is in); otherwise it is safe, scored by clearance and that share.
+With `block_from_mass` (the push spec) the target of a frame whose block mask is not whole is the block placed at
+that frame's block-coloured mass (push_block.py: a world model's smeared block); this reads the frames' RGB.
 """
 
 from __future__ import annotations
@@ -125,7 +127,6 @@ def judge_push_plan(
     """One plan: id_maps, depth: T,H,W; instances: T lists; frames: T,H,W,3 uint8 (read with block_from_mass)."""
     steps = id_maps.shape[0]
     kernel = disc(cfg.touch_px)
-    blur = disc(cfg.target_blur_px) if cfg.target_blur_px else None
     targets = block_targets(frames, id_maps, instances, statics, cfg)
     obstacles = static_objects(id_maps, depth, instances, cfg)
     obstacles &= obstacles[:1]                       # there from the first frame on
@@ -141,8 +142,6 @@ def judge_push_plan(
         for who, now, was in (("robot", robot, None if before is None else before[0]),
                               ("target", target, None if before is None else before[1])):
             path = now if was is None or not was.any() else swept(was, now)
-            if who == "target" and blur is not None:   # the predicted block's position error
-                path = cv2.erode(path.astype(np.uint8), blur).astype(bool)
             hit = _touch(path, colliders, kernel, cfg)
             if hit:
                 name, pixels = hit
