@@ -85,6 +85,8 @@ class DistractorConfig:
     group_solidity_drop: float = 0.15
     group_max_piece_px: int = 40   # ... and the smaller has fewer pixels (fragments' smaller piece: <= 31 px in 90 % of
     # the calibration's same-object pairs; two large solid objects side by side are two)
+    propose_solid_px: int = 0    # a proposed piece that an opening with a (2r+1)-px cross erases (a 1-2 px line: the
+    # anti-aliased rim between two known surfaces, e.g. the push goal zone's edge) is dropped; 0 = off (the kitchen)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
@@ -105,6 +107,8 @@ class DistractorConfig:
                              f"{self.group_gap_px}, {self.group_solidity_drop}, {self.merge_solidity_drop}")
         if self.ring_px < 1 or self.min_area_px < 1 or self.propose_min_px < 1 or self.group_max_piece_px < 1:
             raise ValueError("ring_px, min_area_px, propose_min_px and group_max_piece_px must be >= 1")
+        if self.propose_solid_px < 0:
+            raise ValueError("propose_solid_px must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -146,6 +150,11 @@ class GeometryConfig:
     w_clearance: float = 0.8  # score = w * clearance + (1 - w) * how centred the target ends in the goal
     min_in_zone_frac: float = 0.6  # push_to_zone: share of the last frame's target pixels inside the goal zone that
     # counts as "pushed into the zone" (services/verifier/push_rule.py)
+    block_from_mass: bool = False  # push_to_zone: where the target's mask is not whole, place the block at the
+    # centroid of the frame's block-coloured mass (services/verifier/push_block.py: a world model's blurred block)
+    block_mass_floor: float = 0.15  # ... a pixel counts towards that mass from this share of block colour on
+    block_min_mass_frac: float = 0.4  # ... and a frame whose mass is below this share of the block's area lost it
+    block_whole_frac: float = 0.8  # ... a target mask of at least this share of the block's area is used as it is
 
     def __post_init__(self) -> None:
         if self.touch_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px, self.fixed_robot_min_frames,
@@ -157,13 +166,14 @@ class GeometryConfig:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         for name in ("carry_support_frac", "w_clearance", "persist_frac", "min_target_area_frac", "fixed_robot_frac",
-                     "min_grasp_cover", "min_in_zone_frac"):
+                     "min_grasp_cover", "min_in_zone_frac", "block_mass_floor", "block_min_mass_frac",
+                     "block_whole_frac"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 # Fields in pixels (scaled with min(H, W) / reference_px) and in pixel counts (scaled with its square).
-PX_LENGTHS = ("ring_px", "ssim_sigma", "touch_px", "carry_shift_px", "grip_px", "clearance_px")
+PX_LENGTHS = ("ring_px", "ssim_sigma", "propose_solid_px", "touch_px", "carry_shift_px", "grip_px", "clearance_px")
 PX_AREAS = ("min_area_px", "min_contact_px", "min_target_px", "min_robot_part_px", "group_max_piece_px")
 
 
