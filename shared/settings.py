@@ -119,9 +119,11 @@ class Settings(BaseSettings):
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
     world_model_alone_threads: int | None = Field(
-        None, ge=1, description="world model: intra-op threads of a rollout batch of 8 or more plans that runs while "
+        2, ge=1, description="world model: intra-op threads of a rollout batch of 8 or more plans that runs while "
         "no other request waits in its batcher (per call; the frames are bit for bit the same at any thread count); "
-        "unset: REOI_WORLD_MODEL_TORCH_THREADS for every call")
+        "used only where it is above the process's own threads (REOI_WORLD_MODEL_TORCH_THREADS, else "
+        "REOI_TORCH_THREADS), so 1 turns it off. 2 by measurement on this 2-core machine, idle: K=32, "
+        "T=32 5.9 s against 7.1 s unset; K=8 the same p50 (699 ms), 8 robots 1.86 against 1.77 answers/s")
     world_model_decode_chunk: int = Field(
         32, ge=0, description="embedded world model: predicted frames decoded at a time: passes of this many to twice as many (0: all at once); the same "
         "frames, and on the CPU cache-sized passes are faster (1024 frames: 3.4 s at once, 2.6 s in passes of 32)")

@@ -120,9 +120,10 @@ ALONE_MIN_PLANS = 8
 def rollout_batcher(settings: Settings) -> Batcher[RolloutItem, dict]:
     """Merges concurrent rollouts (same backend and batch_key) into one `rollout_batch` call, up to
     world_model_max_batch plans, waiting at most world_model_max_wait_ms for company. With
-    world_model_alone_threads, a batch of ALONE_MIN_PLANS plans or more runs on that many intra-op threads while
-    no other request waits (the backend's `intra_op_threads`, if it has one)."""
-    alone = settings.world_model_alone_threads
+    world_model_alone_threads above the process's own thread count, a batch of ALONE_MIN_PLANS plans or more runs on
+    that many intra-op threads while no other request waits (the backend's `intra_op_threads`, if it has one)."""
+    base = settings.world_model_torch_threads or settings.torch_threads
+    alone = settings.world_model_alone_threads if (settings.world_model_alone_threads or 0) > base else None
 
     def run(items: list[RolloutItem]) -> list[dict]:
         backend = items[0][0]

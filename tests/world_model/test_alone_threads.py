@@ -38,9 +38,19 @@ def test_a_large_batch_alone_gets_the_threads_a_small_one_does_not():
     assert backend.threads == [2] and backend.batches == [8, 7]
 
 
-def test_unset_changes_nothing():
+def test_the_default_gives_a_lone_large_batch_two_threads():
     backend = ThreadedFake()
     _roll(backend, Settings(world_model_max_wait_ms=0), 8)
+    assert backend.threads == [2] and backend.batches == [8]
+
+
+@pytest.mark.parametrize("settings", [
+    {"world_model_alone_threads": None}, {"world_model_alone_threads": 1},
+    {"world_model_torch_threads": 2}, {"torch_threads": 4},
+])
+def test_no_more_than_the_process_has_changes_nothing(settings):
+    backend = ThreadedFake()
+    _roll(backend, Settings(world_model_max_wait_ms=0, **settings), 8)
     assert backend.threads == [] and backend.batches == [8]
 
 
