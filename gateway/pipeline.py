@@ -119,6 +119,9 @@ async def pipelined(stages, run, settings, start: np.ndarray, plans: np.ndarray,
     trusts: list[TrustResult] = []
     try:
         for lo, hi in bounds:
+            for task in tasks:   # a chunk that already failed ends the request now, naming its own stage
+                if task.done() and not task.cancelled() and task.exception() is not None:
+                    raise task.exception()
             answer = await run.timed("rollout_plans", stages.rollout(RolloutRequest(
                 observations=observations, proprio=proprio, plans=all_plans, rows=[lo, hi] if chunked else None,
                 return_trust=trust)), add=True)

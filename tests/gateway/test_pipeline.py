@@ -126,3 +126,39 @@ def test_frame_statistics_flags_the_frames_numpy_std_flags():
     assert (flat.std(axis=1) < 0.5).sum() == 2
     first = frames[0]
     assert checks.frame_statistics("world_model", first, "frames", 0.5) is first
+
+
+class FailingSegmentation:
+    """Stages whose rollouts answer at once with textured frames and whose segmentation always fails."""
+
+    def __init__(self):
+        self.rollouts = 0
+
+    async def rollout(self, request):
+        from shared.contracts import RolloutResponse
+
+        self.rollouts += 1
+        await asyncio.sleep(0.05)   # a rollout takes a while: the failed chunk's task runs meanwhile
+        lo, hi = request.rows
+        t = request.plans.shape[1]
+        frames = np.random.default_rng(0).integers(0, 255, (hi - lo, t, 8, 8, 3), dtype=np.uint8)
+        return RolloutResponse(frames=encode_array(frames), model="fake@1")
+
+    async def segment(self, request):
+        raise RuntimeError("segmentation is down")
+
+    async def depth(self, request):
+        raise AssertionError("unreachable: the gather is cancelled with segmentation's failure")
+
+
+def test_a_failed_chunk_ends_the_request_before_the_remaining_rollouts():
+    from gateway.imagine import Run, gather_or_cancel
+    from gateway.pipeline import pipelined
+
+    stages = FailingSegmentation()
+    plans = np.zeros((32, 2, 4), np.float32)
+    bounds = plan_chunks(32, 2, 8)
+    with pytest.raises(RuntimeError, match="segmentation is down"):
+        asyncio.run(pipelined(stages, Run(), Settings(), np.zeros((8, 8, 3), np.uint8), plans, [0.0] * 4, bounds, [],
+                              False, gather_or_cancel))
+    assert len(bounds) == 4 and stages.rollouts < len(bounds)

@@ -40,7 +40,7 @@ def test_a_large_batch_alone_gets_the_threads_a_small_one_does_not():
 
 def test_the_default_gives_a_lone_large_batch_two_threads():
     backend = ThreadedFake()
-    _roll(backend, Settings(world_model_max_wait_ms=0), 8)
+    _roll(backend, Settings(world_model_max_wait_ms=0, torch_threads=1, world_model_torch_threads=None), 8)
     assert backend.threads == [2] and backend.batches == [8]
 
 

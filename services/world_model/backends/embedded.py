@@ -96,7 +96,9 @@ class EmbeddedWorldModel(WorldModelBackend):
 
     @contextlib.contextmanager
     def intra_op_threads(self, threads: int) -> Iterator[None]:
-        """torch's intra-op threads for the calls inside (this thread's), then back to what they were."""
+        """torch's intra-op threads for the calls inside, then back to what they were. torch.set_num_threads is
+        process-wide: the batcher's one worker runs the rollouts, so only other torch work of this process
+        (novelty, trust) that overlaps the window also gets these threads (the same numbers, more threads)."""
         import torch
 
         before = torch.get_num_threads()
