@@ -25,7 +25,8 @@ import time
 
 import numpy as np
 
-from gateway.imagine import Imagination, Imaginer, Run
+from gateway.imagine import Imaginer, Run
+from gateway.pipeline import Imagination
 from gateway import checks
 from gateway.stages import Stages
 from gateway.trust_region import apply_trust_region

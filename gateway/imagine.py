@@ -19,7 +19,6 @@ depth K,T,H,W float32. Every answer is checked against the request (`gateway.che
 
 from __future__ import annotations
 
-import asyncio
 import contextvars
 import time
 from dataclasses import dataclass, field
@@ -30,12 +29,11 @@ import numpy as np
 from gateway import checks
 from gateway.compositing import DistractorLayer
 from gateway.layers import cut_layers, inpaint_mask
-from gateway.pipeline import pipelined, plan_chunks
+from gateway.pipeline import Imagination, gather_or_cancel, pipelined, plan_chunks
 from gateway.safety import default_safety_plan
 from gateway.stages import Stages
 from shared.contracts import (
-    DepthRequest, DistractorOut, DistractorRequest, InpaintRequest, Instance, RolloutRequest, SegmentRequest,
-    TrustResult,
+    DepthRequest, DistractorOut, DistractorRequest, InpaintRequest, RolloutRequest, SegmentRequest,
 )
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
@@ -63,30 +61,6 @@ class Run:
             STAGE.reset(token)
             elapsed = (time.perf_counter() - start) * 1e3 + (self.timings_ms.get(key, 0.0) if add else 0.0)
             self.timings_ms[key] = round(elapsed, 3)
-
-
-@dataclass
-class Imagination:
-    frames: np.ndarray                   # K,T,H,W,3 uint8: what the verifier judges (composited if layers)
-    id_maps: np.ndarray                  # K,T,H,W int32: segmentation of the predicted frames (pre-composite)
-    instances: list[list[list[Instance]]]  # K x T lists of the instances in id_maps
-    depth: np.ndarray                    # K,T,H,W float32: depth of the predicted frames (pre-composite)
-    layers: list[DistractorLayer]        # the reinserted distractors ([] in direct mode or without any)
-    obstacles: list[DistractorLayer] = field(default_factory=list)  # observed objects judged as static colliders, not composited
-    inpainted: np.ndarray | None = None  # H,W,3 uint8: the observation the plans were rolled out from, if changed
-    trust: list[TrustResult] | None = None  # per plan, mode trust_region only
-
-
-async def gather_or_cancel(*awaitables: Awaitable[Any]) -> list[Any]:
-    """asyncio.gather that cancels the other calls as soon as one fails, then re-raises."""
-    tasks = [asyncio.ensure_future(a) for a in awaitables]
-    try:
-        return list(await asyncio.gather(*tasks))
-    except BaseException:
-        for task in tasks:
-            task.cancel()
-        await asyncio.gather(*tasks, return_exceptions=True)
-        raise
 
 
 class Imaginer:
@@ -171,7 +145,4 @@ class Imaginer:
         k, t = plans.shape[:2]
         # without the robot's proprio the world model estimates it per row, which is not bit-stable across batch sizes
         bounds = plan_chunks(k, t, self.settings.gateway_plan_chunk) if proprio is not None else [(0, k)]
-        out = await pipelined(self.stages, run, self.settings, start, plans, proprio, bounds, layers or [], trust,
-                              gather_or_cancel)
-        return Imagination(frames=out.frames, id_maps=out.id_maps, instances=out.instances, depth=out.depth, layers=[],
-                           trust=out.trust)
+        return await pipelined(self.stages, run, self.settings, start, plans, proprio, bounds, layers or [], trust)

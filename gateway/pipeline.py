@@ -2,7 +2,7 @@
 while chunk i+1 is rolled out, so the world model's core and the others' are busy at the same time.
 
     bounds = plan_chunks(k, t, settings.gateway_plan_chunk)   # [(0, 8), (8, 16), ...] or [(0, k)]: not chunked
-    predicted = await pipelined(stages, run, settings, start, plans, proprio, bounds, layers, trust, gather)
+    predicted = await pipelined(stages, run, settings, start, plans, proprio, bounds, layers, trust)
 
 Each chunk's rollout request carries all K plans and `rows=[lo, hi]` (shared.contracts.RolloutRequest): the world
 model counts the sub-steps over the whole request, as it does unchunked. Chunks are never smaller than the batch
@@ -20,7 +20,8 @@ from __future__ import annotations
 import asyncio
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, Awaitable
 
 import numpy as np
 
@@ -51,14 +52,29 @@ def plan_chunks(plans: int, steps: int, chunk: int) -> list[tuple[int, int]]:
 
 
 @dataclass
-class Predicted:
-    """What steps 5-7 made of the K plans (T steps each)."""
+class Imagination:
+    """What steps 5-7 made of the K plans (T steps each); gateway.imagine adds the layers and obstacles."""
 
-    frames: np.ndarray                 # K,T,H,W,3 uint8: the predicted frames (composited when there are layers)
-    id_maps: np.ndarray                # K,T,H,W int32 (pre-composite)
-    instances: list[list[list[Instance]]]  # K x T lists
-    depth: np.ndarray                  # K,T,H,W float32 (pre-composite)
-    trust: list[TrustResult] | None
+    frames: np.ndarray                   # K,T,H,W,3 uint8: what the verifier judges (composited if layers)
+    id_maps: np.ndarray                  # K,T,H,W int32: segmentation of the predicted frames (pre-composite)
+    instances: list[list[list[Instance]]]  # K x T lists of the instances in id_maps
+    depth: np.ndarray                    # K,T,H,W float32: depth of the predicted frames (pre-composite)
+    layers: list[DistractorLayer]        # the reinserted distractors ([] in direct mode or without any)
+    obstacles: list[DistractorLayer] = field(default_factory=list)  # observed objects judged as static colliders, not composited
+    inpainted: np.ndarray | None = None  # H,W,3 uint8: the observation the plans were rolled out from, if changed
+    trust: list[TrustResult] | None = None  # per plan, mode trust_region only
+
+
+async def gather_or_cancel(*awaitables: Awaitable[Any]) -> list[Any]:
+    """asyncio.gather that cancels the other calls as soon as one fails, then re-raises."""
+    tasks = [asyncio.ensure_future(a) for a in awaitables]
+    try:
+        return list(await asyncio.gather(*tasks))
+    except BaseException:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        raise
 
 
 def rollout_frames(answer, n: int, t: int, h: int, w: int, trust: bool, min_std: float) -> np.ndarray:
@@ -82,7 +98,7 @@ def checked_layers(segmented, depth, n: int, t: int, h: int, w: int, settings) -
 
 
 async def pipelined(stages, run, settings, start: np.ndarray, plans: np.ndarray, proprio, bounds: list[tuple[int, int]],
-                    layers: list[DistractorLayer], trust: bool, gather) -> Predicted:
+                    layers: list[DistractorLayer], trust: bool) -> Imagination:
     """Roll out each chunk of `bounds` in turn (one chunk [(0, K)]: one batch, no `rows`); each chunk's segment |
     depth | composite runs beside the next rollout. Every check and copy of the arrays runs in a worker thread, off
     the event loop; chunks are written into K-sized arrays as they come. run.timings_ms gets each stage's summed
@@ -93,13 +109,13 @@ async def pipelined(stages, run, settings, start: np.ndarray, plans: np.ndarray,
     observations, all_plans = encode_array(start[None]), encode_array(plans)
     began = time.perf_counter()
     if chunked:
-        out = Predicted(np.empty((k, t, h, w, 3), np.uint8), np.empty((k, t, h, w), np.int32), [[] for _ in range(k)],
-                        np.empty((k, t, h, w), np.float32), [] if trust else None)
+        out = Imagination(np.empty((k, t, h, w, 3), np.uint8), np.empty((k, t, h, w), np.int32), [[] for _ in range(k)],
+                          np.empty((k, t, h, w), np.float32), layers=[])
 
-    async def finish(lo: int, hi: int, frames: np.ndarray) -> Predicted:
+    async def finish(lo: int, hi: int, frames: np.ndarray) -> Imagination:
         n = hi - lo
         flat = encode_array(frames.reshape(n * t, h, w, 3))
-        segmented, depth = await gather(
+        segmented, depth = await gather_or_cancel(
             run.timed("segment_frames", stages.segment(SegmentRequest(images=flat)), add=True),
             run.timed("depth_frames", stages.depth(DepthRequest(images=flat)), add=True),
         )
@@ -107,7 +123,7 @@ async def pipelined(stages, run, settings, start: np.ndarray, plans: np.ndarray,
         if layers:
             frames = await run.timed("composite", asyncio.to_thread(composite, frames, depths, layers), add=True)
         if not chunked:
-            return Predicted(frames, id_maps, instances, depths, None)
+            return Imagination(frames, id_maps, instances, depths, layers=[])
 
         def place() -> None:
             out.frames[lo:hi], out.id_maps[lo:hi], out.depth[lo:hi] = frames, id_maps, depths

@@ -152,7 +152,7 @@ class FailingSegmentation:
 
 
 def test_a_failed_chunk_ends_the_request_before_the_remaining_rollouts():
-    from gateway.imagine import Run, gather_or_cancel
+    from gateway.imagine import Run
     from gateway.pipeline import pipelined
 
     stages = FailingSegmentation()
@@ -160,5 +160,5 @@ def test_a_failed_chunk_ends_the_request_before_the_remaining_rollouts():
     bounds = plan_chunks(32, 2, 8)
     with pytest.raises(RuntimeError, match="segmentation is down"):
         asyncio.run(pipelined(stages, Run(), Settings(), np.zeros((8, 8, 3), np.uint8), plans, [0.0] * 4, bounds, [],
-                              False, gather_or_cancel))
+                              False))
     assert len(bounds) == 4 and stages.rollouts < len(bounds)

@@ -124,13 +124,19 @@ def test_a_bad_novelty_map_is_bad_input_naming_the_field(novelty, message):
     assert err.value.field == message
 
 
-def test_an_object_joined_to_the_arm_is_split_off_where_it_is_novel_and_on_the_table():
+def arm_and_crate(crate_x0: int):
+    """-> frame0, id_map, instances: the arm reaching down onto the table, and a blue crate (rows 30:38, columns
+    crate_x0:52) touching it that the segmentation read as part of the robot."""
     frame0, id_map = _table_scene()
     frame0[2:30, 40:48] = (236, 122, 30)
-    id_map[2:30, 40:48] = ROBOT                               # the arm, reaching down onto the table
-    frame0[30:38, 36:52] = (40, 80, 212)                      # a blue crate touching it, read as gripper
-    id_map[30:38, 36:52] = ROBOT
-    instances = [_instance(ROBOT, "robot", "robot", id_map)]
+    id_map[2:30, 40:48] = ROBOT
+    frame0[30:38, crate_x0:52] = (40, 80, 212)
+    id_map[30:38, crate_x0:52] = ROBOT
+    return frame0, id_map, [_instance(ROBOT, "robot", "robot", id_map)]
+
+
+def test_an_object_joined_to_the_arm_is_split_off_where_it_is_novel_and_on_the_table():
+    frame0, id_map, instances = arm_and_crate(36)
     novel = _grid([(4, 4), (4, 5), (4, 6)], value=1.5)
     regions = propose_regions(frame0, id_map, novelty_pixels(novel, id_map.shape), CFG, instances)
     assert len(regions) == 1

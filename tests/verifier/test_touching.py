@@ -14,20 +14,14 @@ import pytest
 
 from services.verifier.config import DistractorConfig
 from services.verifier.persistence import novelty_pixels, propose_regions
-from tests.verifier.test_novelty_cues import _grid, _table_scene
-from tests.verifier.test_persistence import ROBOT, _instance
+from tests.verifier.test_novelty_cues import _grid, arm_and_crate
 
 TOUCHING_SEED = 579362555
 SHIPPED = Path(__file__).resolve().parents[2] / "checkpoints" / "world_model"
 
 
 def test_a_split_piece_grows_from_its_novel_core_over_the_fading_edge_of_the_patch_map():
-    frame0, id_map = _table_scene()
-    frame0[2:30, 40:48] = (236, 122, 30)
-    id_map[2:30, 40:48] = ROBOT                               # the arm, reaching down onto the table
-    frame0[30:38, 30:52] = (40, 80, 212)                      # a wide crate touching it, read as gripper
-    id_map[30:38, 30:52] = ROBOT
-    instances = [_instance(ROBOT, "robot", "robot", id_map)]
+    frame0, id_map, instances = arm_and_crate(30)             # a wide crate touching the arm, read as gripper
     novel = _grid([(4, 5)], value=1.5)                        # the core patch is novel, its neighbours less so
     novel[4, 3:5] = novel[4, 6] = 0.85
     crate = np.zeros_like(id_map, bool)
