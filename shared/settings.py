@@ -72,6 +72,17 @@ class Settings(BaseSettings):
     # learned backends (docs/BACKENDS.md): model files come from local paths only, never a hub
     torch_device: str = Field("cpu", description="torch device of the torch backends (the embedded world model and depth "
                               "network, dino_wm, sam2, learned inpainting, depth_anything): cpu, cuda, cuda:1, ...")
+    torch_dtype: Literal["float32", "bfloat16"] = Field(
+        "float32", description="compute precision of the embedded world model's rollout and the embedded depth network: "
+        "bfloat16 runs them under torch.autocast where the device computes it natively (AMX / AVX512-BF16 CPUs, "
+        "bf16 CUDA cards; elsewhere float32, with a warning); outputs stay float32 / uint8. float32 by measurement (this "
+        "AMX CPU, 1 thread, K=8 T=8): bfloat16 cuts the rollout's CPU 342 -> 223 ms and depth's 124 -> 99 ms, but "
+        "moves frames by 0.6 grey levels on average (max 55) and 7 of 160 plan verdicts of `reoi bench --trials 20` "
+        "(verification accuracy 0.91 -> 0.87; docs/performance.md)")
+    world_model_torch_dtype: Literal["float32", "bfloat16"] | None = Field(
+        None, description="embedded world model: its own REOI_TORCH_DTYPE (default: REOI_TORCH_DTYPE)")
+    depth_torch_dtype: Literal["float32", "bfloat16"] | None = Field(
+        None, description="embedded depth network: its own REOI_TORCH_DTYPE (default: REOI_TORCH_DTYPE)")
     world_model_trust_pickle: Path | None = Field(
         None, description="dino_wm: the checkpoint folder whose pickled modules may be unpickled (must equal it)")
     world_model_dino_wm_src: Path | None = Field(None, description="dino_wm: local dino_wm checkout put on sys.path")

@@ -13,19 +13,24 @@ from services.depth.backends.base import DepthBackend
 class EmbeddedDepth(DepthBackend):
     name = "embedded"
 
-    def __init__(self, checkpoint: Path, threads: int = 1, device: str = "cpu", chunk: int = 0):
+    def __init__(self, checkpoint: Path, threads: int = 1, device: str = "cpu", chunk: int = 0,
+                 torch_dtype: str = "float32"):
         """chunk: forward passes of chunk..2*chunk-1 images inside one call (0: all at once). On the CPU
         cache-sized passes are faster (1024 frames: 13.0 s at once, 5.7 s in passes of 32) and, at 16 images or
-        more a pass, give the same numbers as one pass (smaller passes differ in the last float bits)."""
+        more a pass, give the same numbers as one pass (smaller passes differ in the last float bits).
+        torch_dtype bfloat16: the passes run under autocast where the device computes it natively (depth still
+        comes back float32)."""
         import torch
 
         from services.depth.model.checkpoint import load_checkpoint
+        from services.torch_device import compute_dtype
 
         torch.set_num_threads(threads)
         self._torch = torch
         self._checkpoint = Path(checkpoint)
         self.device = torch.device(device)
         self.chunk = chunk
+        self.dtype = compute_dtype(torch_dtype, self.device, "depth")
         # channels_last: oneDNN's faster convolution layout on CPU (same numbers; 64 frames 198 -> 143 ms, 1 thread)
         self.net = load_checkpoint(self._checkpoint, device=self.device).to(memory_format=torch.channels_last)
         self.image_size = self.net.cfg.image_size
@@ -33,7 +38,7 @@ class EmbeddedDepth(DepthBackend):
     @classmethod
     def from_settings(cls, settings) -> "EmbeddedDepth":
         return cls(settings.depth_checkpoint, threads=settings.torch_threads, device=settings.torch_device,
-                   chunk=settings.depth_chunk_images)
+                   chunk=settings.depth_chunk_images, torch_dtype=settings.depth_torch_dtype or settings.torch_dtype)
 
     @property
     def model(self) -> str | None:
@@ -49,10 +54,10 @@ class EmbeddedDepth(DepthBackend):
         """images: N,H,W,3 uint8 (H = W = the network's image_size) -> depth: N,H,W float32."""
         if images.shape[1:3] != (self.image_size, self.image_size):
             raise ValueError(f"the embedded depth net takes {self.image_size}x{self.image_size} images")
-        from services.torch_device import to_host, upload
+        from services.torch_device import autocast, to_host, upload
 
         passes = max(1, len(images) // self.chunk) if self.chunk else 1
-        with self._torch.inference_mode():
+        with self._torch.inference_mode(), autocast(self.device, self.dtype):
             x = upload(images, self.device)
             depth = self._torch.cat([self.net.predict(part) for part in x.tensor_split(passes)])
             return to_host({"depth": depth})["depth"].astype(np.float32, copy=False)

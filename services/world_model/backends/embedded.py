@@ -4,7 +4,8 @@ Wraps the model's own `WorldModelRuntime` on `device` (settings.torch_device: cp
 imported only when this backend is built, with intra-op threads = settings.world_model_torch_threads.
 All B plans go through the model in one batched rollout (the observation history is shared and
 broadcast); moves longer than `substep_m` metres are predicted in sub-steps (model/substeps.py; 0 turns
-that off). `rollout_batch` runs several requests (same history length and steps) in one rollout, each
+that off). With torch_dtype bfloat16 (REOI_TORCH_DTYPE) the rollout runs under autocast where the device
+computes bfloat16 natively (services/torch_device.py); `encode_patches` (novelty) stays float32. `rollout_batch` runs several requests (same history length and steps) in one rollout, each
 with the sub-steps it would get alone; a request may be some rows of a larger one (its 4th entry: the
 larger one's plans, which set the sub-steps), so a rollout split into chunks gives the frames of the whole.
 """
@@ -25,15 +26,19 @@ class EmbeddedWorldModel(WorldModelBackend):
     name = "embedded"
 
     def __init__(self, checkpoint: Path, torch_threads: int = 1, substep_m: float = 0.0, device: str = "cpu",
-                 decode_chunk: int = 0):
+                 decode_chunk: int = 0, torch_dtype: str = "float32"):
+        import torch
+
+        from services.torch_device import compute_dtype
         from services.world_model.model.checkpoint import CONFIG_FILE, META_FILE
         from services.world_model.model.runtime import WorldModelRuntime
 
         self.checkpoint = checkpoint = Path(checkpoint)      # its folder also holds the trust region, if built
         if not (checkpoint / CONFIG_FILE).exists():
             raise FileNotFoundError(f"no world-model checkpoint in {checkpoint} (train one: `reoi train world-model`)")
-        self.runtime = WorldModelRuntime.from_checkpoint(checkpoint, threads=torch_threads, device=device,
-                                                         decode_chunk=decode_chunk)
+        self.runtime = WorldModelRuntime.from_checkpoint(
+            checkpoint, threads=torch_threads, device=device, decode_chunk=decode_chunk,
+            dtype=compute_dtype(torch_dtype, torch.device(device), "world model"))
         self.device = self.runtime.device
         self.max_history = self.runtime.cfg.num_hist
         self.substep_m = substep_m
@@ -46,7 +51,8 @@ class EmbeddedWorldModel(WorldModelBackend):
     def from_settings(cls, settings) -> "EmbeddedWorldModel":
         return cls(settings.world_model_checkpoint, torch_threads=settings.world_model_torch_threads or
                    settings.torch_threads, substep_m=settings.world_model_substep_m, device=settings.torch_device,
-                   decode_chunk=settings.world_model_decode_chunk)
+                   decode_chunk=settings.world_model_decode_chunk,
+                   torch_dtype=settings.world_model_torch_dtype or settings.torch_dtype)
 
     @property
     def model(self) -> str:

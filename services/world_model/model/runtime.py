@@ -12,13 +12,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from services.torch_device import to_host, upload
+from services.torch_device import autocast, to_host, upload
 from services.world_model.model.checkpoint import load_checkpoint
 from services.world_model.model.world_model import WorldModel
 
 
 class WorldModelRuntime:
-    def __init__(self, model: WorldModel, threads: int | None = None, device: str = "cpu", decode_chunk: int = 0):
+    def __init__(self, model: WorldModel, threads: int | None = None, device: str = "cpu", decode_chunk: int = 0,
+                 dtype: torch.dtype | None = None):
         if threads is not None:
             if threads < 1:
                 raise ValueError("threads must be >= 1")
@@ -27,11 +28,13 @@ class WorldModelRuntime:
         self.device = torch.device(device)
         self.cfg = model.cfg
         self.decode_chunk = decode_chunk  # frames decoded at a time (WorldModel.decode_in_chunks; 0: all at once)
+        self.dtype = dtype  # the rollout's autocast dtype (torch_device.compute_dtype; None: float32)
 
     @classmethod
     def from_checkpoint(cls, folder: str | Path, threads: int | None = None, device: str = "cpu",
-                        decode_chunk: int = 0) -> "WorldModelRuntime":
-        return cls(load_checkpoint(Path(folder), device=device), threads=threads, device=device, decode_chunk=decode_chunk)
+                        decode_chunk: int = 0, dtype: torch.dtype | None = None) -> "WorldModelRuntime":
+        return cls(load_checkpoint(Path(folder), device=device), threads=threads, device=device, decode_chunk=decode_chunk,
+                   dtype=dtype)
 
     @property
     def image_size(self) -> int:
@@ -46,7 +49,8 @@ class WorldModelRuntime:
         history_actions: N_h-1,4 or B,N_h-1,4, or None; substep_m: longest move predicted in one pass
         (model/substeps.py), None or 0: one pass per action; segments: sizes of independent requests batched
         together (WorldModel.rollout); count_from: per segment, None or the whole request's plans K,T,4 whose
-        rows the segment is (WorldModel.rollout). The inputs go to the device once and the outputs come back in one sync.
+        rows the segment is (WorldModel.rollout). The inputs go to the device once and the outputs come back in one sync;
+        with `dtype` (bfloat16) the model runs under autocast and the outputs still come back float32 / uint8.
         -> dict(frames: B,T,H,W,3 uint8, latents: B,T,P,D float32, proprio: B,T,4 float32, obs_latent: B,P,D float32).
         """
         obs = np.asarray(observations)
@@ -65,8 +69,9 @@ class WorldModelRuntime:
             h = self._per_plan(history_actions, b, 2)
             counts = None if count_from is None else [
                 None if c is None else upload(np.asarray(c, np.float32), self.device) for c in count_from]
-            out = self.model.rollout(x, p, upload(plans, self.device), h, substep_m=substep_m, segments=segments,
-                                     decode_chunk=self.decode_chunk, count_from=counts)
+            with autocast(self.device, self.dtype):
+                out = self.model.rollout(x, p, upload(plans, self.device), h, substep_m=substep_m, segments=segments,
+                                         decode_chunk=self.decode_chunk, count_from=counts)
             return to_host(out)
 
     def _per_plan(self, arr: np.ndarray | None, b: int, ndim: int) -> torch.Tensor | None:
