@@ -14,7 +14,7 @@ concurrency: with --concurrency, on the last encoding's stack: that many robots 
              admission limits (gateway_max_in_flight=2, gateway_max_queue=2 by default) answer 503 beyond
              them; raise them with --env REOI_GATEWAY_MAX_QUEUE=16 (the JSON records `env`).
 Prints p50 / p90 / min, the HTTP overhead, the median call's stage timings, and the resident memory
-(VmRSS) of every process after the runs. One warm-up call each is not counted. Figures, not
+(VmRSS) of every process after the runs. One warm-up call each is not counted (in time or CPU). Figures, not
 assertions: run it on an otherwise idle machine; the targets are p50 <= 450 ms for 8 plans x 8 steps,
 HTTP overhead <= 5 %, p50 <= 5 s for 32 x 32, 8 robots >= 1.8x the throughput of one, and the whole stack
 under 4 GiB resident.
@@ -96,14 +96,13 @@ def overlap(stages_ms: dict) -> dict | None:
 
 def time_calls(client, body: dict, repeats: int) -> dict:
     times, timings = [], []
-    for n in range(repeats + 1):
+    for _ in range(repeats):
         start = time.perf_counter()
         response = client.post("/v1/select", json=body)
         elapsed = (time.perf_counter() - start) * 1e3
         response.raise_for_status()
-        if n:
-            times.append(elapsed)
-            timings.append(response.json()["timings_ms"])
+        times.append(elapsed)
+        timings.append(response.json()["timings_ms"])
     return summarize(times, timings)
 
 
@@ -121,9 +120,10 @@ def bench_http(body: dict, repeats: int, out: Path, engine: str = "local", encod
                                 headers=running.robot_headers)
 
         with client() as one:
-            before = cpu_by_process(running.pids)
+            one.post("/v1/select", json=body).raise_for_status()  # warm-up, not counted: the first call costs
+            before = cpu_by_process(running.pids)                 # about 0.25 s more CPU (lazy loads, first kernels)
             figures = time_calls(one, body, repeats)
-            figures.update(cpu_per_request(before, cpu_by_process(running.pids), repeats + 1))
+            figures.update(cpu_per_request(before, cpu_by_process(running.pids), repeats))
         load = []
         for clients in levels:
             before = cpu_by_process(running.pids)
