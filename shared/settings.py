@@ -78,8 +78,8 @@ class Settings(BaseSettings):
         "bf16 CUDA cards; elsewhere float32, with a warning); outputs stay float32 / uint8. float32 by measurement (this "
         "AMX CPU, 1 thread, K=8 T=8): bfloat16 cuts the rollout's CPU 342 -> 223 ms and depth's 124 -> 99 ms, but "
         "moves frames by 0.6 grey levels on average (max 55) and plan verdicts: `reoi bench --trials 20`, world model "
-        "in bfloat16, verification accuracy 0.91 -> 0.87 and direct's collisions 1 -> 2; depth alone in bfloat16 "
-        "0.91 -> 0.90 (docs/performance.md)")
+        "in bfloat16, verification accuracy 0.91 -> 0.87, and over 30 more trials reoi executes 3 collisions instead of "
+        "1; depth alone in bfloat16 0.91 -> 0.90 (docs/performance.md)")
     world_model_torch_dtype: Literal["float32", "bfloat16"] | None = Field(
         None, description="embedded world model: its own REOI_TORCH_DTYPE (default: REOI_TORCH_DTYPE)")
     depth_torch_dtype: Literal["float32", "bfloat16"] | None = Field(
