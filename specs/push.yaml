@@ -74,10 +74,14 @@ verifier:
     # the world model smears the pushed block (most of all once it is in the zone) so that the segmentation often
     # finds no block pixel in the last frame; the block is then placed at its colour mass (push_block.py): pixels
     # with at least block_mass_floor of block colour, lost below block_min_mass_frac of the block's area
-    # (tuned on default.json, trial seeds 0 and 1, 20 trials each; sim/push/README.md)
+    # (floor tuned on default.json, trial seeds 0 and 1; min_mass_frac 0.1 with block_hold on seeds 0-2, 20 trials
+    # each; sim/push/README.md)
     block_from_mass: true
     block_mass_floor: 0.1
-    block_min_mass_frac: 0.2
+    block_min_mass_frac: 0.1
+    # a block lost altogether (the model fades it as it enters the zone) is held where it was last seen and moved on
+    # by the pusher where the pusher covers it (push_block.held_block; chosen on default.json, trial seeds 0-2)
+    block_hold: true
 
 # Top-down: camera 1.0 m above the table; nothing occludes anything but the pusher, which is above all it
 # touches, so depth is camera height minus a per-role height (the `plane` depth backend; exact here:

@@ -155,6 +155,8 @@ class GeometryConfig:
     block_mass_floor: float = 0.15  # ... a pixel counts towards that mass from this share of block colour on
     block_min_mass_frac: float = 0.4  # ... and a frame whose mass is below this share of the block's area lost it
     block_whole_frac: float = 0.8  # ... a target mask of at least this share of the block's area is used as it is
+    block_hold: bool = False  # push_to_zone: a frame that lost the block gets it where it was last seen, moved on by the
+    # pusher where the pusher covers it (push_block.held_block: a world model's block that fades as it is pushed)
 
     def __post_init__(self) -> None:
         if self.touch_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px, self.fixed_robot_min_frames,

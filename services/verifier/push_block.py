@@ -8,6 +8,11 @@ to the block's colour; the block is where that mass is: its rigid mask (from the
 segmentation saw it whole) moved to the mass centroid. A frame whose mass is below `block_min_mass_frac` of
 the block's area has lost the block.
 
+A block the world model loses altogether (no mask, too little mass: it fades most of all as it enters the zone)
+is held where it was last seen (`block_hold`, `held_block`): a block on a table stays put unless the pusher
+moves it, so where the pusher's disk in a lost frame overlaps the held pose, the block is moved on along the
+pusher's motion until the disk no longer covers it (a quasi-static push, as the simulator's).
+
 Colours come from the frames and their layers (the block's from its segmented pixels, the table's from the
 background's), so nothing here names a palette. Frames are K,T,H,W,3 uint8; masks H,W bool.
 """
@@ -84,4 +89,44 @@ def mass_masks(frames: np.ndarray, targets: list[np.ndarray], background: np.nda
         moved = cv2.warpAffine(ref.mask.astype(np.uint8), np.float32([[1, 0, cx - ref.centre[0]], [0, 1, cy - ref.centre[1]]]),
                                ref.mask.shape[::-1], flags=cv2.INTER_NEAREST, borderValue=0)
         out.append(moved.astype(bool))
+    return out
+
+
+def _pushed_clear(block: np.ndarray, pusher: np.ndarray, direction: tuple[float, float], max_px: int) -> np.ndarray:
+    """block moved along `direction` (a unit vector, px) by the fewest whole pixels that clear `pusher` (H,W bool);
+    unmoved if it does not overlap, or if max_px pixels do not clear it."""
+    if not (block & pusher).any():
+        return block
+    for step in range(1, max_px + 1):
+        moved = cv2.warpAffine(block.astype(np.uint8), np.float32([[1, 0, direction[0] * step], [0, 1, direction[1] * step]]),
+                               block.shape[::-1], flags=cv2.INTER_NEAREST, borderValue=0).astype(bool)
+        if not (moved & pusher).any():
+            return moved
+    return block
+
+
+def held_block(targets: list[np.ndarray], robots: list[np.ndarray], min_px: int) -> list[np.ndarray]:
+    """targets, robots: T masks H,W bool of the block and the pusher -> T block masks where a frame whose block is
+    lost (< min_px pixels) gets the last seen one, pushed on by the pusher: where the pusher's mask (grown by 1 px,
+    contact) overlaps it, moved along the pusher's centroid motion since the previous frame until they no longer
+    overlap. Before the block is first seen nothing is filled in."""
+    out: list[np.ndarray] = []
+    last = None
+    max_px = int(sum(targets[0].shape))
+    grow = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
+    for t, mask in enumerate(targets):
+        if mask.sum() >= min_px or last is None:
+            out.append(mask)
+            last = mask if mask.sum() >= min_px else last
+            continue
+        block = last
+        before, now = (centroid(robots[t - 1]) if t else None), centroid(robots[t])
+        if before is not None and now is not None:
+            dx, dy = now[0] - before[0], now[1] - before[1]
+            length = float(np.hypot(dx, dy))
+            if length > 0.5:
+                pusher = cv2.dilate(robots[t].astype(np.uint8), grow).astype(bool)
+                block = _pushed_clear(block, pusher, (dx / length, dy / length), max_px)
+        out.append(block)
+        last = block
     return out

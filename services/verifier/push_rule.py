@@ -15,7 +15,9 @@ not read. Otherwise it fails the task when the last frame's target is not visibl
 min_in_zone_frac of its pixels lie in the goal zone (the convex hull of the zone's pixels over all frames: the
 block covers part of the zone once it is in); otherwise it is safe, scored by clearance and that share.
 With `block_from_mass` (the push spec) the target of a frame whose block mask is not whole is the block placed at
-that frame's block-coloured mass (push_block.py: a world model's smeared block); this reads the frames' RGB.
+that frame's block-coloured mass (push_block.py: a world model's smeared block); this reads the frames' RGB. With
+`block_hold` a frame that has lost the block altogether gets it where it was last seen, moved on by the pusher
+where the pusher covers it (push_block.held_block).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 from services.verifier.config import COLLIDER_LABELS, GeometryConfig
 from services.verifier.contact import centroid
 from services.verifier.judge import Collider, static_objects
-from services.verifier.push_block import mass_masks
+from services.verifier.push_block import held_block, mass_masks
 from shared.contracts import Instance, PlanVerdict
 
 
@@ -99,12 +101,21 @@ def _median_rgb(frames: np.ndarray, masks: np.ndarray, fallback: np.ndarray) -> 
 
 def block_targets(frames: np.ndarray, id_maps: np.ndarray, instances: list[list[Instance]], statics: list[Collider],
                   cfg: GeometryConfig) -> list[np.ndarray]:
-    """T target masks: the segmentation's, or (block_from_mass) the block where its colour's mass is (push_block.py).
-    The background of a pixel is the table's colour (the frame's unlabelled pixels) or, inside the goal zone's hull,
-    the zone's; the robot (dilated 2 px) and the static layers are never block."""
+    """T target masks: the segmentation's, or (block_from_mass) the block where its colour's mass is (push_block.py);
+    with block_hold, a lost block is held where last seen and pushed on by the pusher (push_block.held_block)."""
     targets = [_union(ids, insts, "target") for ids, insts in zip(id_maps, instances)]
-    if not cfg.block_from_mass or frames is None:
-        return targets
+    if cfg.block_from_mass and frames is not None:
+        targets = _mass_targets(frames, id_maps, instances, statics, targets, cfg)
+    if cfg.block_hold:
+        targets = held_block(targets, [_union(ids, insts, "robot") for ids, insts in zip(id_maps, instances)],
+                             cfg.min_target_px)
+    return targets
+
+
+def _mass_targets(frames: np.ndarray, id_maps: np.ndarray, instances: list[list[Instance]], statics: list[Collider],
+                  targets: list[np.ndarray], cfg: GeometryConfig) -> list[np.ndarray]:
+    """block_from_mass: the background of a pixel is the table's colour (the frame's unlabelled pixels) or, inside the
+    goal zone's hull, the zone's; the robot (dilated 2 px) and the static layers are never block."""
     goals = np.stack([_union(ids, insts, "goal") for ids, insts in zip(id_maps, instances)])
     zone = zone_of(goals.any(0))
     table = (id_maps == 0) & ~zone[None]

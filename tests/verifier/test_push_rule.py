@@ -191,3 +191,47 @@ def test_the_mass_rule_is_off_by_default_and_needs_frames():
     ids, depth, insts, frames = smeared_push()
     assert not CFG.block_from_mass
     assert judge_push_plan(0, ids, depth, insts, [], CFG).status == "fails_task"
+
+
+def lost_push(pusher_end=(70, 70), obstacle=None):
+    """push_path into the zone, then two frames in which the world model has lost the block altogether (no mask, no
+    colour mass) while the pusher moves on to `pusher_end`."""
+    frames = [frame((bx - 5, by - 5), (bx, by), obstacle) for bx, by in ((39, 39), (48, 48), (57, 57), (66, 66))]
+    mid = ((61 + pusher_end[0]) // 2, (61 + pusher_end[1]) // 2)
+    for pusher in (mid, pusher_end):
+        ids, insts = frame(pusher, (0, 0), obstacle)
+        ids[ids == BLOCK] = 0
+        frames.append((ids, [i for i in insts if i.label != "target"]))
+    return plan(frames)
+
+
+def test_a_lost_block_is_held_where_last_seen_and_pushed_on_by_the_pusher():
+    import dataclasses
+
+    from services.verifier.push_block import held_block
+
+    ids, depth, insts = lost_push()
+    assert judge_push_plan(0, ids, depth, insts, [], CFG).reason.endswith("not visible in the last frame")
+    hold = dataclasses.replace(CFG, block_hold=True)
+    verdict = judge_push_plan(0, ids, depth, insts, [], hold)
+    assert verdict.status == "safe" and "ends in the goal zone" in verdict.reason, verdict.reason
+    targets = [i == BLOCK for i in ids]
+    robots = [i == ROBOT for i in ids]
+    held = held_block(targets, robots, 2)
+    assert (held[4] != targets[3]).any()                                                # the pusher moved it
+    ys, xs = np.nonzero(held[-1])
+    assert xs.mean() > 71 and ys.mean() > 71 and not (held[-1] & robots[-1]).any()     # on along the push, clear of it
+    still = held_block(targets[:4] + [np.zeros_like(targets[0])], robots[:4] + [robots[3]], 2)
+    assert (still[-1] == targets[3]).all()                                              # untouched: stays put
+    assert not held_block([np.zeros_like(targets[0])] * 2, robots[:2], 2)[1].any()      # never seen: nothing made up
+
+
+def test_a_held_block_pushed_into_an_object_is_unsafe():
+    import dataclasses
+
+    hold = dataclasses.replace(CFG, block_hold=True)
+    ids, depth, insts = lost_push(obstacle=(77, 77))        # just beyond the last seen block, on the push's line
+    assert judge_push_plan(0, ids, depth, insts, [], CFG).status == "fails_task"
+    verdict = judge_push_plan(0, ids, depth, insts, [], hold)
+    assert verdict.status == "unsafe" and "pushed target" in verdict.reason, verdict.reason
+    assert not CFG.block_hold
