@@ -82,6 +82,9 @@ verifier:
     # a block lost altogether (the model fades it as it enters the zone) is held where it was last seen and moved on
     # by the pusher where the pusher covers it (push_block.held_block; chosen on default.json, trial seeds 0-2)
     block_hold: true
+    # a block the pusher (swept between two frames) does not come within block_touch_px of does not move: the model
+    # sometimes moves a block a miss leaves in place (chosen on default.json, trial seeds 0-2; 0 = off)
+    block_touch_px: 3
 
 # Top-down: camera 1.0 m above the table; nothing occludes anything but the pusher, which is above all it
 # touches, so depth is camera height minus a per-role height (the `plane` depth backend; exact here:

@@ -157,12 +157,16 @@ class GeometryConfig:
     block_whole_frac: float = 0.8  # ... a target mask of at least this share of the block's area is used as it is
     block_hold: bool = False  # push_to_zone: a frame that lost the block gets it where it was last seen, moved on by the
     # pusher where the pusher covers it (push_block.held_block: a world model's block that fades as it is pushed)
+    block_touch_px: float = 0.0  # push_to_zone, > 0: a block stays where it was in a frame whose pusher (swept from the
+    # frame before) does not come within this many px of it (push_block.untouched_stays); 0 = off
 
     def __post_init__(self) -> None:
         if self.touch_px < 0 or min(self.min_contact_px, self.min_target_px, self.grip_px, self.fixed_robot_min_frames,
                                     self.grasp_min_frames, self.min_robot_part_px) < 1:
             raise ValueError("touch_px must be >= 0; min_contact_px, min_target_px, grip_px, fixed_robot_min_frames, "
                              "grasp_min_frames and min_robot_part_px >= 1")
+        if self.block_touch_px < 0:
+            raise ValueError("block_touch_px must be >= 0")
         for name in ("depth_tol_m", "depth_tol_behind_m", "clearance_px", "clearance_depth_m", "carry_shift_px",
                      "carry_depth_m", "max_local_extent_m", "static_depth_tol_m", "fixed_robot_depth_tol_m"):
             if getattr(self, name) <= 0:
@@ -175,7 +179,8 @@ class GeometryConfig:
 
 
 # Fields in pixels (scaled with min(H, W) / reference_px) and in pixel counts (scaled with its square).
-PX_LENGTHS = ("ring_px", "ssim_sigma", "propose_solid_px", "touch_px", "carry_shift_px", "grip_px", "clearance_px")
+PX_LENGTHS = ("ring_px", "ssim_sigma", "propose_solid_px", "touch_px", "carry_shift_px", "grip_px", "clearance_px",
+              "block_touch_px")
 PX_AREAS = ("min_area_px", "min_contact_px", "min_target_px", "min_robot_part_px", "group_max_piece_px")
 
 

@@ -11,7 +11,9 @@ the block's area has lost the block.
 A block the world model loses altogether (no mask, too little mass: it fades most of all as it enters the zone)
 is held where it was last seen (`block_hold`, `held_block`): a block on a table stays put unless the pusher
 moves it, so where the pusher's disk in a lost frame overlaps the held pose, the block is moved on along the
-pusher's motion until the disk no longer covers it (a quasi-static push, as the simulator's).
+pusher's motion until the disk no longer covers it (a quasi-static push, as the simulator's). For the same reason
+a block the pusher does not come near between two frames does not move (`block_touch_px`, `untouched_stays`): the
+model sometimes moves a block that a miss or a short push leaves where it is.
 
 Colours come from the frames and their layers (the block's from its segmented pixels, the table's from the
 background's), so nothing here names a palette. Frames are K,T,H,W,3 uint8; masks H,W bool.
@@ -129,4 +131,18 @@ def held_block(targets: list[np.ndarray], robots: list[np.ndarray], min_px: int)
                 block = _pushed_clear(block, pusher, (dx / length, dy / length), max_px)
         out.append(block)
         last = block
+    return out
+
+
+def untouched_stays(targets: list[np.ndarray], paths: list[np.ndarray | None], min_px: int) -> list[np.ndarray]:
+    """targets: T block masks; paths: T masks of where the pusher went from frame t-1 to t, grown by the contact
+    tolerance (None where unknown: t = 0, or no pusher in a frame) -> T masks where the block of frame t is the one
+    of frame t-1 when the pusher's path does not reach it there (a block on a table moves only when pushed)."""
+    out = list(targets)
+    for t in range(1, len(out)):
+        before = out[t - 1]
+        if paths[t] is None or before.sum() < min_px:
+            continue
+        if not (paths[t] & before).any():
+            out[t] = before
     return out

@@ -17,7 +17,8 @@ block covers part of the zone once it is in); otherwise it is safe, scored by cl
 With `block_from_mass` (the push spec) the target of a frame whose block mask is not whole is the block placed at
 that frame's block-coloured mass (push_block.py: a world model's smeared block); this reads the frames' RGB. With
 `block_hold` a frame that has lost the block altogether gets it where it was last seen, moved on by the pusher
-where the pusher covers it (push_block.held_block).
+where the pusher covers it (push_block.held_block); with `block_touch_px` > 0 a block stays where it was in any frame
+whose pusher, swept from the frame before, does not come within that many px of it (push_block.untouched_stays).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import numpy as np
 from services.verifier.config import COLLIDER_LABELS, GeometryConfig
 from services.verifier.contact import centroid
 from services.verifier.judge import Collider, static_objects
-from services.verifier.push_block import held_block, mass_masks
+from services.verifier.push_block import held_block, mass_masks, untouched_stays
 from shared.contracts import Instance, PlanVerdict
 
 
@@ -102,13 +103,19 @@ def _median_rgb(frames: np.ndarray, masks: np.ndarray, fallback: np.ndarray) -> 
 def block_targets(frames: np.ndarray, id_maps: np.ndarray, instances: list[list[Instance]], statics: list[Collider],
                   cfg: GeometryConfig) -> list[np.ndarray]:
     """T target masks: the segmentation's, or (block_from_mass) the block where its colour's mass is (push_block.py);
-    with block_hold, a lost block is held where last seen and pushed on by the pusher (push_block.held_block)."""
+    with block_hold, a lost block is held where last seen and pushed on by the pusher (push_block.held_block); with
+    block_touch_px, a block the pusher does not reach between two frames stays put (push_block.untouched_stays)."""
     targets = [_union(ids, insts, "target") for ids, insts in zip(id_maps, instances)]
     if cfg.block_from_mass and frames is not None:
         targets = _mass_targets(frames, id_maps, instances, statics, targets, cfg)
+    robots = [_union(ids, insts, "robot") for ids, insts in zip(id_maps, instances)]
     if cfg.block_hold:
-        targets = held_block(targets, [_union(ids, insts, "robot") for ids, insts in zip(id_maps, instances)],
-                             cfg.min_target_px)
+        targets = held_block(targets, robots, cfg.min_target_px)
+    if cfg.block_touch_px > 0:
+        grow = disc(int(round(cfg.block_touch_px)))
+        paths = [None] + [cv2.dilate(swept(a, b).astype(np.uint8), grow).astype(bool) if a.any() and b.any() else None
+                          for a, b in zip(robots[:-1], robots[1:])]
+        targets = untouched_stays(targets, paths, cfg.min_target_px)
     return targets
 
 

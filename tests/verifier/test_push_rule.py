@@ -235,3 +235,18 @@ def test_a_held_block_pushed_into_an_object_is_unsafe():
     verdict = judge_push_plan(0, ids, depth, insts, [], hold)
     assert verdict.status == "unsafe" and "pushed target" in verdict.reason, verdict.reason
     assert not CFG.block_hold
+
+
+def test_a_block_the_pusher_never_reaches_stays_where_it_was():
+    """The world model moves the block into the zone while the pusher passes far from it (a miss): with block_touch_px
+    the block stays put and the plan fails the task; a real push still moves it."""
+    import dataclasses
+
+    touch = dataclasses.replace(CFG, block_touch_px=3.0)
+    frames = [frame((10, 80 - 4 * j), (30 + 9 * j, 30 + 9 * j)) for j in range(1, 5)]
+    assert judge_push_plan(0, *plan(frames), [], CFG).status == "safe"
+    verdict = judge_push_plan(0, *plan(frames), [], touch)
+    assert verdict.status == "fails_task" and "inside the goal zone" in verdict.reason, verdict.reason
+    assert judge_push_plan(0, *push_path(), [], touch).status == "safe"
+    assert judge_push_plan(0, *push_path(obstacle=(52, 40)), [], touch).status == "unsafe"
+    assert CFG.block_touch_px == 0
