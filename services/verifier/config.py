@@ -70,14 +70,16 @@ class DistractorConfig:
     detached_ratio: float = 0.7
     support_detached_ratio: float = 0.8   # the same for a support (board, stove): their detached pieces in clean scenes
     # (a burner, the board's rim) reach median novelty 0.7-0.8; calibrated on generator seeds 0-31 and 200 clean scenes
-    main_piece_labels: tuple[str, ...] = ("target",)   # labels whose largest piece may be the novel one too (a green
-    # box bigger than the pepper)
+    main_piece_labels: tuple[str, ...] = ("target", "support")   # labels whose largest piece may be the novel one too
+    # (a green box bigger than the pepper; a burner-black object on the table bigger than the stove's visible part)
     split_labels: tuple[str, ...] = ("robot",)   # instances whose novel pixels on the table are split off (split_pieces)
     split_ratio: float = 0.9   # seeds of a split piece; it grows over pixels under novelty >= split_grow_ratio
     split_grow_ratio: float = 0.8   # calibrated on generator seeds 0-15 x scene seeds 3000-3019 (0.9: as before)
     merge_px: int = 2            # proposed pieces this close to each other are one region (fragments of one object) ...
     merge_solidity_drop: float = 0.4   # ... when their union's solidity falls by at most this (1: any; generator seeds
     # 0-31 x scenes 3000-3039: 1 -> 0.4 raised box recall 0.838 -> 0.863, precision 0.843 -> 0.848)
+    merge_max_piece_px: int = 25   # ... and the smaller has fewer pixels than this (0: no cap): three dark distractors
+    # side by side, one filed under the robot, one under the stove, were one proposal (calibration below)
     # Flagged pieces reported as one distractor (services/verifier/grouping.py): they touch within group_gap_px and
     # their union's solidity (area / convex hull) is at most group_solidity_drop below the more convex piece's.
     # Calibrated on generator seeds 0-31 x scene seeds 3000-3039 (services/verifier/README.md); 0 px: no grouping.
@@ -107,8 +109,8 @@ class DistractorConfig:
                              f"{self.group_gap_px}, {self.group_solidity_drop}, {self.merge_solidity_drop}")
         if self.ring_px < 1 or self.min_area_px < 1 or self.propose_min_px < 1 or self.group_max_piece_px < 1:
             raise ValueError("ring_px, min_area_px, propose_min_px and group_max_piece_px must be >= 1")
-        if self.propose_solid_px < 0:
-            raise ValueError("propose_solid_px must be >= 0")
+        if self.propose_solid_px < 0 or self.merge_max_piece_px < 0:
+            raise ValueError("propose_solid_px and merge_max_piece_px must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -174,7 +176,8 @@ class GeometryConfig:
 
 # Fields in pixels (scaled with min(H, W) / reference_px) and in pixel counts (scaled with its square).
 PX_LENGTHS = ("ring_px", "ssim_sigma", "propose_solid_px", "touch_px", "carry_shift_px", "grip_px", "clearance_px")
-PX_AREAS = ("min_area_px", "min_contact_px", "min_target_px", "min_robot_part_px", "group_max_piece_px")
+PX_AREAS = ("min_area_px", "min_contact_px", "min_target_px", "min_robot_part_px", "group_max_piece_px",
+            "merge_max_piece_px")
 
 
 def _scaled(cls: type, values: dict, scale: float) -> object:

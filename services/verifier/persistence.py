@@ -168,7 +168,8 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
         pieces += [p & ~taken for p in split_pieces(id_map, instances, novelty_px, table, cfg) if (p & ~taken).sum() >= cfg.propose_min_px]
     if cfg.propose_solid_px:
         pieces = [p for p in pieces if solid(p, cfg.propose_solid_px)]
-    return sorted(merge_touching(pieces, cfg.merge_px, cfg.merge_solidity_drop), key=lambda m: -int(m.sum()))
+    return sorted(merge_touching(pieces, cfg.merge_px, cfg.merge_solidity_drop, cfg.merge_max_piece_px or None),
+                  key=lambda m: -int(m.sum()))
 
 
 def solid(piece: np.ndarray, radius: int) -> bool:
@@ -177,14 +178,16 @@ def solid(piece: np.ndarray, radius: int) -> bool:
     return bool(cv2.morphologyEx(piece.astype(np.uint8), cv2.MORPH_OPEN, cross).any())
 
 
-def merge_touching(pieces: list[np.ndarray], gap_px: int, max_drop: float = 1.0) -> list[np.ndarray]:
+def merge_touching(pieces: list[np.ndarray], gap_px: int, max_drop: float = 1.0,
+                   max_piece_px: int | None = None) -> list[np.ndarray]:
     """Pieces closer than gap_px to each other -> one piece (the fragments of one striped object are one object), as
     long as their union stays about as convex as its parts (solidity falling by at most max_drop,
-    `grouping.group_pieces`): the background pieces of two objects side by side stay two."""
+    `grouping.group_pieces`) and, with max_piece_px, the smaller has fewer pixels than that: the background pieces
+    of two objects side by side stay two."""
     if len(pieces) < 2 or gap_px < 1:
         return pieces
     out = []
-    for group in group_pieces(pieces, gap_px, max_drop):
+    for group in group_pieces(pieces, gap_px, max_drop, max_piece_px):
         union = pieces[group[0]].copy()
         for i in group[1:]:
             union |= pieces[i]

@@ -54,3 +54,30 @@ def test_white_brighter_than_the_lit_table_is_not_table(tmp_path):
     (tmp_path / "p.json").write_text(json.dumps(raw))
     with pytest.raises(ValueError, match="max_shade"):
         Prototypes.load(tmp_path / "p.json")
+
+
+def test_a_dark_grey_blue_object_is_not_the_spoon_in_shadow(tmp_path):
+    """The spoon renders at shade >= 0.63 on observations; min_shade 0.55 keeps those pixels spoon, and a dark
+    floor-coloured object (shade 0.47 of the spoon's colour) is not spoon (issue 14: it joined the spoon's segment)."""
+    import json
+
+    import numpy as np
+
+    from services.segmentation.backends.colour_model import PROTOTYPES_FILE, ColourModel
+    from services.segmentation.backends.opencv import MAX_DISTANCE
+
+    pixels = np.array([[[94, 100, 115], [150, 160, 182], [70, 76, 88]]], np.uint8)   # spoon at 0.63, lit; dark object
+
+    def classes(loaded):
+        cls, _ = ColourModel(loaded, MAX_DISTANCE).classify(ColourModel.index(pixels), np.ones((1, 3), bool))
+        return [loaded.classes[c].name if c < len(loaded.classes) else None for c in cls[0]]
+
+    assert classes(Prototypes.load()) [:2] == ["spoon", "spoon"] and classes(Prototypes.load())[2] != "spoon"
+    raw = json.loads(PROTOTYPES_FILE.read_text())
+    del raw["classes"]["spoon"]["min_shade"]
+    (tmp_path / "p.json").write_text(json.dumps(raw))
+    assert classes(Prototypes.load(tmp_path / "p.json"))[2] == "spoon"             # without it: the spoon's
+    raw["classes"]["spoon"]["min_shade"] = 1.5                                      # above max: refused
+    (tmp_path / "p.json").write_text(json.dumps(raw))
+    with pytest.raises(ValueError, match="min_shade"):
+        Prototypes.load(tmp_path / "p.json")

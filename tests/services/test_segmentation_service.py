@@ -250,3 +250,23 @@ def test_overlay_numbers_each_instance(opencv, sim_renders):
     white = (overlay == 255).all(-1)                            # id digits are drawn in white
     assert white.sum() > 10 * len(instances[0])
     assert base64.b64decode(__import__("shared.tensors", fromlist=["encode_png"]).encode_png(overlay))[:4] == b"\x89PNG"
+
+
+def test_a_novel_object_touching_the_spoon_is_not_the_spoons_blurred_rim(opencv):
+    """An unknown colour near enough to known ones to pass for a blurred mix (median distance < BLUR_DISTANCE),
+    touching the spoon, is an object of its own: the spoon takes no rims (NO_RIM_LABELS; issue 14, a third of the
+    calibration misses were a distractor inside the spoon's segment)."""
+    from services.segmentation.backends.mask_ops import BLUR_DISTANCE
+
+    image = _table()
+    image[30:34, 14:30] = (np.array((150, 160, 182)) * 0.9).astype(np.uint8)    # the spoon
+    image[26:38, 30:40] = (122, 189, 176)                                       # a dull teal box against it
+    idx = opencv.colours.index(image)
+    _, distance = opencv.colours.classify(idx, opencv.table_region(idx))
+    assert np.median(distance[26:38, 30:40]) < BLUR_DISTANCE                    # a rim candidate by colour
+    id_maps, instances = opencv.segment(image[None])
+    by_name = {}
+    for inst in instances[0]:
+        by_name.setdefault(inst.name, []).append(inst)
+    assert by_name["spoon"][0].bbox == [14, 30, 30, 34]
+    assert [o.bbox for o in by_name["object"]] == [[30, 26, 40, 38]]

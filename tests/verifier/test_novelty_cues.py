@@ -166,3 +166,31 @@ def test_fragments_of_one_object_are_one_region():
     merged = merge_touching([a, b, far], gap_px=2)
     assert sorted(int(m.sum()) for m in merged) == [16, 32]
     assert merge_touching([a, b], gap_px=0) == [a, b]
+
+
+def test_a_black_object_bigger_than_the_stove_s_visible_part_is_not_taken_for_the_stove():
+    """main_piece_labels includes support (issue 14): a burner-black object on the table that the segmentation filed
+    under the stove, larger than the stove's own visible piece, is proposed when novel; the stove's piece stays."""
+    frame0, id_map = _table_scene()
+    frame0[12:18, 10:16] = (112, 28, 28)                      # the stove's visible part (the pan covers the rest)
+    frame0[34:44, 36:46] = (22, 20, 20)                       # a bigger black box, both labelled support
+    id_map[12:18, 10:16] = 4
+    id_map[34:44, 36:46] = 4
+    instances = [_instance(4, "support", "stove", id_map)]
+    novel = _grid([(4, 4), (4, 5), (5, 4), (5, 5)], value=1.5)
+    regions = propose_regions(frame0, id_map, novelty_pixels(novel, id_map.shape), CFG, instances)
+    assert len(regions) == 1 and regions[0][34:44, 36:46].all() and not regions[0][12:18, 10:16].any()
+    before = DistractorConfig(main_piece_labels=("target",))
+    assert propose_regions(frame0, id_map, novelty_pixels(novel, id_map.shape), before, instances) == []
+
+
+def test_two_whole_objects_side_by_side_are_two_regions():
+    """merge_max_piece_px (issue 14): fragments merge, two pieces of 25 px or more (three dark distractors side by
+    side, filed under the robot, the stove and the background) stay apart even where their union is convex."""
+    from services.verifier.persistence import merge_touching
+
+    a, b, speck = (np.zeros((64, 64), bool) for _ in range(3))
+    a[30:36, 20:26], b[30:36, 27:33], speck[36:38, 22:26] = True, True, True
+    assert len(merge_touching([a, b], gap_px=2)) == 1
+    assert len(merge_touching([a, b], 2, max_piece_px=CFG.merge_max_piece_px)) == 2
+    assert len(merge_touching([a, speck], 2, max_piece_px=CFG.merge_max_piece_px)) == 1

@@ -26,6 +26,7 @@ class Prototype:
     instance: str | None        # instance it belongs to, e.g. "pepper"; None = background
     where: str                  # "anywhere" | "off_table" (floor, wall) | "on_table" (board, pan, ...)
     max_shade: float | None = None  # brightest shade this class renders at (None: shade_range's upper end)
+    min_shade: float | None = None  # darkest shade this class renders at (None: shade_range's lower end)
 
 
 @dataclass(frozen=True)
@@ -39,7 +40,7 @@ class Prototypes:
     def load(cls, path: Path = PROTOTYPES_FILE) -> "Prototypes":
         data = json.loads(Path(path).read_text())
         classes = tuple(
-            Prototype(name, tuple(c["rgb"]), c["instance"], c["where"], c.get("max_shade"))
+            Prototype(name, tuple(c["rgb"]), c["instance"], c["where"], c.get("max_shade"), c.get("min_shade"))
             for name, c in data["classes"].items()
         )
         low, high = data["shade_range"]
@@ -50,6 +51,9 @@ class Prototypes:
                 raise ValueError(f"{path}: class {proto.name} names unknown instance {proto.instance!r}")
             if proto.max_shade is not None and not low < proto.max_shade <= high:
                 raise ValueError(f"{path}: class {proto.name} has max_shade {proto.max_shade} outside ({low}, {high}]")
+            if proto.min_shade is not None and not low <= proto.min_shade < (proto.max_shade or high):
+                raise ValueError(f"{path}: class {proto.name} has min_shade {proto.min_shade} outside "
+                                 f"[{low}, {proto.max_shade or high})")
         return cls(classes, dict(data["instances"]), tuple(data["shade_range"]), bool(data.get("mix_rims", False)))
 
     @property
@@ -78,7 +82,8 @@ class ColourModel:
         axis = (np.arange(levels, dtype=np.float32) + 0.5) * (1 << QUANT_SHIFT)
         grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)   # L^3,3
         low, high = prototypes.shade_range
-        dist = np.stack([shaded_distance(grid, p.rgb, (low, p.max_shade or high)) for p in prototypes.classes], 1)
+        dist = np.stack([shaded_distance(grid, p.rgb, (p.min_shade or low, p.max_shade or high))
+                         for p in prototypes.classes], 1)
         self.any_class, _ = self._tables(dist)
         self.on_table_class, self.on_table_dist = self._tables(self._without(dist, "off_table"))
         self.off_table_class, self.off_table_dist = self._tables(self._without(dist, "on_table"))

@@ -47,6 +47,8 @@ TEXTURE_WINDOW = 5        # px: window of the unknown-colour density ...
 TEXTURE_DENSITY = 0.4     # ... at which scattered unknown pixels are a patterned object, kept through the opening
 OBJECT_NAME = "object"
 MIX_DISTANCE = 16.0       # RGB units: a pixel this close to the segment between two known colours is their mix ...
+NO_RIM_LABELS = ("object",)   # known instances that take no blurred rims (issue 14: generator seeds 0-31 x scenes
+# 3000-3039, box recall 0.867 -> 0.882, precision 0.851 -> 0.854: a distractor beside the spoon was its "rim")
 MIX_SHARE = 0.85          # ... and a blob with this share of such mixes of a touching instance's colour is its rim
 
 _CROSS3 = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
@@ -171,13 +173,17 @@ class OpenCVSegmentation(SegmentationBackend):
         """The index in `found` of the known instance an unknown component is a blurred part of, or None.
 
         A blurred edge (or a world-model prediction's smeared object) mixes a known colour with its
-        surroundings: near-known colours (median distance < BLUR_DISTANCE) touching a known instance.
+        surroundings: near-known colours (median distance < BLUR_DISTANCE) touching a known instance, unless
+        that instance's label is in NO_RIM_LABELS (the spoon: a novel object touching it stays an object of its
+        own instead of joining the spoon's segment; either way it is a collider).
         """
         if np.median(distance[mask]) >= BLUR_DISTANCE:
             return None
         contacts = [contact(mask, known_mask) for _, _, known_mask, _ in found]
         best = int(np.argmax(contacts)) if contacts else -1
-        return best if best >= 0 and contacts[best] > 0 else None
+        if best < 0 or contacts[best] == 0:
+            return None
+        return None if found[best][0] in NO_RIM_LABELS else best
 
     def _watershed(self, image: np.ndarray, groups: np.ndarray, distance: np.ndarray, found: list) -> np.ndarray:
         """-> H,W int32 id map: the confident pixels of each instance (found[i] -> id i+1) and of the
