@@ -2,7 +2,7 @@
 
     python -m services.verifier.evaluate_distractors [--scenes 30] [--seed 5000] [--source auto]
                                                     [--segmentation auto] [--dump out/verifier/cues.json]
-                                                    [--distractors FILE ...] [--generated SEED ...]
+                                                    [--distractors FILE ...] [--generated SEED ...] [--pool dark|tall]
                                                     [--novelty auto|on|off] [--bank FOLDER]
 
 Per file (default sim/distractors/default.json; --generated S: sim.generator's file of seed S, and only
@@ -128,12 +128,35 @@ def _novelty_source(novelty: str, bank: Path | None):
     return f"bank {folder}", lambda rgb: novelty_map(model, folder, rgb)
 
 
-def _files(distractors: list[Path], generated: list[int]) -> list[tuple[str, list]]:
+# Pools of generator entries (calibration seeds only), for the object kinds the 6-entry files miss most (issue 14):
+# dark solid colours (near the burner, the pan, the gripper, the floor) and tall thin objects; the first 40 of
+# generator seeds 100-399 of each.
+POOLS = {
+    "dark": lambda e: e["pattern"] == "solid" and any(f"near_{n}" in e["name"] for n in (
+        "burner", "pan", "robot_gripper", "floor")),
+    "tall": lambda e: "_tall_" in e["name"],
+}
+POOL_SEEDS, POOL_SIZE = range(100, 400), 40
+
+
+def pool_specs(name: str) -> list:
+    from sim.distractor_spec import parse_distractors
+    from sim.generator import generate_distractors
+
+    if name not in POOLS:
+        raise typer.BadParameter(f"unknown pool {name!r}; known: {', '.join(POOLS)}")
+    entries = [e for s in POOL_SEEDS for e in generate_distractors(s, 6)["distractors"] if POOLS[name](e)]
+    return parse_distractors({"distractors": entries[:POOL_SIZE]}, f"pool {name}")
+
+
+def _files(distractors: list[Path], generated: list[int], pools: list[str] = ()) -> list[tuple[str, list]]:
     from sim.distractor_spec import DEFAULT_FILE, load_distractors
     from sim.generator import generated_specs
 
     files = [(str(p), load_distractors(p)) for p in distractors]
     files += [(f"generated seed {g} (6)", generated_specs(g, 6)) for g in generated]
+    files += [(f"pool {p} ({POOL_SIZE} entries of generator seeds {POOL_SEEDS.start}-{POOL_SEEDS.stop - 1})",
+               pool_specs(p)) for p in pools]
     return files or [(str(DEFAULT_FILE), load_distractors(DEFAULT_FILE))]
 
 
@@ -144,6 +167,7 @@ def main(
     distractors: list[Path] = typer.Option([], help="distractor file(s) (default: sim/distractors/default.json)"),
     generated: list[int] = typer.Option([], help="generator seed(s) of 6-entry files (sim.generator; calibrate on "
                                         "seeds < 1000 only, sim/README.md)"),
+    pool: list[str] = typer.Option([], help="a pool of generator entries of seeds 100-399: dark | tall (POOLS)"),
     novelty: str = typer.Option("auto", help="auto | on | off: fuse the world model's patch novelty (its bank)"),
     bank: Path | None = typer.Option(None, help="novelty bank folder (default: the world-model checkpoint)"),
     dump: Path | None = typer.Option(None, help="write every candidate's cues and truth here (JSON)"),
@@ -170,7 +194,7 @@ def main(
     cfg = backend.distractor_cfg
     serving = VerifierServing(backend)
     all_rows, all_boxes = [], Counter()
-    for file_name, specs in _files(distractors, generated):
+    for file_name, specs in _files(distractors, generated, pool):
         rows, gt_found, gt_total, not_candidate, boxes = [], 0, 0, 0, Counter()
         for i in range(scenes):
             sim = Simulator.from_seed(seed + i, specs)
@@ -217,7 +241,7 @@ def main(
         all_rows += rows
         all_boxes.update(boxes)
         _box_line(boxes)
-    if len(_files(distractors, generated)) > 1:
+    if len(_files(distractors, generated, pool)) > 1:
         typer.echo("== all files")
         _box_line(all_boxes)
     if dump is not None:
