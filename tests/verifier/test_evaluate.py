@@ -27,3 +27,18 @@ def test_evaluate_verifier_reports_both_modes():
     result = CliRunner().invoke(evaluate_verifier.app, ["--scenes", "1", "--plans", "3"])
     assert result.exit_code == 0, result.output
     assert "[direct] verification accuracy" in result.output and "[reoi] verification accuracy" in result.output
+
+
+def test_calibration_pools_are_calibration_entries_of_their_kind():
+    """--pool dark|tall: 40 entries of generator seeds 100-399 (calibration seeds only), the same every time."""
+    import typer
+
+    from services.verifier.evaluate_distractors import POOL_SEEDS, pool_specs
+    from sim.generator import is_report_seed
+
+    dark, tall = pool_specs("dark"), pool_specs("tall")
+    assert len(dark) == len(tall) == 40 and not any(is_report_seed(s) for s in POOL_SEEDS)
+    assert all("_tall_" in s.name for s in tall) and all("near_" in s.name for s in dark)
+    assert [s.name for s in pool_specs("dark")] == [s.name for s in dark]
+    with pytest.raises(typer.BadParameter, match="pool"):
+        pool_specs("bright")
