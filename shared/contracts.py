@@ -133,6 +133,9 @@ class ServiceInfo(BaseModel):
     backend: str | None = Field(None, description="the loaded backend's kind, e.g. embedded")
     model_name: str | None = Field(None, description="the loaded model (checkpoint folder or model id)")
     model_version: str | None = Field(None, description="the model's version (training steps), if known")
+    precision: str | None = Field(
+        None, description="compute precision of the backend's forward passes (float32, or bfloat16 under "
+        "REOI_TORCH_DTYPE), where the backend reports it")
     inputs: list[TensorInfo] = Field(description="arrays the main operation takes")
     outputs: list[TensorInfo] = Field(description="arrays it answers")
     spec: SpecInfo = Field(description="the task spec this process runs with")

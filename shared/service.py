@@ -360,8 +360,10 @@ def create_service_app(
             ready = await readiness(request.app)
             inputs, outputs = io(spec)
             model_name, model_version = split_model(ready.model)
+            precision = getattr(getattr(request.app.state, "backend", None), "precision", None)
             return ServiceInfo(service=name, ready=ready.ready, backend=ready.backend, model_name=model_name,
-                               model_version=model_version, inputs=inputs, outputs=outputs, spec=spec.info())
+                               model_version=model_version, precision=precision, inputs=inputs, outputs=outputs,
+                               spec=spec.info())
 
     @app.get("/metrics", tags=["ops"])
     def read_metrics() -> Response:

@@ -83,3 +83,27 @@ def test_bfloat16_depth_is_close_and_chunk_stable():
     out = bf16.estimate(images)
     assert out.dtype == np.float32 and 0 < np.abs(out - fp32).mean() < 0.01          # metres
     np.testing.assert_array_equal(EmbeddedDepth(ck, chunk=0, torch_dtype="bfloat16").estimate(images), out)
+
+
+
+@pytest.mark.parametrize("service", ["world_model", "depth"])
+def test_info_says_what_the_torch_backend_computes_in(service, monkeypatch):
+    from fastapi.testclient import TestClient
+
+    from services.depth.app import create_app as depth_app
+    from services.world_model.app import create_app as world_model_app
+    from tests.auth_fixtures import SERVICE_HEADERS
+
+    settings = Settings()
+    if service == "world_model":
+        app, backend = world_model_app(settings), EmbeddedWorldModel.from_settings(settings)
+        holder = backend.runtime
+    else:
+        app, backend = depth_app(settings), EmbeddedDepth.from_settings(settings)
+        holder = backend
+    with TestClient(app, headers=SERVICE_HEADERS) as client:
+        app.state.backend = backend
+        default = client.get("/v1/info").json()["precision"]
+        monkeypatch.setattr(holder, "dtype", torch.bfloat16)
+        reduced = client.get("/v1/info").json()["precision"]
+    assert (default, reduced) == ("float32", "bfloat16")

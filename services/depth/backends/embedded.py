@@ -44,6 +44,11 @@ class EmbeddedDepth(DepthBackend):
     def model(self) -> str | None:
         return self._checkpoint.name
 
+    @property
+    def precision(self) -> str:
+        """What the network computes in (REOI_TORCH_DTYPE after the device check): float32 or bfloat16."""
+        return "float32" if self.dtype is None else str(self.dtype).removeprefix("torch.")
+
     def spec_mismatches(self, spec) -> list[str]:
         """Where `spec` does not fit the checkpoint (image size, depth range)."""
         from services.depth.fit import checkpoint_mismatches

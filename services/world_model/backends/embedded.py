@@ -58,6 +58,11 @@ class EmbeddedWorldModel(WorldModelBackend):
     def model(self) -> str:
         return self._model
 
+    @property
+    def precision(self) -> str:
+        """What the rollout computes in (REOI_TORCH_DTYPE after the device check): float32 or bfloat16."""
+        return "float32" if self.runtime.dtype is None else str(self.runtime.dtype).removeprefix("torch.")
+
     def spec_mismatches(self, spec) -> list[str]:
         """Where `spec` does not fit the checkpoint (image size, action and proprio dims, normalisation)."""
         from services.world_model.fit import checkpoint_mismatches
