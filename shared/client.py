@@ -12,6 +12,7 @@ import time
 from typing import AsyncIterator, TypeVar
 
 import httpx
+import httpcore
 from pydantic import BaseModel, ValidationError
 
 from shared import deadlines, wire
@@ -44,6 +45,20 @@ class AnswerTooLarge(StageError):
     """The stage's answer passed `ServiceClient.max_answer_bytes`; the rest was not read."""
 
 
+SOCKET_READ_BYTES = 1 << 20
+
+
+def read_in_large_pieces(size: int = SOCKET_READ_BYTES) -> None:
+    """Make httpcore read an HTTP/1.1 answer in pieces of at least `size` bytes (its default is 64 KiB).
+
+    Every piece costs a trip through the event loop and the h11 parser, which a stage's answer of tens of MB
+    pays hundreds of times: the 58 MB answer of `reoi bench-hop` took 120-212 ms in 64 KiB reads and 93-97 ms
+    in 1 MiB reads (idle machine). `READ_NUM_BYTES` is a class attribute, so this holds for every httpx client
+    in the process; it only ever grows it."""
+    connection = httpcore.AsyncHTTP11Connection
+    connection.READ_NUM_BYTES = max(connection.READ_NUM_BYTES, size)
+
+
 class ServiceClient:
     """One stage service at `base_url`. `transport` lets tests replay recorded responses; `token` (the
     internal service token) goes out as `Authorization: Bearer <token>` on every call, `/readyz` included.
@@ -64,6 +79,7 @@ class ServiceClient:
         self.stage = stage
         self.encoding = encoding
         self.base_url = base_url
+        read_in_large_pieces()
         self._client = httpx.AsyncClient(
             base_url=base_url, timeout=httpx.Timeout(timeout_s), transport=transport,
             headers={"Authorization": f"Bearer {token}"} if token else None,

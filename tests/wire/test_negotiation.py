@@ -174,3 +174,16 @@ def test_the_plan_step_cap_and_huge_shapes_hold_for_binary_bodies():
         huge = _with_header(one, lambda header: header["plans"].update(shape=[2**40, 2**40, 4]))
         response = client.post("/v1/rollout", content=huge, headers=BINARY)
         assert response.status_code == 422 and error_fields(response) == ["plans"], response.text
+
+
+def test_the_stage_client_reads_answers_in_large_pieces(monkeypatch):
+    import httpcore
+
+    from shared.client import SOCKET_READ_BYTES, read_in_large_pieces
+
+    monkeypatch.setattr(httpcore.AsyncHTTP11Connection, "READ_NUM_BYTES", 64 * 1024)  # httpcore's default
+    asyncio.run(ServiceClient("segmentation", "http://127.0.0.1:9", 1.0).aclose())
+    assert httpcore.AsyncHTTP11Connection.READ_NUM_BYTES == SOCKET_READ_BYTES
+    monkeypatch.setattr(httpcore.AsyncHTTP11Connection, "READ_NUM_BYTES", 4 * SOCKET_READ_BYTES)
+    read_in_large_pieces()
+    assert httpcore.AsyncHTTP11Connection.READ_NUM_BYTES == 4 * SOCKET_READ_BYTES, "it only ever grows"
