@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import threading
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from shared.contracts import RolloutRequest
 from shared.settings import Settings
 from shared.tensors import encode_array
 
+from tests.polling import wait_for
 from tests.services.test_world_model_service import FakeWorldModel, frames, plans
 
 
@@ -42,6 +44,42 @@ def test_the_default_gives_a_lone_large_batch_two_threads():
     backend = ThreadedFake()
     _roll(backend, Settings(world_model_max_wait_ms=0, torch_threads=1, world_model_torch_threads=None), 8)
     assert backend.threads == [2] and backend.batches == [8]
+
+
+class GatedFake(ThreadedFake):
+    """Its first rollout waits for `gate`, so that later requests queue behind it; only plans of as many steps
+    share a batch."""
+
+    def __init__(self):
+        super().__init__()
+        self.gate, self.started = threading.Event(), threading.Event()
+
+    def rollout(self, observations, plans, proprio):
+        if not self.batches:
+            self.started.set()
+            assert self.gate.wait(10), "the test never opened the gate"
+        return super().rollout(observations, plans, proprio)
+
+    def batch_key(self, observations, plans, proprio):
+        return plans.shape[1]
+
+
+def test_a_large_batch_with_a_request_waiting_keeps_the_process_threads():
+    backend = GatedFake()
+    serving = WorldModelServing(backend, max_frames=1000, batcher=rollout_batcher(
+        Settings(world_model_alone_threads=2, world_model_max_wait_ms=0, torch_threads=1, world_model_torch_threads=None)))
+    calls = [threading.Thread(target=serving.rollout, args=(RolloutRequest(
+        observations=encode_array(frames(1)), plans=encode_array(plans(b, t))),)) for b, t in ((7, 2), (8, 2), (9, 3))]
+    calls[0].start()
+    assert backend.started.wait(10)
+    for n, call in enumerate(calls[1:], 1):  # queued behind the gated batch, in order: 8 plans, then 9
+        call.start()
+        wait_for(lambda: serving.batcher.queued == n, 10, f"{n} queued requests")
+    backend.gate.set()
+    for call in calls:
+        call.join(10)
+    # 7 plans: too small; 8: the 9-plan request (other steps: another batch) waits behind it; 9: nothing waits
+    assert backend.batches == [7, 8, 9] and backend.threads == [2]
 
 
 @pytest.mark.parametrize("settings", [
