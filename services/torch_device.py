@@ -44,6 +44,11 @@ def to_host(tensors: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
 DTYPES = {"float32": None, "bfloat16": torch.bfloat16}   # REOI_TORCH_DTYPE -> autocast dtype (None: plain float32)
 
 
+def dtype_name(dtype: torch.dtype | None) -> str:
+    """compute_dtype's answer -> its REOI_TORCH_DTYPE name (None: float32), as /v1/info's `precision` says it."""
+    return next(name for name, value in DTYPES.items() if value == dtype)
+
+
 def has_fast_bfloat16(device: torch.device) -> bool:
     """Whether `device` computes bfloat16 natively: a CUDA card that supports it, or a CPU with AMX tiles or
     AVX512-BF16 (torch.cpu's capability checks). Elsewhere bfloat16 is emulated, and slower than float32."""

@@ -29,19 +29,12 @@ import numpy as np
 from services.verifier.config import COLLIDER_LABELS, GeometryConfig
 from services.verifier.contact import centroid
 from services.verifier.judge import Collider, static_objects
-from services.verifier.push_block import held_block, mass_masks, untouched_stays
+from services.verifier.push_block import disc, held_block, mass_masks, shifted, untouched_stays
 from shared.contracts import Instance, PlanVerdict
 
 
 def _union(id_map: np.ndarray, instances: list[Instance], label: str) -> np.ndarray:
     return np.isin(id_map, [i.id for i in instances if i.label == label])
-
-
-def shifted(mask: np.ndarray, dx: float, dy: float) -> np.ndarray:
-    """mask: H,W bool moved by (dx, dy) px (nearest pixel; what leaves the frame is dropped)."""
-    moved = cv2.warpAffine(mask.astype(np.uint8), np.float32([[1, 0, dx], [0, 1, dy]]), mask.shape[::-1],
-                           flags=cv2.INTER_NEAREST, borderValue=0)
-    return moved.astype(bool)
 
 
 def swept(before: np.ndarray, after: np.ndarray) -> np.ndarray:
@@ -64,14 +57,6 @@ def zone_of(goal: np.ndarray) -> np.ndarray:
     if goal.any():
         cv2.fillConvexPoly(zone, cv2.convexHull(cv2.findNonZero(goal.astype(np.uint8))), 1)
     return zone.astype(bool) | goal
-
-
-def disc(radius: int) -> np.ndarray:
-    """The (2r+1)^2 uint8 kernel of the pixels within `radius` (Euclidean) of the centre. A square kernel would call
-    two anti-aliased rims that meet only at a corner a contact: on the simulator's own push frames (20 scenes, 160
-    plans) the disc keeps every one of the 74 collisions and calls 2 clear plans unsafe, the square 6."""
-    yy, xx = np.mgrid[-radius:radius + 1, -radius:radius + 1]
-    return (yy * yy + xx * xx <= radius * radius).astype(np.uint8)
 
 
 def _touch(moving: np.ndarray, colliders: list[tuple[str, np.ndarray]], kernel: np.ndarray, cfg: GeometryConfig):

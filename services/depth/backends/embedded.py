@@ -47,7 +47,9 @@ class EmbeddedDepth(DepthBackend):
     @property
     def precision(self) -> str:
         """What the network computes in (REOI_TORCH_DTYPE after the device check): float32 or bfloat16."""
-        return "float32" if self.dtype is None else str(self.dtype).removeprefix("torch.")
+        from services.torch_device import dtype_name
+
+        return dtype_name(self.dtype)
 
     def spec_mismatches(self, spec) -> list[str]:
         """Where `spec` does not fit the checkpoint (image size, depth range)."""

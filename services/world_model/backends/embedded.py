@@ -61,7 +61,9 @@ class EmbeddedWorldModel(WorldModelBackend):
     @property
     def precision(self) -> str:
         """What the rollout computes in (REOI_TORCH_DTYPE after the device check): float32 or bfloat16."""
-        return "float32" if self.runtime.dtype is None else str(self.runtime.dtype).removeprefix("torch.")
+        from services.torch_device import dtype_name
+
+        return dtype_name(self.runtime.dtype)
 
     def spec_mismatches(self, spec) -> list[str]:
         """Where `spec` does not fit the checkpoint (image size, action and proprio dims, normalisation)."""
