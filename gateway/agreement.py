@@ -1,10 +1,11 @@
 """Whether every stage runs with the gateway's spec, and the gateway's own GET /v1/info.
 
-The gateway reads each stage's GET /v1/info (`Stages.stage_specs`) when its readiness is first asked
+The gateway reads each stage's GET /v1/info (`Stages.stage_infos`) when its readiness is first asked
 (the start-up probes of `reoi up`, compose and Stack) and again on every probe while they do not all
 agree; once they do, the answer is kept for RECHECK_S seconds (a stage replaced by one on another spec
 is found at the next probe after that). While any stage disagrees or cannot be read, /readyz is 503
-and names the stage and the difference.
+and names the stage and the difference. What the stages said they run (`stage_models`: backend, model
+and precision per service) is kept in `app.state.stage_models`, and every decision record carries it.
 """
 
 from __future__ import annotations
@@ -21,21 +22,33 @@ AGREES = "agrees"
 RECHECK_S = 30.0     # how long an agreement is trusted before the next probe reads the stages again
 
 
+def stage_model(info: ServiceInfo) -> dict[str, str]:
+    """What a stage runs, for the decision log: backend, model (name@version) and precision, where it says."""
+    model = info.model_name and "@".join(filter(None, (info.model_name, info.model_version)))
+    return {key: value for key, value in (("backend", info.backend), ("model", model), ("precision", info.precision))
+            if value}
+
+
 async def stage_report(app: FastAPI) -> dict[str, str]:
-    """Per stage: 'agrees', or why not (unreachable, no /v1/info, another spec)."""
+    """Per stage: 'agrees', or why not (unreachable, no /v1/info, another spec). Sets app.state.stage_models to
+    what the stages that answered and are ready run (`stage_model`)."""
     stages, mine = app.state.backend, app.state.spec.info()
-    report = {}
-    for service, theirs in (await stages.stage_specs()).items():
+    report, models = {}, {}
+    for service, theirs in (await stages.stage_infos()).items():
         if isinstance(theirs, str):
             report[service] = theirs
         else:
-            problems = disagreements(mine, theirs)
+            problems = disagreements(mine, theirs.spec)
             report[service] = "; ".join(problems) if problems else AGREES
+            if theirs.ready:                 # a stage still loading names no backend yet
+                models[service] = stage_model(theirs)
+    app.state.stage_models = models
     return report
 
 
 async def stage_agreement(app: FastAPI) -> str | None:
-    """The gateway's extra readiness condition: None when every stage agrees, else why not."""
+    """The gateway's extra readiness condition: None when every stage agrees, else why not. The agreement is kept
+    for RECHECK_S only once every stage is also ready (so stage_models names every stage's loaded model)."""
     agreed_at = getattr(app.state, "stages_agreed_at", None)
     if agreed_at is not None and time.monotonic() - agreed_at < RECHECK_S:
         return None
@@ -43,7 +56,7 @@ async def stage_agreement(app: FastAPI) -> str | None:
     app.state.stage_report = report
     bad = {service: why for service, why in report.items() if why != AGREES}
     if not bad:
-        app.state.stages_agreed_at = time.monotonic()
+        app.state.stages_agreed_at = time.monotonic() if len(app.state.stage_models) == len(report) else None
         return None
     app.state.stages_agreed_at = None
     return f"stages do not fit the gateway's spec {app.state.spec.name!r}: " + "; ".join(

@@ -76,7 +76,8 @@ async def create_selection(
     answer = (await flow.select(body)).model_copy(update={"decision_id": new_decision_id()})
     client = getattr(request.state, "client_name", None)
     try:
-        await asyncio.to_thread(request.app.state.recorder.record, body, answer, await request.body(), client)
+        await asyncio.to_thread(request.app.state.recorder.record, body, answer, await request.body(), client,
+                                getattr(request.app.state, "stage_models", None))
     except RecordError as exc:
         log.error("escalating decision %s: %s", answer.decision_id, exc)
         answer = unrecorded(answer)

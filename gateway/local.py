@@ -19,10 +19,10 @@ from typing import Any, Callable
 from shared.client import StageError
 from shared.contracts import (
     DepthRequest, DepthResponse, DistractorRequest, DistractorResponse, InpaintRequest, InpaintResponse,
-    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, SpecInfo, VerifyRequest,
+    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, ServiceInfo, VerifyRequest,
     VerifyResponse,
 )
-from shared.service import spec_mismatches
+from shared.service import spec_mismatches, split_model
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
 
@@ -48,6 +48,15 @@ def load_serving(service: str, settings: Settings, spec: TaskSpec | None = None)
     if mismatches:
         raise ValueError(f"{service} backend {backend.name} does not fit spec {spec.name!r}: {'; '.join(mismatches)}")
     return getattr(importlib.import_module(module), cls)(backend, spec)
+
+
+def local_info(service: str, backend: Any, spec: TaskSpec) -> ServiceInfo:
+    """The ServiceInfo of `service`'s app (services.<service>.app.info_io) for a backend loaded in this process."""
+    inputs, outputs = importlib.import_module(f"services.{service}.app").info_io(spec)
+    model_name, model_version = split_model(getattr(backend, "model", None))
+    return ServiceInfo(service=service, ready=True, backend=getattr(backend, "name", None), model_name=model_name,
+                       model_version=model_version, precision=getattr(backend, "precision", None), inputs=inputs,
+                       outputs=outputs, spec=spec.info())
 
 
 class LocalStages:
@@ -96,9 +105,9 @@ class LocalStages:
                                      model=getattr(backend, "model", None))
         return out
 
-    async def stage_specs(self) -> dict[str, SpecInfo | str]:
-        """Every stage here runs with this process's spec."""
-        return {service: self.spec.info() for service in self.servings}
+    async def stage_infos(self) -> dict[str, ServiceInfo | str]:
+        """What each stage's GET /v1/info would say; every stage here runs with this process's spec."""
+        return {service: local_info(service, serving.backend, self.spec) for service, serving in self.servings.items()}
 
     def close(self) -> None:
         for serving in self.servings.values():

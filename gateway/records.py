@@ -3,7 +3,9 @@
 Files are `<record_dir>/decisions-YYYY-MM-DD.jsonl` (UTC day). Each line holds the server's unique
 `decision_id` beside the client's `request_id`, the authenticated `client`, the time, the mode, the
 decision, the selected plan, the verdicts (without frames), the distractors, the timings, the
-sha256 of the exact request body and the plan array (K,T,4 nested lists), and the chain:
+sha256 of the exact request body, the plan array (K,T,A nested lists), `stages` (per stage service the
+backend, model@version and precision its GET /v1/info last reported, `gateway.agreement`; null before the
+gateway's first readiness probe), and the chain:
 
     seq          0, 1, 2, ... across every file of the folder (days included)
     prev_sha256  the previous record's `sha256` (GENESIS for the first record of the folder)
@@ -110,7 +112,7 @@ class DecisionRecorder:
         return self.directory / f"decisions-{when:%Y-%m-%d}.jsonl"
 
     def _entry(self, request: SelectRequest, response: SelectResponse, body: bytes | None, client: str | None,
-               now: datetime) -> dict:
+               now: datetime, stages: dict | None) -> dict:
         return {
             "decision_id": response.decision_id or new_decision_id(),
             "request_id": response.request_id,
@@ -125,13 +127,15 @@ class DecisionRecorder:
             "body_sha256": hashlib.sha256(body if body is not None else request.model_dump_json().encode()).hexdigest(),
             "instruction": request.instruction,
             "plans": request.plans,
+            "stages": stages,
         }
 
     def record(self, request: SelectRequest, response: SelectResponse, body: bytes | None = None,
-               client: str | None = None) -> Path:
-        """Append one chained record, flushed and fsynced; -> the file written. RecordError if it is not on disk."""
+               client: str | None = None, stages: dict[str, dict[str, str]] | None = None) -> Path:
+        """Append one chained record, flushed and fsynced; -> the file written. RecordError if it is not on disk.
+        `stages`: what each stage runs (gateway.agreement.stage_model), as the gateway last read it."""
         now = datetime.now(timezone.utc)
-        entry = self._entry(request, response, body, client, now)
+        entry = self._entry(request, response, body, client, now, stages)
         path = self.path_for(now)
         with self._lock:
             try:

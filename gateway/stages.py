@@ -3,8 +3,8 @@
 `Stages` is the interface the ReOI flow is written against; every method raises
 `shared.client.StageError` on any failure (unreachable, timeout, non-2xx, a body the contract
 rejects). `HttpStages` calls the services over HTTP; `gateway.local.LocalStages` calls their
-serving classes in this process (no HTTP). `stage_specs` is what each stage's GET /v1/info says its
-spec is (the gateway is not ready while one disagrees with its own). Tests pass `transports` to replay recorded responses.
+serving classes in this process (no HTTP). `stage_infos` is what each stage's GET /v1/info says: its spec
+(the gateway is not ready while one disagrees with its own), backend and model. Tests pass `transports` to replay recorded responses.
 `InstrumentedStages` wraps either with the gateway's stage metrics and trace spans.
 """
 
@@ -22,7 +22,7 @@ from gateway.metrics import GatewayMetrics
 from shared.client import ServiceClient
 from shared.contracts import (
     DepthRequest, DepthResponse, DistractorRequest, DistractorResponse, InpaintRequest, InpaintResponse,
-    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, ServiceInfo, SpecInfo, StageHealth,
+    Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, ServiceInfo, StageHealth,
     VerifyRequest,
     VerifyResponse,
 )
@@ -55,8 +55,9 @@ class Stages(Protocol):
         """Each stage service's readiness (its /readyz), keyed by service name."""
         ...
 
-    async def stage_specs(self) -> dict[str, SpecInfo | str]:
-        """Each stage service's spec (from its GET /v1/info), or why it could not be read, keyed by service name."""
+    async def stage_infos(self) -> dict[str, ServiceInfo | str]:
+        """Each stage service's GET /v1/info (its spec, backend and model), or why it could not be read, keyed by
+        service name."""
         ...
 
 
@@ -137,8 +138,8 @@ class HttpStages:
         answers = await self.readiness(self.readiness_cache_s)
         return {s: self.breakers[s].health(answers[s].ready, answers[s].error) for s in STAGE_SERVICES}
 
-    async def stage_specs(self) -> dict[str, SpecInfo | str]:
-        async def one(service: str) -> SpecInfo | str:
+    async def stage_infos(self) -> dict[str, ServiceInfo | str]:
+        async def one(service: str) -> ServiceInfo | str:
             try:
                 answer = await asyncio.wait_for(self.clients[service].get_json("/v1/info"), READYZ_TIMEOUT_S)
             except Exception as exc:  # noqa: BLE001 - unreachable: reported, not raised
@@ -146,7 +147,7 @@ class HttpStages:
             if answer["status"] != 200:
                 return f"GET /v1/info answered {answer['status']}"
             try:
-                return ServiceInfo.model_validate(answer["body"]).spec
+                return ServiceInfo.model_validate(answer["body"])
             except Exception as exc:  # noqa: BLE001 - a body that is not ServiceInfo
                 return f"GET /v1/info answered a body that is not ServiceInfo: {exc}"
 

@@ -54,7 +54,12 @@ def test_the_decision_log_verifies_and_names_the_client(stack):
     report = verify([stack.out_dir / "decisions"])
     assert report.ok, report.problems
     (path,) = (stack.out_dir / "decisions").glob("decisions-*.jsonl")
-    assert all(json.loads(line)["client"] == STACK_KEY_NAME for line in path.read_text().splitlines())
+    records = [json.loads(line) for line in path.read_text().splitlines()]
+    assert all(r["client"] == STACK_KEY_NAME for r in records)
+    models = records[-1]["stages"]            # what each stage's /v1/info said at the start-up probes
+    assert set(models) == {"world_model", "segmentation", "inpainting", "depth", "verifier"}
+    assert models["world_model"]["backend"] == "embedded" and models["world_model"]["precision"] == "float32"
+    assert models["world_model"]["model"].startswith("world_model@")
 
 
 def test_all_six_serve_info_for_the_same_spec(stack):

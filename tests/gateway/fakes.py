@@ -13,7 +13,7 @@ from shared.client import StageError
 from shared.constants import IMAGE_SIZE
 from shared.contracts import (
     DepthResponse, DistractorResponse, DistractorScore, InpaintResponse, Instance, PlanVerdict, Readiness,
-    RolloutResponse, SegmentResponse, TrustResult, VerifyResponse,
+    RolloutResponse, SegmentResponse, ServiceInfo, TrustResult, VerifyResponse,
 )
 from shared.spec import load_spec
 from shared.tensors import encode_array, encode_png
@@ -125,10 +125,12 @@ class FakeStages:
     async def readiness(self):
         return {s: Readiness(service=s, ready=True, backend="fake") for s in ("world_model", "verifier")}
 
-    async def stage_specs(self):
-        """Every fake stage runs with `self.specs[service]` if set, else the kitchen spec."""
+    async def stage_infos(self):
+        """Every fake stage runs with `self.specs[service]` (a SpecInfo) if set, else the kitchen spec."""
         kitchen = load_spec("kitchen").info()
-        return {s: getattr(self, "specs", {}).get(s, kitchen) for s in ("world_model", "verifier")}
+        return {s: ServiceInfo(service=s, ready=True, backend="fake", model_name=f"fake-{s}", model_version="1",
+                               inputs=[], outputs=[], spec=getattr(self, "specs", {}).get(s, kitchen))
+                for s in ("world_model", "verifier")}
 
     def requests(self, stage: str) -> list:
         return [r for s, r in self.calls if s == stage]

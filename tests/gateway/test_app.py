@@ -43,6 +43,16 @@ def test_select_answers_and_records(client, tmp_path):
     assert record["plans"] == PLANS and len(record["body_sha256"]) == 64 and record["mode"] == "reoi"
 
 
+def test_records_say_which_stage_models_answered(client, tmp_path):
+    client.post("/v1/select", json=_body())
+    assert client.get("/readyz").status_code == 200                   # the probe reads every stage's /v1/info
+    client.post("/v1/select", json=_body())
+    records = [json.loads(line) for line in next((tmp_path / "records").glob("*.jsonl")).read_text().splitlines()]
+    assert records[0]["stages"] is None                               # before the first probe: not yet known
+    assert records[1]["stages"] == {"world_model": {"backend": "fake", "model": "fake-world_model@1"},
+                                    "verifier": {"backend": "fake", "model": "fake-verifier@1"}}
+
+
 def test_decision_ids_are_unique_when_request_ids_are_not(client, tmp_path):
     answers = [client.post("/v1/select", json=_body(), headers={"X-Request-ID": "DUPLICATE-ID"}).json() for _ in range(2)]
     assert [a["request_id"] for a in answers] == ["DUPLICATE-ID"] * 2

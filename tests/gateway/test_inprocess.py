@@ -42,3 +42,10 @@ def test_a_serving_error_is_a_stage_error():
 def test_readiness_names_each_backend():
     ready = asyncio.run(_stages().readiness())
     assert ready["depth"].ready and ready["depth"].model == "stub@1"
+
+
+def test_stage_infos_are_what_the_service_would_answer():
+    (info,) = asyncio.run(_stages().stage_infos()).values()
+    assert info.service == "depth" and info.backend == "stub" and (info.model_name, info.model_version) == ("stub", "1")
+    assert info.spec.name == "kitchen" and info.precision is None
+    assert [t.name for t in info.inputs] == ["images"] and info.outputs   # services.depth.app.info_io
