@@ -44,16 +44,14 @@ def test_a_batch_of_requests_answers_as_each_alone(backend):
 
 
 def test_requests_without_proprio_share_no_rollout(backend):
-    """Without proprio the start is estimated per row, and rows differ across batch sizes: merged, a request's
-    frames would move."""
+    """Without proprio the start is estimated per row, and whether those rows come out the same at another batch size
+    depends on the CPU's kernels (on the AMX machine of session 9 they moved by a grey level; on an AVX-512 EPYC they
+    do not), so such requests never share a rollout; with proprio they do, bit for bit."""
     obs, plans, start = request(3, 16, 3, 0.03)
     assert backend.batch_key(obs, plans[:8], None) != backend.batch_key(obs, plans[8:], None)
     assert backend.batch_key(obs, plans[:8], start) == backend.batch_key(obs, plans[8:], start)
-    whole = backend.rollout(obs, plans, None)["frames"]
-    halves = np.concatenate([backend.rollout(obs, plans[:8], None)["frames"], backend.rollout(obs, plans[8:], None)["frames"]])
     together = np.concatenate([backend.rollout(obs, plans[:8], start)["frames"], backend.rollout(obs, plans[8:], start)["frames"]])
     assert np.array_equal(backend.rollout(obs, plans, start)["frames"], together)
-    assert not np.array_equal(whole, halves), "else the rule is not needed"
 
 
 def test_requests_that_cannot_share_a_rollout_are_refused_together(backend):
