@@ -49,6 +49,15 @@ def open_system(gateway: str | None, in_process: bool, log_dir: Path, api_key: s
                              api_key=stack.api_key, service_token=stack.service_token)
 
 
+def local_trust_missing(settings: Settings) -> str | None:
+    """Why mode trust_region is left out of a local run (an embedded world model without a trust region), or None."""
+    checkpoint = settings.world_model_checkpoint
+    if (settings.world_model_backend == "embedded" and (checkpoint / "config.json").exists()
+            and not (checkpoint / "trust_region.safetensors").exists()):
+        return f"no trust region in {checkpoint} (build one: `reoi train trust-region`)"
+    return None
+
+
 async def run_benchmark(system, trials: int, seed: int, distractors: Path, plans: int, horizon: int,
                         progress: bool = True, trial_maker=None, trust_missing: str | None = None) -> tuple[dict, list]:
     """-> (summary dict, TrialOutputs); the first REPORT_TRIALS keep their frames for the report.
@@ -106,12 +115,7 @@ def bench(
     apply_spec(spec)
     distractors = distractors or current().distractors
     report.mkdir(parents=True, exist_ok=True)
-    local = Settings()
-    checkpoint = local.world_model_checkpoint
-    trust_missing = None   # a local embedded world model without a trust region: mode trust_region is left out
-    if (gateway is None and local.world_model_backend == "embedded" and (checkpoint / "config.json").exists()
-            and not (checkpoint / "trust_region.safetensors").exists()):
-        trust_missing = f"no trust region in {checkpoint} (build one: `reoi train trust-region`)"
+    trust_missing = None if gateway else local_trust_missing(Settings())
     with open_system(gateway, in_process, report, api_key) as system:
         summary, outputs = asyncio.run(run_benchmark(system, trials, seed, distractors, plans, horizon, progress,
                                                      trust_missing=trust_missing))

@@ -96,7 +96,8 @@ async def gateway_select(http, base_url: str, body: dict[str, Any], headers: dic
 class LocalSystem:
     name = "in-process"
 
-    def __init__(self, settings: Settings | None = None):
+    def __init__(self, settings: Settings | None = None, stages=None):
+        """`stages`: a gateway.local.LocalStages (or subclass) to run on; default one on these settings."""
         import httpx
 
         from gateway.app import create_app
@@ -109,7 +110,7 @@ class LocalSystem:
         keys, token, key = write_ephemeral(self._secrets, "bench")
         headers = {"Authorization": f"Bearer {key}"}
         self.settings = (settings or Settings()).model_copy(update={"api_keys_file": keys, "service_token_file": token})
-        self.stages = LocalStages(self.settings)
+        self.stages = stages if stages is not None else LocalStages(self.settings)
         self.app = create_app(self.settings, stages=self.stages)
         self.http = httpx.AsyncClient(transport=httpx.ASGITransport(app=self.app), base_url="http://gateway",
                                       timeout=TIMEOUT_S, headers=headers)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shared.contracts import DEFAULT_INSTRUCTION, Instance, SelectResponse, VerifyRequest
+from shared.contracts import DEFAULT_INSTRUCTION, Instance, SelectResponse, VerifyRequest, VerifyResponse
 from shared.tensors import encode_array, encode_png
 from sim.bench.client import System
 from sim.bench.trials import Trial
@@ -41,6 +41,13 @@ def _from_select(answer: SelectResponse) -> Choice:
     plans = sorted(answer.plans, key=lambda p: p.index)
     return Choice(answer.decision, answer.selected, [p.status for p in plans], [p.reason for p in plans],
                   [p.score for p in plans], [d.model_dump() for d in answer.distractors], dict(answer.timings_ms))
+
+
+def from_verify(answer: VerifyResponse) -> Choice:
+    """The verifier's answer as a method's choice (the oracle's; a replayed request's, sim.bench.replay)."""
+    verdicts = sorted(answer.verdicts, key=lambda v: v.index)
+    return Choice(answer.decision, answer.selected, [v.status for v in verdicts], [v.reason for v in verdicts],
+                  [v.score for v in verdicts])
 
 
 def _instances(id_map: np.ndarray, table: dict[int, tuple[str, str]]) -> list[Instance]:
@@ -87,10 +94,7 @@ class Methods:
         return out
 
     async def oracle(self, trial: Trial) -> Choice:
-        answer = await self.system.verify(oracle_request(trial))
-        verdicts = sorted(answer.verdicts, key=lambda v: v.index)
-        return Choice(answer.decision, answer.selected, [v.status for v in verdicts], [v.reason for v in verdicts],
-                      [v.score for v in verdicts])
+        return from_verify(await self.system.verify(oracle_request(trial)))
 
     async def trust_region(self, trial: Trial, direct: Choice) -> Choice:
         choice = _from_select(await self.system.select(select_body(trial, "trust_region")))

@@ -19,7 +19,7 @@ from shared.tensors import decode_image
 from sim.bench import metrics as M
 from sim.bench.methods import METHODS, Choice, Methods, select_body
 from sim.bench.per_name import detection_by_name, lost_collision, summarize_by_name
-from sim.bench.trials import Trial, make_trial
+from sim.bench.trials import Outcomes, Trial, make_trial
 from sim.scene import FIRST_DISTRACTOR_ID
 
 PREDICTORS = ("direct", "reoi")  # the modes whose predicted frames are scored (Table 1)
@@ -47,10 +47,11 @@ def _quality(pred: np.ndarray, trial: Trial) -> dict:
             "ssim_full_by_step": [float(v) for v in s_full.mean(0)]}
 
 
-def _method_row(choice: Choice, trial: Trial) -> dict:
-    good = trial.good
+def method_row(choice: Choice, outcomes: Outcomes) -> dict:
+    """One method's row of a trial: its choice executed (outcomes: the trial's sim.bench.trials.Outcomes)."""
+    good = outcomes.good
     return {
-        **trial.execute(choice.selected), "decision": choice.decision, "selected": choice.selected,
+        **outcomes.execute(choice.selected), "decision": choice.decision, "selected": choice.selected,
         "statuses": choice.statuses, "reasons": choice.reasons,
         "verification_correct": M.verification_correct(choice.statuses, good).tolist(),
         "selection_correct": M.selection_correct(choice.selected, good),
@@ -93,7 +94,7 @@ async def run_trial(index: int, seed: int, specs, plans: int, horizon: int, meth
         "index": index, "seed": seed, "distractors": len(trial.distractor_ids()), "modes": trial.modes,
         "labels": [trial.label(k) for k in range(len(trial.plans))], "any_good": bool(trial.good.any()),
         "hits_distractor": trial.hits_distractor.tolist(),
-        "methods": {m: _method_row(choices[m], trial) for m in METHODS if m in choices},
+        "methods": {m: method_row(choices[m], trial.outcomes) for m in METHODS if m in choices},
         "quality": {mode: _quality(frames[mode], trial) for mode in PREDICTORS},
         "diagnostics": _diagnostics(trial, choices["reoi"], frames["reoi"], inpainted),
     }
@@ -125,9 +126,10 @@ def false_escalations(rows: list[dict]) -> dict[str, int]:
             "false_escalations_vs_oracle": sum(bool(r["methods"].get("oracle", {}).get("success")) for r in escalated)}
 
 
-def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, horizon: int) -> dict:
-    """The `--json` document (the issue's keys, plus per-method verifier figures and diagnostics)."""
-    n = len(rows)
+def method_figures(rows: list[dict], reasons: int = 6) -> tuple[dict, dict]:
+    """rows: trial rows ("labels", "methods": method -> method_row) -> (planning: per method success / collision /
+    escalation rate, verifier: per method its `reasons` most common wrong verdicts, verification and selection
+    accuracy, confusion), over the methods every row has."""
     planning, verifier_by = {}, {}
     for m in [m for m in METHODS if all(m in r["methods"] for r in rows)]:
         mr = [r["methods"][m] for r in rows]
@@ -137,9 +139,16 @@ def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, ho
         statuses = [s for x in mr for s in x["statuses"]]
         wrong = Counter(re.sub(r"\d+(\.\d+)?", "#", x["reasons"][k]) + f" [{r['labels'][k]}]" for r, x in zip(rows, mr)
                         for k, ok in enumerate(x["verification_correct"]) if not ok)
-        verifier_by[m] = {"wrong_verdict_reasons": dict(wrong.most_common(6)), "verification_accuracy": _mean([c for x in mr for c in x["verification_correct"]]),
+        verifier_by[m] = {"wrong_verdict_reasons": dict(wrong.most_common(reasons)), "verification_accuracy": _mean([c for x in mr for c in x["verification_correct"]]),
                           "selection_accuracy": _mean([x["selection_correct"] for x in mr]),
                           "confusion": M.confusion(labels, statuses)}
+    return planning, verifier_by
+
+
+def summarize(rows: list[dict], seed: int, distractors_file: str, plans: int, horizon: int) -> dict:
+    """The `--json` document (the issue's keys, plus per-method verifier figures and diagnostics)."""
+    n = len(rows)
+    planning, verifier_by = method_figures(rows)
     by_kind = _by_trial_kind(rows, list(planning))
     quality = {mode: {key: _mean([r["quality"][mode][key] for r in rows])
                       for key in ("ssim_full", "ssim_id", "psnr_full", "psnr_id", "target_end_error_px", "target_lost_rate")}

@@ -35,9 +35,14 @@ class Trial:
     target_centroid: Callable[[np.ndarray], tuple[float, float] | None] | None = None  # None: the kitchen's pepper
 
     @property
+    def outcomes(self) -> "Outcomes":
+        """What executing each plan does (the truth a method's choice is scored by)."""
+        return Outcomes([bool(r.success) for r in self.records], [bool(r.collision) for r in self.records])
+
+    @property
     def good(self) -> np.ndarray:
         """K bool: the simulator says the plan completes the task without any collision."""
-        return np.array([r.success and not r.collision for r in self.records])
+        return self.outcomes.good
 
     @property
     def distractor_mask(self) -> np.ndarray:
@@ -55,15 +60,36 @@ class Trial:
 
     def label(self, k: int) -> str:
         """good | collision | fails (the simulator's verdict on plan k)."""
-        r = self.records[k]
-        return "collision" if r.collision else ("good" if r.success else "fails")
+        return self.outcomes.label(k)
+
+    def execute(self, k: int | None) -> dict[str, Any]:
+        """The outcome of executing plan k (None = escalated: nothing runs)."""
+        return self.outcomes.execute(k)
+
+
+@dataclass(frozen=True)
+class Outcomes:
+    """Per plan k: does executing it complete the task (`success`), does it collide (`collision`)? The part of a
+    trial's truth that scores a choice; JSON-able, so a captured trial (sim.bench.capture) carries it."""
+
+    success: list[bool]
+    collision: list[bool]
+
+    @property
+    def good(self) -> np.ndarray:
+        """K bool: the plan completes the task without any collision."""
+        return np.array([s and not c for s, c in zip(self.success, self.collision)])
+
+    def label(self, k: int) -> str:
+        """good | collision | fails."""
+        return "collision" if self.collision[k] else ("good" if self.success[k] else "fails")
 
     def execute(self, k: int | None) -> dict[str, Any]:
         """The outcome of executing plan k (None = escalated: nothing runs)."""
         if k is None:
             return {"success": False, "collision": False, "escalated": True}
-        r = self.records[k]
-        return {"success": bool(r.success and not r.collision), "collision": bool(r.collision), "escalated": False}
+        return {"success": bool(self.success[k] and not self.collision[k]), "collision": bool(self.collision[k]),
+                "escalated": False}
 
 
 def trial_seeds(seed: int, n: int) -> list[int]:
