@@ -26,11 +26,12 @@ from reoi.settings_table import settings_command
 
 try:
     from sim.bench.cli import bench
+    from sim.bench.replay_cli import replay_app
     from sim.cli import app as sim_app
 except ModuleNotFoundError as exc:   # a serving image: no simulator
     if exc.name != "sim":
         raise
-    bench = sim_app = None
+    bench = sim_app = replay_app = None
 
 app = typer.Typer(help="ReOI: world-model plan verification robust to novel visual distractors.", no_args_is_help=True,
                   cls=ReoiGroup)
@@ -60,6 +61,7 @@ def main(
 if sim_app is not None:
     app.add_typer(sim_app, name="sim", help="Kitchen simulator: scenes, datasets, world-model evaluation.")
     app.command()(bench)
+    app.add_typer(replay_app, name="replay", help="Capture bench trials' verifier requests; replay them offline.")
 app.add_typer(train_app, name="train", help="Train the embedded models.")
 app.add_typer(keys_app, name="keys", help="Robot API keys and the internal service token.")
 app.add_typer(audit_app, name="audit", help="Check the decision log's hash chain.")

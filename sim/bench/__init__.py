@@ -6,4 +6,6 @@ metrics.py SSIM/PSNR (full and in-distribution component), detection, inpainting
 runner.py  one trial -> a TrialResult per method; the benchmark -> the summary dict (`--json`)
 report.py  the Markdown tables (rich) and the self-contained HTML report
 cli.py     the typer command
+capture.py the verifier requests of bench trials saved with their truth (`reoi replay capture`)
+replay.py  those requests judged again with other verifier settings -> the planning figures (`reoi replay run`)
 """
