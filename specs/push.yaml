@@ -68,9 +68,13 @@ verifier:
     # comes within touch_px of an object's mask in any frame (planar: depth is not consulted)
     touch_px: 1
     min_target_px: 4
-    min_in_zone_frac: 0.6
+    # the simulator's success is 60 % inside; the world model's block lags behind the push, so a predicted block
+    # half inside counts, and a safe plan's score weighs the share inside as much as the clearance (0.6 and 0.8
+    # before): chosen by `reoi replay` on default.json, trial seeds 0-5, 20 trials each (reoi 0.950 -> 0.983
+    # success, collision 0, every trial with a good plan succeeds; sim/push/README.md)
+    min_in_zone_frac: 0.5
     clearance_px: 8.0
-    w_clearance: 0.8
+    w_clearance: 0.5
     # the world model smears the pushed block (most of all once it is in the zone) so that the segmentation often
     # finds no block pixel in the last frame; the block is then placed at its colour mass (push_block.py): pixels
     # with at least block_mass_floor of block colour, lost below block_min_mass_frac of the block's area

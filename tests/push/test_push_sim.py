@@ -97,7 +97,8 @@ def test_the_spec_is_the_simulators():
     plane = spec.depth.plane
     assert plane.camera_height_m == S.CAMERA_HEIGHT
     assert plane.height_of("robot") == S.PUSHER_HEIGHT and plane.height_of("target") == S.BLOCK_HEIGHT
-    assert spec.verifier.geometry["min_in_zone_frac"] == S.IN_ZONE_FRAC
+    # the verifier reads predicted blocks, which lag behind the push: it may count less inside, never ask for more
+    assert 0 < spec.verifier.geometry["min_in_zone_frac"] <= S.IN_ZONE_FRAC
 
 
 def test_prototypes_and_distractor_files_match_the_renders():
