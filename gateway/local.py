@@ -22,6 +22,7 @@ from shared.contracts import (
     Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, SpecInfo, VerifyRequest,
     VerifyResponse,
 )
+from shared.native_threads import set_native_threads
 from shared.service import spec_mismatches
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
@@ -55,6 +56,7 @@ class LocalStages:
 
     def __init__(self, settings: Settings, services: tuple[str, ...] = tuple(SERVING)):
         self.spec = spec_of(settings)
+        set_native_threads(settings.native_threads)  # as each service process does (shared.service)
         self.servings = {service: load_serving(service, settings, self.spec) for service in services}
 
     @property

@@ -31,6 +31,7 @@ from shared import deadlines
 from shared.admission import Admission, AdmissionMetrics
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness, ServiceInfo, TensorInfo
 from shared.logs import REQUEST_ID_HEADER, accept_request_id, configure_logging, reset_request_id, set_request_id
+from shared.native_threads import set_native_threads
 from shared.routes import TensorRoute
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
@@ -270,6 +271,7 @@ def create_service_app(
     (`settings.spec`) loads here, so a bad one stops the process at start-up; a backend that does not fit it is
     never made ready."""
     log = configure_logging(name, settings.log_level, settings.log_format)
+    set_native_threads(settings.native_threads)
     metrics = ServiceMetrics(name)
     spec = spec_of(settings)
 

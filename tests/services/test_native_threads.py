@@ -1,0 +1,60 @@
+"""Every process sets the thread pools of OpenBLAS and OpenCV (shared.native_threads), and the numbers do not
+depend on them."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from fastapi import APIRouter
+
+from shared.native_threads import loaded_openblas, set_native_threads
+from shared.service import create_service_app
+from shared.settings import Settings
+
+
+@pytest.fixture
+def restore_threads():
+    before = cv2.getNumThreads()
+    yield
+    set_native_threads(before)
+
+
+def test_it_sets_opencv_and_every_loaded_openblas(restore_threads):
+    libraries = loaded_openblas()
+    assert any("openblas" in path for path in libraries)  # numpy's own, at least (Linux)
+    counts = set_native_threads(1)
+    assert counts["opencv"] == 1 == cv2.getNumThreads()
+    assert len(counts) == 1 + len(libraries) and set(counts.values()) == {1}
+    assert set(set_native_threads(2).values()) == {2}
+
+
+def test_a_service_app_applies_the_setting(restore_threads):
+    class Backend:
+        name, model = "fake", None
+
+    set_native_threads(2)
+    create_service_app("depth", Settings(native_threads=1), lambda s: Backend(), APIRouter())
+    assert cv2.getNumThreads() == 1
+
+
+def test_numpy_and_opencv_give_the_same_numbers_at_one_and_two_threads(restore_threads):
+    from services.world_model.novelty import nearest_distances
+
+    rng = np.random.default_rng(0)
+    queries, bank = rng.normal(size=(64, 48)).astype(np.float32), rng.normal(size=(8000, 48)).astype(np.float32)
+    image = rng.integers(0, 256, (64, 256, 256), dtype=np.uint8)
+    out = {}
+    for threads in (2, 1):
+        set_native_threads(threads)
+        blurred = np.stack([cv2.GaussianBlur(frame, (5, 5), 0) for frame in image])
+        out[threads] = (nearest_distances(queries, bank).tobytes(), blurred.tobytes())
+    assert out[1] == out[2]
+
+
+def test_no_proc_maps_means_no_openblas_to_set(tmp_path):
+    assert loaded_openblas(tmp_path / "missing") == []
+    maps = tmp_path / "maps"
+    maps.write_text("7f00-7f01 r-xp 00000000 00:00 1 /usr/lib/libopenblasp-r0.3.so\n"
+                    "7f01-7f02 r-xp 00000000 00:00 2 /usr/lib/libc.so.6\n7f02-7f03 rw-p 00000000 00:00 0\n")
+    assert loaded_openblas(maps) == ["/usr/lib/libopenblasp-r0.3.so"]
