@@ -37,8 +37,18 @@ class Collider:
     depth: np.ndarray
 
 
-def _union(id_map: np.ndarray, instances: list[Instance], label: str) -> np.ndarray:
-    return np.isin(id_map, [i.id for i in instances if i.label == label])
+def ids_mask(id_map: np.ndarray, ids: list[int]) -> np.ndarray:
+    """H,W bool: np.isin(id_map, ids), for the few ids of one frame's instances: one comparison per id (np.isin's
+    own setup costs about 30 us a call, and a K=8, T=8 request makes about 500 calls)."""
+    mask = np.zeros(id_map.shape, bool)
+    for i in ids:
+        mask |= id_map == i
+    return mask
+
+
+def label_mask(id_map: np.ndarray, instances: list[Instance], label: str) -> np.ndarray:
+    """H,W bool: the pixels of the frame's instances labelled `label`."""
+    return ids_mask(id_map, [i.id for i in instances if i.label == label])
 
 
 Target = tuple[str, np.ndarray, np.ndarray]  # (name, mask H,W bool, depth H,W float32)
@@ -63,9 +73,9 @@ def static_objects(
     (and in >= 2 frames when T >= 2), and its depth in frame t is within static_depth_tol_m of its
     median over those frames. A piece of the moving gripper mis-segmented as an object fails both."""
     steps = id_maps.shape[0]
-    is_object = np.stack([np.isin(ids, [i.id for i in insts if i.label in COLLIDER_LABELS])
+    is_object = np.stack([ids_mask(ids, [i.id for i in insts if i.label in COLLIDER_LABELS])
                           for ids, insts in zip(id_maps, instances)])
-    seen = np.stack([~np.isin(ids, [i.id for i in insts if i.label in ("robot", "target")])
+    seen = np.stack([~ids_mask(ids, [i.id for i in insts if i.label in ("robot", "target")])
                      for ids, insts in zip(id_maps, instances)]).sum(0)
     votes = is_object.sum(0)
     persistent = (votes >= cfg.persist_frac * seen) & (votes >= min(2, steps)) & (votes > 0)
@@ -102,7 +112,7 @@ def fixed_robot(
     if frames < cfg.fixed_robot_min_frames:
         return FixedRobot(np.zeros(id_maps.shape[2:], bool), np.full(id_maps.shape[2:], np.nan, np.float32))
     flat_ids, flat_depth = id_maps.reshape(frames, *id_maps.shape[2:]), depth.reshape(frames, *depth.shape[2:])
-    robot = np.stack([_union(ids, insts, "robot") for ids, insts in zip(flat_ids, (f for plan in instances for f in plan))])
+    robot = np.stack([label_mask(ids, insts, "robot") for ids, insts in zip(flat_ids, (f for plan in instances for f in plan))])
     reference = masked_median(flat_depth, robot)  # NaN where never robot: fails the depth test
     steady = robot & (np.abs(flat_depth - reference[None]) <= cfg.static_depth_tol_m)
     return FixedRobot(steady.sum(0) >= cfg.fixed_robot_frac * frames, reference)
@@ -119,7 +129,7 @@ def robot_body(robot: np.ndarray, cfg: GeometryConfig) -> np.ndarray:
         return robot
     areas = stats[1:, cv2.CC_STAT_AREA]
     keep = np.flatnonzero((areas >= cfg.min_robot_part_px) | (areas == areas.max())) + 1
-    return np.isin(labels, keep)
+    return ids_mask(labels, keep)
 
 
 def _first_contact(body: np.ndarray, depth: np.ndarray, colliders: list[Target], cfg: GeometryConfig):
@@ -167,13 +177,13 @@ def judge_plan(
     obstacles = static_objects(id_maps, depth, instances, cfg)
     for t in range(steps):
         ids, insts, d = id_maps[t], instances[t], depth[t]
-        robot, target = robot_body(_union(ids, insts, "robot"), cfg), _union(ids, insts, "target")
+        robot, target = robot_body(label_mask(ids, insts, "robot"), cfg), label_mask(ids, insts, "target")
         if fixed is not None:
             robot &= ~fixed.at_rest(d, cfg)
-        goal |= _union(ids, insts, "goal")
+        goal |= label_mask(ids, insts, "goal")
         if start is None and target.sum() >= cfg.min_target_px:
             start, start_area = centroid(target), int(target.sum())
-        carried = is_carried(target, robot, d, _union(ids, insts, "support"), start, cfg)
+        carried = is_carried(target, robot, d, label_mask(ids, insts, "support"), start, cfg)
         if carried and not carrying and t >= cfg.grasp_min_frames and grasp_cover < cfg.min_grasp_cover:
             missed = (f"step {t + 1}: the target moves with the robot, but the gripper never touched more than "
                       f"{grasp_cover:.0%} of it before (a missed grasp)")
@@ -203,7 +213,7 @@ def judge_plan(
             held = (body, d, centroid(target), float(np.median(d[target])))
     if missed:
         return PlanVerdict(index=index, status="fails_task", reason=missed, score=0.0)
-    last = _union(id_maps[-1], instances[-1], "target")
+    last = label_mask(id_maps[-1], instances[-1], "target")
     check = target_in_goal(last, goal, start, cfg, start_area)
     if not check.inside:
         return PlanVerdict(index=index, status="fails_task", reason=f"step {steps}: {check.why}", score=0.0)

@@ -28,13 +28,9 @@ import numpy as np
 
 from services.verifier.config import COLLIDER_LABELS, GeometryConfig
 from services.verifier.contact import centroid
-from services.verifier.judge import Collider, static_objects
+from services.verifier.judge import Collider, label_mask, static_objects
 from services.verifier.push_block import disc, held_block, mass_masks, shifted, untouched_stays
 from shared.contracts import Instance, PlanVerdict
-
-
-def _union(id_map: np.ndarray, instances: list[Instance], label: str) -> np.ndarray:
-    return np.isin(id_map, [i.id for i in instances if i.label == label])
 
 
 def swept(before: np.ndarray, after: np.ndarray) -> np.ndarray:
@@ -90,10 +86,10 @@ def block_targets(frames: np.ndarray, id_maps: np.ndarray, instances: list[list[
     """T target masks: the segmentation's, or (block_from_mass) the block where its colour's mass is (push_block.py);
     with block_hold, a lost block is held where last seen and pushed on by the pusher (push_block.held_block); with
     block_touch_px, a block the pusher does not reach between two frames stays put (push_block.untouched_stays)."""
-    targets = [_union(ids, insts, "target") for ids, insts in zip(id_maps, instances)]
+    targets = [label_mask(ids, insts, "target") for ids, insts in zip(id_maps, instances)]
     if cfg.block_from_mass and frames is not None:
         targets = _mass_targets(frames, id_maps, instances, statics, targets, cfg)
-    robots = [_union(ids, insts, "robot") for ids, insts in zip(id_maps, instances)]
+    robots = [label_mask(ids, insts, "robot") for ids, insts in zip(id_maps, instances)]
     if cfg.block_hold:
         targets = held_block(targets, robots, cfg.min_target_px)
     if cfg.block_touch_px > 0:
@@ -108,7 +104,7 @@ def _mass_targets(frames: np.ndarray, id_maps: np.ndarray, instances: list[list[
                   targets: list[np.ndarray], cfg: GeometryConfig) -> list[np.ndarray]:
     """block_from_mass: the background of a pixel is the table's colour (the frame's unlabelled pixels) or, inside the
     goal zone's hull, the zone's; the robot (dilated 2 px) and the static layers are never block."""
-    goals = np.stack([_union(ids, insts, "goal") for ids, insts in zip(id_maps, instances)])
+    goals = np.stack([label_mask(ids, insts, "goal") for ids, insts in zip(id_maps, instances)])
     zone = zone_of(goals.any(0))
     table = (id_maps == 0) & ~zone[None]
     table_rgb = _median_rgb(frames, table, np.median(frames[table], 0) if table.any() else np.zeros(3))
@@ -117,7 +113,7 @@ def _mass_targets(frames: np.ndarray, id_maps: np.ndarray, instances: list[list[
     still = np.zeros(id_maps.shape[1:], bool)
     for s in statics:
         still |= s.mask
-    excluded = [cv2.dilate(_union(ids, insts, "robot").astype(np.uint8), disc(2)).astype(bool) | still
+    excluded = [cv2.dilate(label_mask(ids, insts, "robot").astype(np.uint8), disc(2)).astype(bool) | still
                 for ids, insts in zip(id_maps, instances)]
     return mass_masks(frames, targets, background, excluded, cfg.block_mass_floor, cfg.block_min_mass_frac,
                       cfg.block_whole_frac)
@@ -138,8 +134,8 @@ def judge_push_plan(
     clearance = 1.0
     for t in range(steps):
         ids, insts = id_maps[t], instances[t]
-        robot, target = _union(ids, insts, "robot"), targets[t]
-        goal |= _union(ids, insts, "goal")
+        robot, target = label_mask(ids, insts, "robot"), targets[t]
+        goal |= label_mask(ids, insts, "goal")
         colliders = [(f"{i.name} #{i.id}", (ids == i.id) & obstacles[t]) for i in insts if i.label in COLLIDER_LABELS]
         colliders += [(f"distractor #{s.id}", s.mask) for s in statics]
         for who, now, was in (("robot", robot, None if before is None else before[0]),

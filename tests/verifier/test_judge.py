@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 
 from services.verifier.config import GeometryConfig
-from services.verifier.judge import Collider, decide, fixed_robot, judge_plans, masked_median, robot_body
+from services.verifier.judge import Collider, decide, fixed_robot, ids_mask, judge_plans, masked_median, robot_body
 from tests.verifier.layers import H, W, Step, pick_and_place, plans, static_layer
 
 CFG = GeometryConfig()
@@ -230,3 +230,10 @@ def test_a_stray_robot_speck_is_not_the_robot_but_a_detached_gripper_is():
     assert not robot_body(arm | speck, CFG)[speck].any() and robot_body(arm | speck, CFG)[arm].all()
     assert robot_body(arm | gripper, CFG)[gripper].all()
     assert robot_body(arm | speck, GeometryConfig(min_robot_part_px=1))[speck].all()
+
+
+def test_ids_mask_is_np_isin():
+    rng = np.random.default_rng(0)
+    id_map = rng.integers(-2, 9, (16, 16)).astype(np.int32)
+    for ids in ([], [3], [3, 3], [1, 4, 7], [-1, 8], [20], list(range(12))):
+        assert np.array_equal(ids_mask(id_map, ids), np.isin(id_map, ids)), ids
