@@ -270,3 +270,22 @@ def test_a_novel_object_touching_the_spoon_is_not_the_spoons_blurred_rim(opencv)
         by_name.setdefault(inst.name, []).append(inst)
     assert by_name["spoon"][0].bbox == [14, 30, 30, 34]
     assert [o.bbox for o in by_name["object"]] == [[30, 26, 40, 38]]
+
+
+def test_the_hull_of_the_row_ends_is_the_hull_of_every_pixel():
+    import cv2
+
+    from services.segmentation.backends.mask_ops import row_ends
+
+    rng = np.random.default_rng(0)
+    for n in range(40):
+        mask = np.zeros((64, 64), np.uint8)
+        x0, y0 = rng.integers(0, 40, 2)
+        mask[y0:y0 + rng.integers(2, 24), x0:x0 + rng.integers(2, 24)] = 1    # flat top and bottom edges
+        cv2.circle(mask, tuple(int(v) for v in rng.integers(0, 64, 2)), int(rng.integers(1, 12)), 1, -1)
+        if n % 2:
+            mask &= rng.random(mask.shape) < 0.7                                 # ragged, holes
+        if not mask.any():
+            continue
+        every = cv2.convexHull(cv2.findNonZero(mask))
+        assert np.array_equal(cv2.convexHull(row_ends(mask.astype(bool))), every), n

@@ -30,6 +30,16 @@ def main_parts(mask: np.ndarray, min_area: int, keep_all: bool = False) -> np.nd
     return keep[labels]
 
 
+def row_ends(mask: np.ndarray) -> np.ndarray:
+    """mask: H,W bool (not empty) -> N,1,2 int32 (x, y) points: the first and last pixel of each row it has. Their
+    convex hull is the mask's (every pixel lies between its row's ends), from two points a row instead of every
+    pixel: cv2.convexHull of a table blob's ~2000 pixels took 0.29 ms, of its row ends 0.03 ms, the same vertices."""
+    rows = np.flatnonzero(mask.any(1))
+    lines = mask[rows]
+    first, last = lines.argmax(1), lines.shape[1] - 1 - lines[:, ::-1].argmax(1)
+    return np.stack([np.concatenate([first, last]), np.concatenate([rows, rows])], 1).astype(np.int32)[:, None]
+
+
 def contact(mask: np.ndarray, other: np.ndarray) -> int:
     """Pixels of `other` (H,W bool) in the 1-px ring around `mask` (H,W bool)."""
     return int((cv2.dilate(mask.astype(np.uint8), SQUARE3).astype(bool) & other).sum())

@@ -35,7 +35,7 @@ from shared.contracts import Instance
 from services.segmentation.backends.base import SegmentationBackend
 from services.segmentation.backends.colour_model import UNKNOWN, ColourModel, Prototypes
 from services.segmentation.backends.mask_ops import (
-    BLUR_DISTANCE, MIN_OBJECT_AREA, SQUARE3, absorb_fragments, contact, main_parts, split_by_colour,
+    BLUR_DISTANCE, MIN_OBJECT_AREA, SQUARE3, absorb_fragments, contact, main_parts, row_ends, split_by_colour,
 )
 
 MAX_DISTANCE = 34.0       # shade-normalised RGB distance within which a pixel is a known class
@@ -80,7 +80,8 @@ class OpenCVSegmentation(SegmentationBackend):
         self.max_distance = max_distance
         classes = self.prototypes.classes
         self._table_class = next(i for i, p in enumerate(classes) if p.name == "table")
-        self._room_classes = [i for i, p in enumerate(classes) if p.where == "off_table"]   # floor, wall
+        # class index (uint8) -> whether it is a floor or wall colour: a lookup, not np.isin per frame
+        self._room_class = np.isin(np.arange(256), [i for i, p in enumerate(classes) if p.where == "off_table"])
         self._names = self.prototypes.instance_names
         # class index -> group: 0 background, 1..K known instance (names order), K+1 unknown
         self._group_of_class = np.zeros(256, np.uint8)
@@ -146,8 +147,8 @@ class OpenCVSegmentation(SegmentationBackend):
         hull = np.zeros(mask.shape, np.uint8)
         if count > 1:
             largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-            cv2.fillConvexPoly(hull, cv2.convexHull(cv2.findNonZero((labels == largest).astype(np.uint8))), 1)
-        free = np.pad(((hull == 0) | np.isin(nearest, self._room_classes)).astype(np.uint8), 1, constant_values=1)
+            cv2.fillConvexPoly(hull, cv2.convexHull(row_ends(labels == largest)), 1)
+        free = np.pad(((hull == 0) | self._room_class[nearest]).astype(np.uint8), 1, constant_values=1)
         flood = np.zeros((free.shape[0] + 2, free.shape[1] + 2), np.uint8)
         cv2.floodFill(free, flood, (0, 0), 2)                                # 2 = reachable from outside
         return free[1:-1, 1:-1] != 2
