@@ -136,11 +136,16 @@ class Settings(BaseSettings):
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
     world_model_alone_threads: int | None = Field(
-        2, ge=1, description="world model: intra-op threads of a rollout batch of 8 or more plans that runs while "
-        "no other request waits in its batcher (per call; the frames are bit for bit the same at any thread count); "
-        "used only where it is above the process's own threads (REOI_WORLD_MODEL_TORCH_THREADS, else "
-        "REOI_TORCH_THREADS), so 1 turns it off. 2 by measurement on this 2-core machine, idle: K=32, "
-        "T=32 5.9 s against 7.1 s unset; K=8 the same p50 (699 ms), 8 robots 1.86 against 1.77 answers/s")
+        2, ge=1, description="world model: intra-op threads of a rollout batch of world_model_alone_min_frames or "
+        "more frames that runs while no other request waits in its batcher (per call; the frames are bit for bit the "
+        "same at any thread count); used only where it is above the process's own threads "
+        "(REOI_WORLD_MODEL_TORCH_THREADS, else REOI_TORCH_THREADS), so 1 turns it off. 2 by measurement on this "
+        "2-core machine, idle: K=32, T=32 5.9 s against 7.1 s at 1")
+    world_model_alone_min_frames: int = Field(
+        256, ge=1, description="world model: the smallest rollout batch (plans x steps) that gets "
+        "world_model_alone_threads. 256 = a K=32, T=32 request's chunk of 8 plans; K=8, T=8 (64 frames) stays on "
+        "one thread, where the second bought no time (idle: p50 695 against 708 ms, the rollout 378 ms against "
+        "392 ms of CPU at one) and cost 150 ms of CPU per request")
     world_model_decode_chunk: int = Field(
         32, ge=0, description="embedded world model: predicted frames decoded at a time: passes of this many to twice as many (0: all at once); the same "
         "frames, and on the CPU cache-sized passes are faster (1024 frames: 3.4 s at once, 2.6 s in passes of 32)")

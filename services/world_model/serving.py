@@ -113,22 +113,24 @@ def _roll_out_together(items: list[RolloutItem]) -> list[dict]:
     return backend.rollout_batch([item[1:] for item in items])
 
 
-# A batch of this many plans or more may take world_model_alone_threads intra-op threads when nothing else waits.
-ALONE_MIN_PLANS = 8
+def frames(items: list[RolloutItem]) -> int:
+    """Predicted frames of a batch: plans x steps of every request in it."""
+    return sum(plans.shape[0] * plans.shape[1] for _, _, plans, *_ in items)
 
 
 def rollout_batcher(settings: Settings) -> Batcher[RolloutItem, dict]:
     """Merges concurrent rollouts (same backend and batch_key) into one `rollout_batch` call, up to
     world_model_max_batch plans, waiting at most world_model_max_wait_ms for company. With
-    world_model_alone_threads above the process's own thread count, a batch of ALONE_MIN_PLANS plans or more runs on
-    that many intra-op threads while no other request waits (the backend's `intra_op_threads`, if it has one)."""
+    world_model_alone_threads above the process's own thread count, a batch of world_model_alone_min_frames
+    frames (plans x steps) or more runs on that many intra-op threads while no other request waits (the backend's
+    `intra_op_threads`, if it has one)."""
     base = settings.world_model_torch_threads or settings.torch_threads
     alone = settings.world_model_alone_threads if (settings.world_model_alone_threads or 0) > base else None
 
     def run(items: list[RolloutItem]) -> list[dict]:
         backend = items[0][0]
         threads = getattr(backend, "intra_op_threads", None)
-        if alone and threads is not None and batcher.queued == 0 and sum(len(i[2]) for i in items) >= ALONE_MIN_PLANS:
+        if alone and threads is not None and batcher.queued == 0 and frames(items) >= settings.world_model_alone_min_frames:
             with threads(alone):
                 return _roll_out_together(items)
         return _roll_out_together(items)

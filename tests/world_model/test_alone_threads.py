@@ -1,4 +1,5 @@
-"""world_model_alone_threads: a large rollout batch with nothing else waiting runs on more intra-op threads."""
+"""world_model_alone_threads: a large rollout batch (world_model_alone_min_frames) with nothing else waiting runs on
+more intra-op threads."""
 
 from __future__ import annotations
 
@@ -35,15 +36,19 @@ def _roll(backend, settings: Settings, b: int) -> None:
 
 def test_a_large_batch_alone_gets_the_threads_a_small_one_does_not():
     backend = ThreadedFake()
-    _roll(backend, Settings(world_model_alone_threads=2, world_model_max_wait_ms=0), 8)
-    _roll(backend, Settings(world_model_alone_threads=2, world_model_max_wait_ms=0), 7)
+    settings = Settings(world_model_alone_threads=2, world_model_alone_min_frames=16, world_model_max_wait_ms=0)
+    _roll(backend, settings, 8)   # 8 plans x 2 steps: 16 frames
+    _roll(backend, settings, 7)
     assert backend.threads == [2] and backend.batches == [8, 7]
 
 
-def test_the_default_gives_a_lone_large_batch_two_threads():
+def test_the_default_gives_two_threads_to_a_k32_t32_chunk_not_to_k8_t8():
     backend = ThreadedFake()
-    _roll(backend, Settings(world_model_max_wait_ms=0, torch_threads=1, world_model_torch_threads=None), 8)
-    assert backend.threads == [2] and backend.batches == [8]
+    settings = Settings(world_model_max_wait_ms=0, torch_threads=1, world_model_torch_threads=None)
+    for steps in (32, 8):
+        serving = WorldModelServing(backend, max_frames=1000, batcher=rollout_batcher(settings))
+        serving.rollout(RolloutRequest(observations=encode_array(frames(1)), plans=encode_array(plans(8, steps))))
+    assert backend.threads == [2] and backend.batches == [8, 8]
 
 
 class GatedFake(ThreadedFake):
@@ -67,7 +72,8 @@ class GatedFake(ThreadedFake):
 def test_a_large_batch_with_a_request_waiting_keeps_the_process_threads():
     backend = GatedFake()
     serving = WorldModelServing(backend, max_frames=1000, batcher=rollout_batcher(
-        Settings(world_model_alone_threads=2, world_model_max_wait_ms=0, torch_threads=1, world_model_torch_threads=None)))
+        Settings(world_model_alone_threads=2, world_model_alone_min_frames=16, world_model_max_wait_ms=0, torch_threads=1,
+                 world_model_torch_threads=None)))
     calls = [threading.Thread(target=serving.rollout, args=(RolloutRequest(
         observations=encode_array(frames(1)), plans=encode_array(plans(b, t))),)) for b, t in ((7, 2), (8, 2), (9, 3))]
     calls[0].start()
@@ -78,7 +84,8 @@ def test_a_large_batch_with_a_request_waiting_keeps_the_process_threads():
     backend.gate.set()
     for call in calls:
         call.join(10)
-    # 7 plans: too small; 8: the 9-plan request (other steps: another batch) waits behind it; 9: nothing waits
+    # 7 plans x 2 steps: too small; 8 x 2: the 9-plan request (other steps: another batch) waits behind it;
+    # 9 x 3: nothing waits
     assert backend.batches == [7, 8, 9] and backend.threads == [2]
 
 
@@ -88,7 +95,7 @@ def test_a_large_batch_with_a_request_waiting_keeps_the_process_threads():
 ])
 def test_no_more_than_the_process_has_changes_nothing(settings):
     backend = ThreadedFake()
-    _roll(backend, Settings(world_model_max_wait_ms=0, **settings), 8)
+    _roll(backend, Settings(world_model_max_wait_ms=0, world_model_alone_min_frames=16, **settings), 8)
     assert backend.threads == [] and backend.batches == [8]
 
 
