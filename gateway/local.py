@@ -56,8 +56,8 @@ class LocalStages:
 
     def __init__(self, settings: Settings, services: tuple[str, ...] = tuple(SERVING)):
         self.spec = spec_of(settings)
-        set_native_threads(settings.native_threads)  # as each service process does (shared.service)
         self.servings = {service: load_serving(service, settings, self.spec) for service in services}
+        set_native_threads(settings.native_threads)  # as each service process does (shared.service)
 
     @property
     def model(self) -> str | None:

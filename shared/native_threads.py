@@ -1,6 +1,6 @@
 """The thread pools of the native libraries under numpy and OpenCV, set once per process (settings.native_threads).
 
-numpy's matmul runs on OpenBLAS (numpy's wheel bundles one, OpenCV's wheel another) and OpenCV on its own
+numpy's matmul runs on OpenBLAS (numpy's wheel bundles one, OpenCV's and scipy's wheels others) and OpenCV on its own
 parallel_for pool. Each starts a worker per core, and the workers spin for a while after every call. The
 stages' calls are small (64 x 64 frames, the world model's 64 x 8000 novelty distance block), so on shared
 cores a second worker buys no time and its spinning takes CPU from the other processes. Measured per thread
@@ -10,7 +10,8 @@ bit for bit at one thread. torch's own intra-op threads are set apart (torch_thr
 
 OpenBLAS reads its thread count from the environment only when it loads, so `set_native_threads` calls
 `openblas_set_num_threads` of every OpenBLAS this process has loaded (found in /proc/self/maps; not on
-other systems, where only OpenCV's pool is set).
+other systems, where only OpenCV's pool is set). A process calls it once its backend has loaded, so that the
+libraries the backend imports are set too.
 """
 
 from __future__ import annotations
@@ -18,9 +19,11 @@ from __future__ import annotations
 import ctypes
 from pathlib import Path
 
-# (setter, getter) per OpenBLAS build: numpy's scipy-openblas64 prefixes and suffixes its symbols.
+# (setter, getter) per OpenBLAS build: numpy's scipy-openblas64 prefixes and suffixes its symbols, scipy's own
+# scipy-openblas (32-bit integers) only prefixes them.
 OPENBLAS_SYMBOLS = (
     ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
     ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
     ("openblas_set_num_threads", "openblas_get_num_threads"),
 )

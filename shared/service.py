@@ -271,7 +271,6 @@ def create_service_app(
     (`settings.spec`) loads here, so a bad one stops the process at start-up; a backend that does not fit it is
     never made ready."""
     log = configure_logging(name, settings.log_level, settings.log_format)
-    set_native_threads(settings.native_threads)
     metrics = ServiceMetrics(name)
     spec = spec_of(settings)
 
@@ -279,6 +278,7 @@ def create_service_app(
         start = time.perf_counter()
         try:
             backend = load_backend(settings)
+            set_native_threads(settings.native_threads)  # after the backend's imports: their libraries too
             mismatches = spec_mismatches(backend, spec)
             if mismatches:
                 app.state.load_error = (f"backend {backend.name} ({backend.model}) does not fit spec {spec.name!r}: "

@@ -11,6 +11,7 @@ from fastapi import APIRouter
 from shared.native_threads import loaded_openblas, set_native_threads
 from shared.service import create_service_app
 from shared.settings import Settings
+from tests.polling import wait_for
 
 
 @pytest.fixture
@@ -29,13 +30,21 @@ def test_it_sets_opencv_and_every_loaded_openblas(restore_threads):
     assert set(set_native_threads(2).values()) == {2}
 
 
-def test_a_service_app_applies_the_setting(restore_threads):
+def test_a_service_app_applies_the_setting_once_its_backend_has_loaded(restore_threads):
+    from fastapi.testclient import TestClient
+
     class Backend:
         name, model = "fake", None
 
+    def load(settings):
+        assert cv2.getNumThreads() == 2   # not yet: a library the backend imports must be set too
+        return Backend()
+
     set_native_threads(2)
-    create_service_app("depth", Settings(native_threads=1), lambda s: Backend(), APIRouter())
-    assert cv2.getNumThreads() == 1
+    app = create_service_app("depth", Settings(native_threads=1), load, APIRouter())
+    with TestClient(app):
+        wait_for(lambda: app.state.backend is not None or app.state.load_error, 10, "the backend")
+    assert app.state.load_error is None and cv2.getNumThreads() == 1
 
 
 def test_numpy_and_opencv_give_the_same_numbers_at_one_and_two_threads(restore_threads):
