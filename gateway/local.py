@@ -22,6 +22,7 @@ from shared.contracts import (
     Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, ServiceInfo, VerifyRequest,
     VerifyResponse,
 )
+from shared.native_threads import set_native_threads
 from shared.service import spec_mismatches, split_model
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
@@ -65,6 +66,7 @@ class LocalStages:
     def __init__(self, settings: Settings, services: tuple[str, ...] = tuple(SERVING)):
         self.spec = spec_of(settings)
         self.servings = {service: load_serving(service, settings, self.spec) for service in services}
+        set_native_threads(settings.native_threads)  # as each service process does (shared.service)
 
     @property
     def model(self) -> str | None:

@@ -31,6 +31,7 @@ from shared import deadlines
 from shared.admission import Admission, AdmissionMetrics
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness, ServiceInfo, TensorInfo
 from shared.logs import REQUEST_ID_HEADER, accept_request_id, configure_logging, reset_request_id, set_request_id
+from shared.native_threads import set_native_threads
 from shared.routes import TensorRoute
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
@@ -277,6 +278,7 @@ def create_service_app(
         start = time.perf_counter()
         try:
             backend = load_backend(settings)
+            set_native_threads(settings.native_threads)  # after the backend's imports: their libraries too
             mismatches = spec_mismatches(backend, spec)
             if mismatches:
                 app.state.load_error = (f"backend {backend.name} ({backend.model}) does not fit spec {spec.name!r}: "
