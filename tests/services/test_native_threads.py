@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from fastapi import APIRouter
 
-from shared.native_threads import loaded_openblas, set_native_threads
+from shared.native_threads import set_native_threads
 from shared.service import create_service_app
 from shared.settings import Settings
 from tests.polling import wait_for
@@ -22,12 +22,15 @@ def restore_threads():
 
 
 def test_it_sets_opencv_and_every_loaded_openblas(restore_threads):
-    libraries = loaded_openblas()
-    assert any("openblas" in path for path in libraries)  # numpy's own, at least (Linux)
+    from threadpoolctl import threadpool_info
+
+    libraries = [lib for lib in threadpool_info() if lib["internal_api"] == "openblas"]
+    assert libraries                                    # numpy's own, at least
     counts = set_native_threads(1)
     assert counts["opencv"] == 1 == cv2.getNumThreads()
     assert len(counts) == 1 + len(libraries) and set(counts.values()) == {1}
     assert set(set_native_threads(2).values()) == {2}
+    assert all(lib["num_threads"] == 2 for lib in threadpool_info() if lib["internal_api"] == "openblas")
 
 
 def test_a_service_app_applies_the_setting_once_its_backend_has_loaded(restore_threads):
@@ -61,9 +64,12 @@ def test_numpy_and_opencv_give_the_same_numbers_at_one_and_two_threads(restore_t
     assert out[1] == out[2]
 
 
-def test_no_proc_maps_means_no_openblas_to_set(tmp_path):
-    assert loaded_openblas(tmp_path / "missing") == []
-    maps = tmp_path / "maps"
-    maps.write_text("7f00-7f01 r-xp 00000000 00:00 1 /usr/lib/libopenblasp-r0.3.so\n"
-                    "7f01-7f02 r-xp 00000000 00:00 2 /usr/lib/libc.so.6\n7f02-7f03 rw-p 00000000 00:00 0\n")
-    assert loaded_openblas(maps) == ["/usr/lib/libopenblasp-r0.3.so"]
+def test_torchs_openmp_pool_is_left_alone(restore_threads):
+    torch = pytest.importorskip("torch")
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        set_native_threads(1)
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
