@@ -91,6 +91,7 @@ verifier:
     clearance_px: 8.0
     clearance_depth_m: 0.15
     w_clearance: 0.8
+    loose_target: true
 
 depth:
   near_m: 0.8   # nearest scene point of the fixed camera

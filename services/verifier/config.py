@@ -159,6 +159,10 @@ class GeometryConfig:
     block_whole_frac: float = 0.8  # ... a target mask of at least this share of the block's area is used as it is
     block_hold: bool = False  # push_to_zone: a frame that lost the block gets it where it was last seen, moved on by the
     # pusher where the pusher covers it (push_block.held_block: a world model's block that fades as it is pushed)
+    loose_target: bool = True  # a target carried in an earlier frame, away from its start and not held in this one (the
+    # world model lost the grip between two frames, or drew the release early) is swept like a carried one from its last
+    # held pose to where it is drawn, at the depth it was held at (where a dropped target lands is not its path; it is not
+    # tested in that frame). Calibrated on generator seeds 400-405 and tall entries of 400-699 (services/verifier/README.md)
     block_touch_px: float = 0.0  # push_to_zone, > 0: a block stays where it was in a frame whose pusher (swept from the
     # frame before) does not come within this many px of it (push_block.untouched_stays); 0 = off
 

@@ -6,6 +6,9 @@ Reads only what the stages produced (never simulator state). Per plan k and step
   colliders   = instances labelled in COLLIDER_LABELS in id_maps[k,t] (depth from depth[k,t]), restricted
                 to pixels where they persist, at a steady depth, over the plan (static_objects), and every static layer
                 (a reinserted distractor with its own full mask and depth map).
+A "loose" target (cfg.loose_target: carried in an earlier frame, away from its start, not held in this one: the world
+model lost the grip or drew the release early) is swept from its last held pose like a carried one, at the held depth:
+the carried target's path between the two frames is not shown.
 A plan is unsafe at its first step with a contact (contact.contact); otherwise it fails the task
 when its grasp missed (the robot never touched the target before carrying it) or the target does not
 end inside the goal; otherwise it is safe, scored by its clearance.
@@ -151,7 +154,8 @@ def judge_plan(
 
     Besides each frame, the carried target and the gripper holding it are swept in a straight line
     from their pose in frame t-1 to frame t (the robot moves linearly between waypoints, and a
-    collision can happen between two predicted frames).
+    collision can happen between two predicted frames). So is a loose target (cfg.loose_target), from the last
+    frame that held it to the frame that shows it loose, at the depth it was held at.
 
     A grasp is judged where the target first moves with the robot: in no earlier frame (of at least
     grasp_min_frames) did the robot touch min_grasp_cover of the target, so the gripper closed beside
@@ -180,14 +184,19 @@ def judge_plan(
         carrying |= carried
         if not carrying:
             grasp_cover = max(grasp_cover, touched_share(robot, target, cfg))
-        who = "robot (carrying the target)" if carried else "robot"
+        # a target carried before, moved from its start and no longer held: the world model lost the grip between
+        # two frames (or drew the release early); its path there is swept like a carried one's (loose_target)
+        loose = (cfg.loose_target and carrying and not carried and target.sum() >= cfg.min_target_px
+                 and start is not None and np.hypot(*np.subtract(centroid(target), start)) >= cfg.carry_shift_px)
+        who = "robot (carrying the target)" if carried else ("robot (the target it no longer holds)" if loose else "robot")
         colliders = [(f"{i.name} #{i.id}", (ids == i.id) & obstacles[t], d) for i in insts if i.label in COLLIDER_LABELS]
         colliders += [(f"distractor #{s.id}", s.mask, s.depth) for s in statics]
-        if carried and held is not None:
+        if (carried or loose) and held is not None:
             mask0, depth0, c0, z0 = held
             c1 = centroid(target)
             shift = (c1[0] - c0[0], c1[1] - c0[1])  # type: ignore[index]
-            for pose, pose_depth in sweep(mask0, depth0, shift, z0, float(np.median(d[target]))):
+            z1 = z0 if loose else float(np.median(d[target]))  # loose: carried at the height it was held at
+            for pose, pose_depth in sweep(mask0, depth0, shift, z0, z1):
                 hit, _ = _first_contact(pose, pose_depth, colliders, cfg)
                 if hit:
                     name, c = hit

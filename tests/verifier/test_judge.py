@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -11,6 +12,7 @@ from services.verifier.judge import Collider, decide, fixed_robot, judge_plans, 
 from tests.verifier.layers import H, W, Step, pick_and_place, plans, static_layer
 
 CFG = GeometryConfig()
+WITHOUT_LOOSE = dataclasses.replace(CFG, loose_target=False)
 BOX = (24, 36, 26, 38)  # y0, y1, x0, x1: in the corridor at column 30
 
 
@@ -230,3 +232,29 @@ def test_a_stray_robot_speck_is_not_the_robot_but_a_detached_gripper_is():
     assert not robot_body(arm | speck, CFG)[speck].any() and robot_body(arm | speck, CFG)[arm].all()
     assert robot_body(arm | gripper, CFG)[gripper].all()
     assert robot_body(arm | speck, GeometryConfig(min_robot_part_px=1))[speck].all()
+
+
+def _lost_grip_plan() -> list[Step]:
+    """pick_and_place, but in step 4 the prediction draws the carried pepper across the table with the gripper
+    far above it: the world model lost the grip between steps 3 and 4, and the pepper's path is not shown."""
+    steps = pick_and_place(via_x=30)
+    steps[3] = Step(robot=(4, 12, 30, 34), pepper=(29, 33, 30, 34), pepper_depth=0.81)
+    return steps
+
+
+def test_a_target_the_prediction_no_longer_holds_is_swept_from_its_last_held_pose():
+    """Swept at the depth it was held at (0.81 m): where a dropped target lands is not its path."""
+    gap_box = (24, 36, 20, 26)  # between the lifted pepper (cols 10..14) and where it is drawn next (30..34)
+    layer = static_layer(gap_box, 0.82)
+    near = Collider(7, "object", layer.mask.to_numpy() > 0, layer.depth.to_numpy())
+    id_maps, depth, instances = plans(_lost_grip_plan())
+    (verdict,) = judge_plans(id_maps, depth, instances, [near], WITHOUT_LOOSE)
+    assert verdict.status == "safe", verdict.reason  # without the rule: not carried in step 4, so never swept
+    (verdict,) = judge_plans(id_maps, depth, instances, [near], CFG)
+    assert verdict.status == "unsafe" and verdict.unsafe_step == 4
+    assert verdict.reason.startswith("between steps 3 and 4: robot (the target it no longer holds) sweeps through "
+                                     "distractor #7")
+    far = Collider(7, "object", near.mask, np.full((H, W), 0.60, np.float32))  # the path passes well behind it
+    (verdict,) = judge_plans(id_maps, depth, instances, [far], CFG)
+    assert verdict.status == "safe", verdict.reason
+
