@@ -23,7 +23,7 @@ from shared.contracts import (
     VerifyResponse,
 )
 from shared.native_threads import set_native_threads
-from shared.service import spec_mismatches, split_model
+from shared.service import service_info, spec_mismatches
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
 
@@ -53,11 +53,9 @@ def load_serving(service: str, settings: Settings, spec: TaskSpec | None = None)
 
 def local_info(service: str, backend: Any, spec: TaskSpec) -> ServiceInfo:
     """The ServiceInfo of `service`'s app (services.<service>.app.info_io) for a backend loaded in this process."""
-    inputs, outputs = importlib.import_module(f"services.{service}.app").info_io(spec)
-    model_name, model_version = split_model(getattr(backend, "model", None))
-    return ServiceInfo(service=service, ready=True, backend=getattr(backend, "name", None), model_name=model_name,
-                       model_version=model_version, precision=getattr(backend, "precision", None), inputs=inputs,
-                       outputs=outputs, spec=spec.info())
+    return service_info(service, True, getattr(backend, "name", None), getattr(backend, "model", None),
+                        getattr(backend, "precision", None), importlib.import_module(f"services.{service}.app").info_io,
+                        spec)
 
 
 class LocalStages:

@@ -129,6 +129,16 @@ def split_model(model: str | None) -> tuple[str | None, str | None]:
     return name, version or None
 
 
+def service_info(name: str, ready: bool, backend_name: str | None, model: str | None, precision: str | None,
+                 io: InfoIO, spec: TaskSpec) -> ServiceInfo:
+    """GET /v1/info's answer: `io(spec)` gives the service's (inputs, outputs); `model` is 'name@version'."""
+    inputs, outputs = io(spec)
+    model_name, model_version = split_model(model)
+    return ServiceInfo(service=name, ready=ready, backend=backend_name, model_name=model_name,
+                       model_version=model_version, precision=precision, inputs=inputs, outputs=outputs,
+                       spec=spec.info())
+
+
 def spec_mismatches(backend: Any, spec: TaskSpec) -> list[str]:
     """What a loaded backend reports does not fit `spec` (its `spec_mismatches(spec)`, if it has one)."""
     check = getattr(backend, "spec_mismatches", None)
@@ -360,12 +370,8 @@ def create_service_app(
         async def read_info(request: Request) -> ServiceInfo:
             """What this process serves: backend, model, input and output shapes, and the spec it runs with."""
             ready = await readiness(request.app)
-            inputs, outputs = io(spec)
-            model_name, model_version = split_model(ready.model)
             precision = getattr(getattr(request.app.state, "backend", None), "precision", None)
-            return ServiceInfo(service=name, ready=ready.ready, backend=ready.backend, model_name=model_name,
-                               model_version=model_version, precision=precision, inputs=inputs, outputs=outputs,
-                               spec=spec.info())
+            return service_info(name, ready.ready, ready.backend, ready.model, precision, io, spec)
 
     @app.get("/metrics", tags=["ops"])
     def read_metrics() -> Response:
