@@ -15,6 +15,7 @@ import services.torch_device as torch_device  # noqa: E402
 from services.depth.backends.embedded import EmbeddedDepth  # noqa: E402
 from services.world_model.backends.embedded import EmbeddedWorldModel  # noqa: E402
 from shared.settings import Settings  # noqa: E402
+from tests.polling import wait_for  # noqa: E402
 from tests.world_model.test_batched_rollout import request  # noqa: E402
 
 CPU = torch.device("cpu")
@@ -102,6 +103,9 @@ def test_info_says_what_the_torch_backend_computes_in(service, monkeypatch):
         app, backend = depth_app(settings), EmbeddedDepth.from_settings(settings)
         holder = backend
     with TestClient(app, headers=SERVICE_HEADERS) as client:
+        # the app loads its own backend in the background: swap ours in only once that load is done, or the load
+        # could land after the swap (it did on a loaded machine)
+        wait_for(lambda: client.get("/readyz").status_code == 200, 120, f"{service} ready")
         app.state.backend = backend
         default = client.get("/v1/info").json()["precision"]
         monkeypatch.setattr(holder, "dtype", torch.bfloat16)
