@@ -6,7 +6,8 @@
 One worker thread per batcher takes the oldest waiting item, waits at most `max_wait_ms` for more items of the same
 `key` (items that can share one batch: e.g. the same number of steps) until their `size`s sum to `max_size`, and calls
 `run(items) -> results` (one result per item, in order). While a batch runs, new items queue, and the next batch takes
-them all (so under load batches fill without any wait). An item larger than `max_size` runs alone. An item whose
+them all (so under load batches fill without any wait). An item larger than `max_size` runs alone, and so does
+an item whose key is an `Alone` (`key` says it may share a batch with nobody): it never waits for company. An item whose
 deadline (`shared.deadlines`, read where it was submitted) has passed before its batch starts is dropped from the
 batch: its `submit` raises `deadlines.DeadlinePassed` (a stage answers 503). If `run` raises, every item of that batch
 gets the exception. The worker exits after `idle_s` without work and restarts on the next submit.
@@ -29,6 +30,16 @@ from shared import deadlines
 # the gateway's pipelined chunks (gateway.pipeline) are never smaller.
 ROW_STABLE_PLANS = 8
 ROW_STABLE_IMAGES = 16
+
+
+
+@dataclass(frozen=True)
+class Alone:
+    """A batch key that no other item shares (`key` returns `Alone(id(item))` for an item that must run by
+    itself): the batcher runs it as soon as the worker takes it, without waiting `max_wait_ms` for company."""
+
+    token: Hashable
+
 
 Item = TypeVar("Item")
 Result = TypeVar("Result")
@@ -95,7 +106,7 @@ class Batcher(Generic[Item, Result]):
                     self._worker = None
                     return None
             first = self._pending[0]
-            close_at = first.arrived + self.max_wait_s
+            close_at = first.arrived + (0.0 if isinstance(first.key, Alone) else self.max_wait_s)
             while self._fill(first.key) < self.max_size and (left := close_at - time.monotonic()) > 0:
                 self._cond.wait(left)
             return self._take(first.key)

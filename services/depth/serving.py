@@ -10,7 +10,7 @@ import numpy as np
 from fastapi import HTTPException
 
 from shared import deadlines
-from shared.batching import ROW_STABLE_IMAGES, Batcher
+from shared.batching import ROW_STABLE_IMAGES, Alone, Batcher
 from shared.contracts import DepthRequest, DepthResponse, InstanceDepth
 from shared.service import BadInput, check_batch
 from shared.settings import Settings, get_settings
@@ -54,7 +54,7 @@ MERGE_FLOOR_IMAGES = ROW_STABLE_IMAGES
 
 def _batch_key(item: DepthItem):
     backend, images = item
-    return (id(backend), images.shape[1:]) if len(images) >= MERGE_FLOOR_IMAGES else (id(backend), "alone", id(item))
+    return (id(backend), images.shape[1:]) if len(images) >= MERGE_FLOOR_IMAGES else Alone(id(item))
 
 
 def depth_batcher(settings: Settings) -> Batcher[DepthItem, np.ndarray]:

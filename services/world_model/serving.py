@@ -14,7 +14,7 @@ import numpy as np
 from fastapi import HTTPException
 
 from shared import deadlines
-from shared.batching import ROW_STABLE_PLANS, Batcher
+from shared.batching import ROW_STABLE_PLANS, Alone, Batcher
 from shared.contracts import RolloutRequest, RolloutResponse, TrustResult
 from shared.service import BadInput, check_batch
 from shared.settings import Settings, get_settings
@@ -102,7 +102,7 @@ def _batch_key(item: RolloutItem):
     backend, rest = item[0], item[1:4]
     key = getattr(backend, "batch_key", None)  # a backend that is no WorldModelBackend (a test fake) runs alone
     if key is None or len(item[2]) < MERGE_FLOOR_PLANS:
-        return (id(backend), "alone", id(item))
+        return Alone(id(item))
     return (id(backend), key(*rest))
 
 

@@ -7,7 +7,7 @@ import threading
 import pytest
 
 from shared import deadlines
-from shared.batching import Batcher
+from shared.batching import Alone, Batcher
 
 
 class Recorder:
@@ -51,6 +51,17 @@ def test_concurrent_calls_share_one_batch():
     batcher = Batcher(run, max_size=3, max_wait_ms=30_000)  # closes when full, long before the wait
     assert submit_all(batcher, [1, 2, 3]) == {1: 10, 2: 20, 3: 30}
     assert len(run.batches) == 1 and sorted(run.batches[0]) == [1, 2, 3]
+
+
+def test_an_item_that_must_run_alone_does_not_wait_for_company():
+    """A key of Alone (the world model's one-plan safety check, depth's one observation) can share its batch with
+    nobody, so the worker runs it at once: were it held for max_wait_ms (10 minutes here), submit_all's 30 s join
+    would fail."""
+    run = Recorder()
+    batcher = Batcher(run, max_size=8, max_wait_ms=600_000, key=lambda item: Alone(item) if item < 0 else "shared")
+    assert submit_all(batcher, [-1]) == {-1: -10}
+    assert submit_all(batcher, [-2, -3]) == {-2: -20, -3: -30}
+    assert sorted(map(sorted, run.batches)) == [[-3], [-2], [-1]]
 
 
 def test_a_lone_call_runs_after_the_wait():
