@@ -32,6 +32,17 @@ ROW_STABLE_PLANS = 8
 ROW_STABLE_IMAGES = 16
 
 
+GPU_MAX_WAIT_MS = 2.0  # the batchers' default wait for company on a CUDA device (on the CPU: none)
+
+
+def default_max_wait_ms(configured: float | None, device: str) -> float:
+    """A service batcher's wait for company: `configured` if set, else GPU_MAX_WAIT_MS on a CUDA device and 0 on
+    the CPU. On the CPU a merged batch costs the same CPU per row (the linear layers are already large GEMMs at 8
+    plans), so waiting buys a lone robot nothing but latency; requests that queue while a batch runs still merge."""
+    if configured is not None:
+        return configured
+    return GPU_MAX_WAIT_MS if device.startswith("cuda") else 0.0
+
 
 @dataclass(frozen=True)
 class Alone:

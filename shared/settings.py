@@ -155,14 +155,16 @@ class Settings(BaseSettings):
     world_model_max_batch: int = Field(
         64, ge=1, description="world model: most plans in one batch of rollouts merged across requests (dynamic "
         "batching; a larger request runs alone)")
-    world_model_max_wait_ms: float = Field(
-        2.0, ge=0, description="world model: how long a rollout waits for other requests to share its batch (while "
-        "a batch runs, arriving requests queue for the next one anyway)")
+    world_model_max_wait_ms: float | None = Field(
+        None, ge=0, description="world model: how long a rollout waits for other requests to share its batch (while "
+        "a batch runs, arriving requests queue for the next one anyway); unset: 2 ms on a CUDA device, 0 on the CPU, "
+        "where a merged batch costs the same CPU per plan and the wait only adds to a lone robot's latency")
     depth_max_batch: int = Field(
         256, ge=1, description="depth: most images in one forward pass merged across requests (dynamic batching; a "
         "larger request runs alone)")
-    depth_max_wait_ms: float = Field(
-        2.0, ge=0, description="depth: how long a request waits for other requests to share its forward pass")
+    depth_max_wait_ms: float | None = Field(
+        None, ge=0, description="depth: how long a request waits for other requests to share its forward pass; "
+        "unset: 2 ms on a CUDA device, 0 on the CPU (as world_model_max_wait_ms)")
     gateway_plan_chunk: int = Field(
         8, ge=0, description="gateway: roll the K plans out in chunks of at least this many (never under 8 plans or "
         "16 frames, from which the stages' rows are bit for bit stable), segmenting, depth-estimating and compositing "

@@ -10,7 +10,7 @@ import numpy as np
 from fastapi import HTTPException
 
 from shared import deadlines
-from shared.batching import ROW_STABLE_IMAGES, Alone, Batcher
+from shared.batching import ROW_STABLE_IMAGES, Alone, Batcher, default_max_wait_ms
 from shared.contracts import DepthRequest, DepthResponse, InstanceDepth
 from shared.service import BadInput, check_batch
 from shared.settings import Settings, get_settings
@@ -59,8 +59,9 @@ def _batch_key(item: DepthItem):
 
 def depth_batcher(settings: Settings) -> Batcher[DepthItem, np.ndarray]:
     """Merges concurrent requests (same backend and image size, MERGE_FLOOR_IMAGES or more each) up to
-    depth_max_batch images, waiting at most depth_max_wait_ms for company."""
-    return Batcher(estimate_together, max_size=settings.depth_max_batch, max_wait_ms=settings.depth_max_wait_ms,
+    depth_max_batch images, waiting at most depth_max_wait_ms for company (unset: 0 on the CPU, 2 ms on a card)."""
+    wait_ms = default_max_wait_ms(settings.depth_max_wait_ms, settings.torch_device)
+    return Batcher(estimate_together, max_size=settings.depth_max_batch, max_wait_ms=wait_ms,
                    size=lambda item: len(item[1]), key=_batch_key, name="depth")
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from fastapi import HTTPException
 
 from shared import deadlines
-from shared.batching import ROW_STABLE_PLANS, Alone, Batcher
+from shared.batching import ROW_STABLE_PLANS, Alone, Batcher, default_max_wait_ms
 from shared.contracts import RolloutRequest, RolloutResponse, TrustResult
 from shared.service import BadInput, check_batch
 from shared.settings import Settings, get_settings
@@ -120,8 +120,8 @@ def frames(items: list[RolloutItem]) -> int:
 
 def rollout_batcher(settings: Settings) -> Batcher[RolloutItem, dict]:
     """Merges concurrent rollouts (same backend and batch_key) into one `rollout_batch` call, up to
-    world_model_max_batch plans, waiting at most world_model_max_wait_ms for company. With
-    world_model_alone_threads above the process's own thread count, a batch of world_model_alone_min_frames
+    world_model_max_batch plans, waiting at most world_model_max_wait_ms for company (unset: 0 on the CPU, 2 ms on
+    a card). With world_model_alone_threads above the process's own thread count, a batch of world_model_alone_min_frames
     frames (plans x steps) or more runs on that many intra-op threads while no other request waits (the backend's
     `intra_op_threads`, if it has one)."""
     base = settings.world_model_torch_threads or settings.torch_threads
@@ -135,7 +135,8 @@ def rollout_batcher(settings: Settings) -> Batcher[RolloutItem, dict]:
                 return _roll_out_together(items)
         return _roll_out_together(items)
 
-    batcher = Batcher(run, max_size=settings.world_model_max_batch, max_wait_ms=settings.world_model_max_wait_ms,
+    wait_ms = default_max_wait_ms(settings.world_model_max_wait_ms, settings.torch_device)
+    batcher = Batcher(run, max_size=settings.world_model_max_batch, max_wait_ms=wait_ms,
                       size=lambda item: len(item[2]), key=_batch_key, name="rollout")
     return batcher
 

@@ -104,3 +104,18 @@ def test_bad_limits_are_refused():
         Batcher(Recorder(), max_size=0, max_wait_ms=1)
     with pytest.raises(ValueError, match="max_wait_ms"):
         Batcher(Recorder(), max_size=1, max_wait_ms=-1)
+
+
+def test_the_wait_for_company_defaults_to_none_on_the_cpu_and_2_ms_on_a_card():
+    from shared.batching import GPU_MAX_WAIT_MS, default_max_wait_ms
+    from shared.settings import Settings
+    from services.depth.serving import depth_batcher
+    from services.world_model.serving import rollout_batcher
+
+    assert default_max_wait_ms(None, "cpu") == 0.0
+    assert default_max_wait_ms(None, "cuda:1") == GPU_MAX_WAIT_MS == 2.0
+    assert default_max_wait_ms(5.0, "cpu") == 5.0 and default_max_wait_ms(0.0, "cuda") == 0.0
+    assert rollout_batcher(Settings()).max_wait_s == 0.0 and depth_batcher(Settings()).max_wait_s == 0.0
+    card = Settings(torch_device="cuda")
+    assert rollout_batcher(card).max_wait_s == depth_batcher(card).max_wait_s == GPU_MAX_WAIT_MS / 1e3
+    assert rollout_batcher(Settings(world_model_max_wait_ms=3)).max_wait_s == 0.003
