@@ -14,6 +14,10 @@ import numpy as np
 from services.verifier.config import GeometryConfig
 
 _FAR = np.float32(1e6)  # stands for "no collider pixel here" in the min/max depth filters
+# cv2.distanceTransform(DIST_L2, 3) is a chamfer distance, 0.955 per horizontal or vertical step and 1.3693 per
+# diagonal one (OpenCV's documented 3x3 mask), so it is at least 0.955 x the chessboard (L-inf) distance; a bit
+# less is used for the bound, to stay clear of float rounding
+_CHAMFER_PER_STEP = 0.95
 
 
 @dataclass(frozen=True)
@@ -45,6 +49,39 @@ def contact(
     depth_tol_m in front and depth_tol_behind_m behind."""
     if not robot.any() or not collider.any():
         return Contact(0, False, float("nan"), float("nan"), 1.0)
+    if (far := _far_apart(robot, collider, cfg)) is not None:
+        return far
+    return _contact_near(robot, robot_depth, collider, collider_depth, cfg)
+
+
+def _box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """(first row, last row, first column, last column) of a non-empty H,W bool mask (OpenCV's bounding box of
+    its nonzero pixels: a few microseconds, where numpy's any / flatnonzero per axis took about 12)."""
+    x, y, w, h = cv2.boundingRect(np.ascontiguousarray(mask).view(np.uint8))
+    return y, y + h - 1, x, x + w - 1
+
+
+def _far_apart(robot: np.ndarray, collider: np.ndarray, cfg: GeometryConfig) -> Contact | None:
+    """contact()'s answer where the two masks' boxes lie more than touch_px apart (chessboard distance), without
+    its filters: no robot pixel is then within touch_px of a collider pixel, so there is no band; and where the
+    boxes are so far apart that even the chamfer distance must reach clearance_px, the clearance is 1. The same
+    Contact as the full computation (tests/verifier/test_contact.py); None: the full computation is needed."""
+    r0, r1, c0, c1 = _box(robot)
+    s0, s1, t0, t1 = _box(collider)
+    gap = max(s0 - r1, r0 - s1, t0 - c1, c0 - t1)  # chessboard distance between the boxes, in pixels
+    if gap <= cfg.touch_px:
+        return None
+    if _CHAMFER_PER_STEP * gap >= cfg.clearance_px:
+        return Contact(0, False, float("nan"), float("nan"), 1.0)
+    dist = cv2.distanceTransform((~collider).astype(np.uint8), cv2.DIST_L2, 3)
+    return Contact(0, False, float("nan"), float("nan"), float(min(1.0, dist[robot].min() / cfg.clearance_px)))
+
+
+def _contact_near(
+    robot: np.ndarray, robot_depth: np.ndarray, collider: np.ndarray, collider_depth: np.ndarray,
+    cfg: GeometryConfig,
+) -> Contact:
+    """contact() by the depth filters over touch_px (both masks non-empty)."""
     kernel = _kernel(cfg.touch_px)
     cdepth = collider_depth.astype(np.float32)
     near_min = cv2.erode(np.where(collider, cdepth, _FAR), kernel)
