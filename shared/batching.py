@@ -7,8 +7,8 @@ One worker thread per batcher takes the oldest waiting item, waits at most `max_
 `key` (items that can share one batch: e.g. the same number of steps) until their `size`s sum to `max_size`, and calls
 `run(items) -> results` (one result per item, in order). While a batch runs, new items queue, and the next batch takes
 them all (so under load batches fill without any wait). An item larger than `max_size` runs alone, and so does
-an item whose key is an `Alone` (`key` says it may share a batch with nobody): it never waits for company. An item whose
-deadline (`shared.deadlines`, read where it was submitted) has passed before its batch starts is dropped from the
+an item whose key is an `Alone` (`key` says it may share a batch with nobody): it never waits for company. An item
+whose deadline (`shared.deadlines`, read where it was submitted) has passed before its batch starts is dropped from the
 batch: its `submit` raises `deadlines.DeadlinePassed` (a stage answers 503). If `run` raises, every item of that batch
 gets the exception. The worker exits after `idle_s` without work and restarts on the next submit.
 """

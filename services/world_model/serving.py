@@ -121,9 +121,9 @@ def frames(items: list[RolloutItem]) -> int:
 def rollout_batcher(settings: Settings) -> Batcher[RolloutItem, dict]:
     """Merges concurrent rollouts (same backend and batch_key) into one `rollout_batch` call, up to
     world_model_max_batch plans, waiting at most world_model_max_wait_ms for company (unset: 0 on the CPU, 2 ms on
-    a card). With world_model_alone_threads above the process's own thread count, a batch of world_model_alone_min_frames
-    frames (plans x steps) or more runs on that many intra-op threads while no other request waits (the backend's
-    `intra_op_threads`, if it has one)."""
+    a card). With world_model_alone_threads above the process's own thread count, a batch of
+    world_model_alone_min_frames frames (plans x steps) or more runs on that many intra-op threads while no other
+    request waits (the backend's `intra_op_threads`, if it has one)."""
     base = settings.world_model_torch_threads or settings.torch_threads
     alone = settings.world_model_alone_threads if (settings.world_model_alone_threads or 0) > base else None
 
