@@ -5,8 +5,9 @@ parallel_for pool. Each starts a worker per core, and the workers spin for a whi
 stages' calls are small (64 x 64 frames, the world model's 64 x 8000 novelty distance block), so on shared
 cores a second worker buys no time and its spinning takes CPU from the other processes. Measured per thread
 from /proc on the K=8, T=8 demo request (docs/performance.md): OpenBLAS's worker in the world-model process
-41 ms of CPU per request, OpenCV's in segmentation 17 ms and in the verifier 7 ms; the answers are the same
-bit for bit at one thread. torch's own intra-op threads are set apart (torch_threads, world_model_*_threads).
+41 ms of CPU per request, OpenCV's in segmentation 17 ms and in the verifier 7 ms. OpenCV's answers are the
+same bit for bit at one thread; OpenBLAS's GEMMs can differ in the last bit on some CPUs (its Haswell kernels on
+an AVX-512 EPYC: 1 ulp in a few of the novelty's distances). torch's own intra-op threads are set apart (torch_threads, world_model_*_threads).
 
 OpenBLAS reads its thread count from the environment only when it loads, so `set_native_threads` sets it at
 run time on every OpenBLAS this process has loaded, through threadpoolctl (which finds the loaded libraries and

@@ -129,9 +129,9 @@ class Settings(BaseSettings):
         "and 0.59/s; docs/performance.md)")
     native_threads: int = Field(
         1, ge=1, description="threads of numpy's OpenBLAS and of OpenCV in every process (shared.native_threads; "
-        "the same answers at any count). Their idle workers spin on shared cores: at 2 (the libraries' default "
-        "here) they cost 41 ms of world-model CPU per K=8, T=8 request, 17 ms of segmentation's and 7 ms of the "
-        "verifier's, for no time")
+        "OpenCV's answers are the same at any count, OpenBLAS's sums may differ in the last bit on some CPUs). Their "
+        "idle workers spin on shared cores: at 2 (the libraries' default here) they cost 41 ms of world-model CPU "
+        "per K=8, T=8 request, 17 ms of segmentation's and 7 ms of the verifier's, for no time")
     world_model_torch_threads: int | None = Field(
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")

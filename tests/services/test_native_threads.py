@@ -51,6 +51,9 @@ def test_a_service_app_applies_the_setting_once_its_backend_has_loaded(restore_t
 
 
 def test_numpy_and_opencv_give_the_same_numbers_at_one_and_two_threads(restore_threads):
+    """OpenCV's blur is the same bit for bit. OpenBLAS may split a GEMM's sums differently by thread count on some
+    CPUs (its Haswell kernels on an AVX-512 EPYC: 1 ulp in a few distances), so the novelty distances are compared
+    to float32 precision, not bit for bit; the setting (one thread by default) holds for the process's life."""
     from services.world_model.novelty import nearest_distances
 
     rng = np.random.default_rng(0)
@@ -60,8 +63,9 @@ def test_numpy_and_opencv_give_the_same_numbers_at_one_and_two_threads(restore_t
     for threads in (2, 1):
         set_native_threads(threads)
         blurred = np.stack([cv2.GaussianBlur(frame, (5, 5), 0) for frame in image])
-        out[threads] = (nearest_distances(queries, bank).tobytes(), blurred.tobytes())
-    assert out[1] == out[2]
+        out[threads] = (nearest_distances(queries, bank), blurred.tobytes())
+    np.testing.assert_allclose(out[1][0], out[2][0], rtol=1e-6)
+    assert out[1][1] == out[2][1]
 
 
 def test_torchs_openmp_pool_is_left_alone(restore_threads):
