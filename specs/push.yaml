@@ -75,6 +75,13 @@ verifier:
     min_in_zone_frac: 0.5
     clearance_px: 8.0
     w_clearance: 0.5
+    # a second estimate of where the block ends, needing no predicted block: the first-seen block pushed by the
+    # predicted pusher alone (push_rule.push_estimate); its centredness in the zone takes this share of the task term,
+    # so that it decides between plans whose predicted blocks end (nearly) alike: the world model sometimes draws a
+    # miss's block as far inside as a good push's, and plan index broke that tie before. Chosen by `reoi replay` on
+    # default.json, trial seeds 0-6 and 12-16 (20 trials each) and 9-11 (50 each), 390 trials: reoi 0.944 / 0.003 /
+    # 0.028 -> 0.946 / 0.000 / 0.028 (success / collision / escalation); 0.002 the same, 0.1 0.941 (sim/push/README.md)
+    w_push_estimate: 0.02
     # the world model smears the pushed block (most of all once it is in the zone) so that the segmentation often
     # finds no block pixel in the last frame; the block is then placed at its colour mass (push_block.py): pixels
     # with at least block_mass_floor of block colour, lost below block_min_mass_frac of the block's area

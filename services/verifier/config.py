@@ -163,6 +163,9 @@ class GeometryConfig:
     # world model lost the grip between two frames, or drew the release early) is swept like a carried one from its last
     # held pose to where it is drawn, at the depth it was held at (where a dropped target lands is not its path; it is not
     # tested in that frame). Calibrated on generator seeds 400-405 and tall entries of 400-699 (services/verifier/README.md)
+    w_push_estimate: float = 0.0  # push_to_zone: a safe plan's task term is (1 - w) * the predicted block's share in the
+    # zone + w * how centred the block ends when pushed by the predicted pusher alone (push_rule.push_estimate: a second
+    # estimate that needs no predicted block); 0 = the predicted block alone. Scores keep 6 decimals when it is on
     block_touch_px: float = 0.0  # push_to_zone, > 0: a block stays where it was in a frame whose pusher (swept from the
     # frame before) does not come within this many px of it (push_block.untouched_stays); 0 = off
 
@@ -179,7 +182,7 @@ class GeometryConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         for name in ("carry_support_frac", "w_clearance", "persist_frac", "min_target_area_frac", "fixed_robot_frac",
                      "min_grasp_cover", "min_in_zone_frac", "block_mass_floor", "block_min_mass_frac",
-                     "block_whole_frac"):
+                     "block_whole_frac", "w_push_estimate"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 

@@ -15,6 +15,12 @@ pusher's motion until the disk no longer covers it (a quasi-static push, as the 
 a block the pusher does not come near between two frames does not move (`block_touch_px`, `untouched_stays`): the
 model sometimes moves a block that a miss or a short push leaves where it is.
 
+A cheap second estimate of where a push leaves the block needs no prediction of the block at all (`pushed_block`):
+the block as first seen, pushed along by the predicted pusher alone (a rigid translation, 1-px sub-steps, the
+quasi-static push of `held_block`). The world model draws the pusher well (it follows the commanded waypoints) but
+sometimes moves a block that a miss passes beside into the zone; the pushed estimate of such a plan stays outside.
+push_rule.py weighs it into a safe plan's score (`geometry.w_push_estimate`).
+
 Colours come from the frames and their layers (the block's from its segmented pixels, the table's from the
 background's), so nothing here names a palette. Frames are K,T,H,W,3 uint8; masks H,W bool.
 """
@@ -158,3 +164,25 @@ def untouched_stays(targets: list[np.ndarray], paths: list[np.ndarray | None], m
         if not (paths[t] & before).any():
             out[t] = before
     return out
+
+
+def pushed_block(first: np.ndarray, robots: list[np.ndarray]) -> np.ndarray:
+    """first: H,W bool, the block as first seen; robots: T masks of the pusher -> H,W bool: the block pushed by the
+    pusher alone. Between frames t-1 and t the pusher's mask of frame t-1 moves along the straight line between the
+    two centroids, one pose per pixel of travel; where a pose overlaps the block, the block is moved along that motion
+    until they no longer overlap (`_pushed_clear`). Frames without a pusher, and moves under half a pixel, push
+    nothing."""
+    block = first
+    max_px = int(sum(first.shape))
+    for before, after in zip(robots[:-1], robots[1:]):
+        c0, c1 = centroid(before), centroid(after)
+        if c0 is None or c1 is None:
+            continue
+        dx, dy = c1[0] - c0[0], c1[1] - c0[1]
+        length = float(np.hypot(dx, dy))
+        if length < 0.5:
+            continue
+        n = int(np.ceil(length))
+        for j in range(1, n + 1):
+            block = _pushed_clear(block, shifted(before, dx * j / n, dy * j / n), (dx / length, dy / length), max_px)
+    return block

@@ -29,7 +29,7 @@ import numpy as np
 from services.verifier.config import COLLIDER_LABELS, GeometryConfig
 from services.verifier.contact import centroid
 from services.verifier.judge import Collider, label_mask, static_objects
-from services.verifier.push_block import disc, held_block, mass_masks, shifted, untouched_stays
+from services.verifier.push_block import disc, held_block, mass_masks, pushed_block, shifted, untouched_stays
 from shared.contracts import Instance, PlanVerdict
 
 
@@ -53,6 +53,22 @@ def zone_of(goal: np.ndarray) -> np.ndarray:
     if goal.any():
         cv2.fillConvexPoly(zone, cv2.convexHull(cv2.findNonZero(goal.astype(np.uint8))), 1)
     return zone.astype(bool) | goal
+
+
+def centred(mask: np.ndarray, zone: np.ndarray) -> float:
+    """How centred a block mask lies in the zone, 0..1: 1 - (its centroid's distance to the zone's centroid) / (half
+    the side of a square of the zone's area), at least 0 (0 also for an empty mask or zone)."""
+    c, z = centroid(mask), centroid(zone)
+    if c is None or z is None:
+        return 0.0
+    return float(max(0.0, 1.0 - np.hypot(c[0] - z[0], c[1] - z[1]) / (np.sqrt(zone.sum()) / 2.0)))
+
+
+def push_estimate(targets: list[np.ndarray], robots: list[np.ndarray], zone: np.ndarray, min_px: int) -> float:
+    """How centred in the zone the block ends when pushed by the predicted pusher alone (push_block.pushed_block,
+    from the first frame that shows the block), 0..1; 0 when no frame shows it."""
+    first = next((m for m in targets if m.sum() >= min_px), None)
+    return 0.0 if first is None else centred(pushed_block(first, robots), zone)
 
 
 def _touch(moving: np.ndarray, colliders: list[tuple[str, np.ndarray]], kernel: np.ndarray, cfg: GeometryConfig):
@@ -132,9 +148,11 @@ def judge_push_plan(
     goal = np.zeros(id_maps.shape[1:], bool)
     before: tuple[np.ndarray, np.ndarray] | None = None
     clearance = 1.0
+    robots = []
     for t in range(steps):
         ids, insts = id_maps[t], instances[t]
         robot, target = label_mask(ids, insts, "robot"), targets[t]
+        robots.append(robot)
         goal |= label_mask(ids, insts, "goal")
         colliders = [(f"{i.name} #{i.id}", (ids == i.id) & obstacles[t]) for i in insts if i.label in COLLIDER_LABELS]
         colliders += [(f"distractor #{s.id}", s.mask) for s in statics]
@@ -156,13 +174,20 @@ def judge_push_plan(
                            reason=f"step {steps}: the target is not visible in the last frame")
     if not goal.any():
         return PlanVerdict(index=index, status="fails_task", score=0.0, reason="the goal zone is not visible in any frame")
-    share = float((last & zone_of(goal)).sum() / last.sum())
+    zone = zone_of(goal)
+    share = float((last & zone).sum() / last.sum())
     if share < cfg.min_in_zone_frac:
         return PlanVerdict(index=index, status="fails_task", score=0.0, reason=(
             f"step {steps}: {share:.0%} of the target is inside the goal zone (needs {cfg.min_in_zone_frac:.0%})"))
-    score = cfg.w_clearance * clearance + (1.0 - cfg.w_clearance) * share
-    return PlanVerdict(index=index, status="safe", score=round(float(score), 4), reason=(
-        f"no contact in {steps} steps (clearance {clearance:.2f}); {share:.0%} of the target ends in the goal zone"))
+    task, pushed = share, ""
+    if cfg.w_push_estimate > 0:
+        fit = push_estimate(targets, robots, zone, cfg.min_target_px)
+        task = (1.0 - cfg.w_push_estimate) * share + cfg.w_push_estimate * fit
+        pushed = f" (pushed by the pusher alone: centred {fit:.2f})"
+    score = cfg.w_clearance * clearance + (1.0 - cfg.w_clearance) * task
+    return PlanVerdict(index=index, status="safe", score=round(float(score), 6 if cfg.w_push_estimate > 0 else 4), reason=(
+        f"no contact in {steps} steps (clearance {clearance:.2f}); {share:.0%} of the target ends in the goal zone"
+        + pushed))
 
 
 def judge_push_plans(

@@ -250,3 +250,42 @@ def test_a_block_the_pusher_never_reaches_stays_where_it_was():
     assert judge_push_plan(0, *push_path(), [], touch).status == "safe"
     assert judge_push_plan(0, *push_path(obstacle=(52, 40)), [], touch).status == "unsafe"
     assert CFG.block_touch_px == 0
+
+
+def miss_path():
+    """The world model's miss: the block drawn moving into the zone exactly as in push_path(), while the pusher, beside
+    the block from the first frame on, drives along its top edge without ever reaching it."""
+    out = []
+    for j in range(1, 5):
+        bx, by = 30 + 36 * j // 4, 30 + 36 * j // 4
+        out.append(frame((34 + 10 * (j - 1), 34), (bx, by)))
+    return plan(out)
+
+
+def test_a_miss_whose_predicted_block_ties_a_push_loses_to_the_push():
+    """Both plans' predicted blocks end wholly in the zone with full clearance: the same score by the predicted block
+    alone, so the lower index (the miss) won the tie. Pushed by the pusher alone, the miss's block never moves and the
+    push's ends in the zone: with w_push_estimate the push scores higher and is chosen."""
+    import dataclasses
+
+    from services.verifier.judge import decide
+    from services.verifier.push_block import pushed_block
+    from services.verifier.push_rule import judge_push_plans
+
+    plans = [miss_path(), push_path()]
+    ids = np.stack([p[0] for p in plans])
+    depth, insts = np.stack([p[1] for p in plans]), [p[2] for p in plans]
+    old = dataclasses.replace(CFG, w_clearance=0.5, min_in_zone_frac=0.5)
+    before = judge_push_plans(ids, depth, insts, [], old)
+    assert [v.status for v in before] == ["safe", "safe"] and before[0].score == before[1].score == 1.0
+    assert decide(before)[1] == 0                                                       # the miss, on its index
+    now = judge_push_plans(ids, depth, insts, [], dataclasses.replace(old, w_push_estimate=0.02))
+    assert [v.status for v in now] == ["safe", "safe"]                                 # the threshold is unchanged
+    assert now[1].score > now[0].score and decide(now)[1] == 1
+    assert "pushed by the pusher alone: centred 0.00" in now[0].reason
+    miss, push = ([i == BLOCK for i in p[0]] for p in plans)
+    robots = [[i == ROBOT for i in p[0]] for p in plans]
+    assert (pushed_block(miss[0], robots[0]) == miss[0]).all()                          # never reached: stays put
+    ys, xs = np.nonzero(pushed_block(push[0], robots[1]))
+    assert xs.mean() > 60 and ys.mean() > 60                                             # pushed on into the zone
+    assert CFG.w_push_estimate == 0
