@@ -13,7 +13,9 @@ neighbours, not the diagonal ones) of a collider on min_contact_px pixels or mor
 the pusher or block can touch stands on the same plane, so contact is decided in the image alone and depth is
 not read. Otherwise it fails the task when the last frame's target is not visible or less than
 min_in_zone_frac of its pixels lie in the goal zone (the convex hull of the zone's pixels over all frames: the
-block covers part of the zone once it is in); otherwise it is safe, scored by clearance and that share.
+block covers part of the zone once it is in); otherwise it is safe, scored by clearance and that share (with
+`w_push_estimate` > 0, the share is weighed with how centred the block ends when pushed by the predicted pusher
+alone, push_estimate: a second estimate that does not read the predicted block).
 With `block_from_mass` (the push spec) the target of a frame whose block mask is not whole is the block placed at
 that frame's block-coloured mass (push_block.py: a world model's smeared block); this reads the frames' RGB. With
 `block_hold` a frame that has lost the block altogether gets it where it was last seen, moved on by the pusher
