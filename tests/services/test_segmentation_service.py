@@ -289,3 +289,26 @@ def test_the_hull_of_the_row_ends_is_the_hull_of_every_pixel():
             continue
         every = cv2.convexHull(cv2.findNonZero(mask))
         assert np.array_equal(cv2.convexHull(row_ends(mask.astype(bool))), every), n
+
+
+def test_a_spoon_coloured_object_apart_from_the_spoon_is_an_instance_of_its_own(opencv):
+    """The spoon's colour class holds a lavender box standing apart from the spoon; it used to be one `spoon`
+    instance with two components, its box around both (no detection box matched the distractor). An `object`
+    label's known instance is one instance per 8-connected part (SEPARATE_LABELS; issue 14)."""
+    image = _table()
+    image[30:34, 14:30] = (np.array((150, 160, 182)) * 0.9).astype(np.uint8)    # the spoon
+    image[40:50, 40:48] = (165, 150, 207)                                       # a lavender box, spoon class
+    id_maps, instances = opencv.segment(image[None])
+    spoons = sorted((i for i in instances[0] if i.name == "spoon"), key=lambda i: i.bbox)
+    assert [i.bbox for i in spoons] == [[14, 30, 30, 34], [40, 40, 48, 50]]
+    assert all(i.label == "object" for i in spoons)
+    assert {int(id_maps[0][32, 20]), int(id_maps[0][45, 44])} == {i.id for i in spoons}
+
+
+def test_the_robots_parts_stay_one_instance(opencv):
+    """Only `object` instances are split: the robot (arm and a gripper apart from it) stays one instance."""
+    image = _table()
+    image[10:30, 20:26] = (236, 122, 30)                                          # arm
+    image[34:40, 40:46] = (58, 68, 104)                                           # gripper apart from it
+    _, instances = opencv.segment(image[None])
+    assert [i.name for i in instances[0]].count("robot") == 1

@@ -49,6 +49,8 @@ OBJECT_NAME = "object"
 MIX_DISTANCE = 16.0       # RGB units: a pixel this close to the segment between two known colours is their mix ...
 NO_RIM_LABELS = ("object",)   # known instances that take no blurred rims (issue 14: generator seeds 0-31 x scenes
 # 3000-3039, box recall 0.867 -> 0.882, precision 0.851 -> 0.854: a distractor beside the spoon was its "rim")
+SEPARATE_LABELS = ("object",)   # known instances whose 8-connected parts are instances of their own (issue 14: a
+# distractor of the spoon's colour apart from the spoon was one `spoon` segment with it, one box around both)
 MIX_SHARE = 0.85          # ... and a blob with this share of such mixes of a touching instance's colour is its rim
 
 _CROSS3 = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
@@ -68,6 +70,12 @@ def mix_residual(pixels: np.ndarray, own: np.ndarray, others: np.ndarray) -> np.
             t = np.clip((pixels - b) @ span / length, 0.0, 1.0)
             best = np.minimum(best, np.linalg.norm(pixels - (b + t[:, None] * span), axis=1))
     return best
+
+
+def separate_parts(mask: np.ndarray) -> list[np.ndarray]:
+    """mask: H,W bool -> its 8-connected components (H,W bool each), largest first."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    return [labels == c for c in sorted(range(1, count), key=lambda c: -int(stats[c, cv2.CC_STAT_AREA]))]
 
 
 class OpenCVSegmentation(SegmentationBackend):
@@ -247,10 +255,11 @@ class OpenCVSegmentation(SegmentationBackend):
             if name in SOLID_INSTANCES:                    # a thin patch of their colour is an edge mix
                 mask = cv2.erode(mask.astype(np.uint8), _CROSS3).astype(bool)
             mask = main_parts(mask, MIN_KNOWN_AREA, keep_all=name == "robot")
-            if mask.any():
-                score = float(np.clip(1.0 - distance[mask].mean() / self.max_distance, 0.0, 1.0))
-                found.append((self.prototypes.instance_labels[name], name, mask, 0.5 + 0.5 * score))
-                taken |= mask
+            label = self.prototypes.instance_labels[name]
+            for part in (separate_parts(mask) if label in SEPARATE_LABELS else [mask] if mask.any() else []):
+                score = float(np.clip(1.0 - distance[part].mean() / self.max_distance, 0.0, 1.0))
+                found.append((label, name, part, 0.5 + 0.5 * score))
+                taken |= part
         raw_unknown = (groups == self._unknown_group).astype(np.uint8)
         unknown = cv2.morphologyEx(cv2.morphologyEx(raw_unknown, cv2.MORPH_OPEN, _CROSS3), cv2.MORPH_CLOSE, SQUARE3)
         if TEXTURE_DENSITY:
