@@ -194,3 +194,27 @@ def test_two_whole_objects_side_by_side_are_two_regions():
     assert len(merge_touching([a, b], gap_px=2)) == 1
     assert len(merge_touching([a, b], 2, max_piece_px=CFG.merge_max_piece_px)) == 2
     assert len(merge_touching([a, speck], 2, max_piece_px=CFG.merge_max_piece_px)) == 1
+
+
+def test_a_spoon_coloured_novel_object_apart_from_the_spoon_is_reported_by_its_own_box():
+    """Segmentation -> /v1/distractors -> the gateway's boxes, on a hand-made scene: a lavender box (the spoon's colour
+    class) stands apart from the spoon under novel patches. It used to be one `spoon` segment with the spoon, flagged
+    as a whole: its box covered both, IoU 0.07 with the box's own (the bench's match needs 0.3): a miss and a false
+    detection, as in the calibration scenes (IoU 0.06-0.25). Now the box is reported alone and the spoon stays unflagged."""
+    from services.segmentation.backends.opencv import OpenCVSegmentation
+    from sim.bench.metrics import bbox_iou
+
+    frame0, _ = _table_scene()
+    frame0[44:48, 6:30] = (np.array((150, 160, 182)) * 0.9).astype(np.uint8)   # the spoon, low on the table
+    frame0[20:30, 40:48] = (165, 150, 207)                                     # the lavender box, far from it
+    id_maps, found = OpenCVSegmentation().segment(frame0[None])
+    id_map, instances = id_maps[0], found[0]
+    answer = VerifierServing(GeometricBackend()).identify_distractors(
+        _request(frame0, id_map, instances, _grid([(2, 5), (3, 5)])))            # the box's patches: novel
+    merged, merged_instances = checks.merge_regions("verifier", answer, id_map, instances)
+    by_id = {i.id: i for i in merged_instances}
+    ids = checks.distractor_ids("verifier", answer.distractor_ids, merged_instances)
+    boxes = [checks.union_box([by_id[i].bbox for i in g]) for g in checks.distractor_groups("verifier", answer.groups, ids)]
+    assert len(boxes) == 1 and bbox_iou(boxes[0], [40, 20, 48, 30]) > 0.8
+    spoon = int(id_map[46, 10])
+    assert by_id[spoon].name == "spoon" and spoon not in ids                    # the spoon is no distractor
