@@ -61,7 +61,8 @@ class DistractorConfig:
     # novelty >= propose_ratio, unlike the table at any shade (chroma distance > propose_delta_e or L* < dark_l), in
     # 8-connected pieces of propose_min_px or more, become new flagged `object` regions.
     propose_ratio: float = 0.5
-    propose_delta_e: float = 6.0
+    propose_delta_e: float = 5.0   # 6 -> 5 after the segmentation's split of object-labelled parts: generator seeds
+    # 700-729 at bench seeds 11-13 (3133 + 1915 distractors) +24 boxes found, -12 false; clean scenes with a flag 19 -> 19
     propose_min_px: int = 6
     table_min_l: float = 45.0
     dark_l: float = 40.0
