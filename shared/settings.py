@@ -146,12 +146,22 @@ class Settings(BaseSettings):
         "world_model_alone_threads. 256 = a K=32, T=32 request's chunk of 8 plans; K=8, T=8 (64 frames) stays on "
         "one thread, where the second bought no time (idle: p50 695 against 708 ms, the rollout 378 ms against "
         "392 ms of CPU at one) and cost 150 ms of CPU per request")
+    world_model_row_threads: int = Field(
+        2, ge=1, description="embedded world model on the CPU: threads that roll out parts of one batch's plans side "
+        "by side, each at one intra-op thread (parts of at least 4 plans and 16 frames; several requests are cut "
+        "between requests), once a check on load has found the parts' frames equal to the whole batch's on this "
+        "CPU; 1 turns it off. 2 by measurement on this 2-core machine: a K=8, T=8 rollout 402 -> 219 ms of wall "
+        "time for 402 -> 419 ms of CPU. A batch it splits gets no world_model_alone_threads")
     world_model_decode_chunk: int = Field(
         32, ge=0, description="embedded world model: predicted frames decoded at a time: passes of this many to twice as many (0: all at once); the same "
         "frames, and on the CPU cache-sized passes are faster (1024 frames: 3.4 s at once, 2.6 s in passes of 32)")
     depth_chunk_images: int = Field(
         32, ge=0, description="embedded depth: images per forward pass inside one call: this many to twice as many (0: all at once); the same "
         "depth, and on the CPU cache-sized passes are faster (1024 frames: 13.0 s at once, 5.7 s in passes of 32)")
+    depth_pass_threads: int = Field(
+        2, ge=1, description="embedded depth on the CPU: threads that run one call's passes (depth_chunk_images) side "
+        "by side, each at REOI_TORCH_THREADS intra-op threads (the same passes, so the same depth); 1 turns it off. 2 "
+        "by measurement on this 2-core machine (docs/performance.md)")
     world_model_max_batch: int = Field(
         64, ge=1, description="world model: most plans in one batch of rollouts merged across requests (dynamic "
         "batching; a larger request runs alone)")

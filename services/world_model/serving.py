@@ -123,13 +123,16 @@ def rollout_batcher(settings: Settings) -> Batcher[RolloutItem, dict]:
     world_model_max_batch plans, waiting at most world_model_max_wait_ms for company (unset: 0 on the CPU, 2 ms on
     a card). With world_model_alone_threads above the process's own thread count, a batch of
     world_model_alone_min_frames frames (plans x steps) or more runs on that many intra-op threads while no other
-    request waits (the backend's `intra_op_threads`, if it has one)."""
+    request waits (the backend's `intra_op_threads`, if it has one), unless the backend rolls batches out in parts
+    on threads of its own (`row_threads` above 1: EmbeddedWorldModel)."""
     base = settings.world_model_torch_threads or settings.torch_threads
     alone = settings.world_model_alone_threads if (settings.world_model_alone_threads or 0) > base else None
 
     def run(items: list[RolloutItem]) -> list[dict]:
         backend = items[0][0]
         threads = getattr(backend, "intra_op_threads", None)
+        if getattr(backend, "row_threads", 1) > 1:  # it rolls the batch out in parts on its own threads
+            threads = None
         if alone and threads is not None and batcher.queued == 0 and frames(items) >= settings.world_model_alone_min_frames:
             with threads(alone):
                 return _roll_out_together(items)
