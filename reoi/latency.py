@@ -135,10 +135,12 @@ def bench_http(body: dict, repeats: int, out: Path, engine: str = "local", encod
 
 def cpu_timed_stages(settings):
     """gateway.local.LocalStages whose every stage call also records its CPU milliseconds (time.thread_time of the
-    worker thread that runs it: what the stage costs, less disturbed by other processes than wall time; torch's
-    extra intra-op threads, with more than one, are not counted) in `.cpu_ms`: stage key -> list, one per call."""
+    worker thread that runs it, plus that of the backend's side threads, shared.side_threads: what the stage costs,
+    less disturbed by other processes than wall time; torch's extra intra-op threads, with more than one, are not
+    counted) in `.cpu_ms`: stage key -> list, one per call."""
     from gateway.imagine import STAGE
     from gateway.local import LocalStages
+    from shared.side_threads import side_cpu
 
     class CpuTimedStages(LocalStages):
         def __init__(self, settings):
@@ -152,11 +154,13 @@ def cpu_timed_stages(settings):
         def _charged(self, operation):
             def run(request):
                 start = time.thread_time()
-                try:
-                    return operation(request)
-                finally:
-                    key = STAGE.get() or operation.__name__
-                    self.cpu_ms.setdefault(key, []).append(round((time.thread_time() - start) * 1e3, 1))
+                with side_cpu() as side:
+                    try:
+                        return operation(request)
+                    finally:
+                        key = STAGE.get() or operation.__name__
+                        spent = time.thread_time() - start + side.seconds
+                        self.cpu_ms.setdefault(key, []).append(round(spent * 1e3, 1))
             return run
 
     return CpuTimedStages(settings)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from services.depth.backends.base import DepthBackend
+from shared.side_threads import submit
 
 
 class EmbeddedDepth(DepthBackend):
@@ -74,7 +75,7 @@ class EmbeddedDepth(DepthBackend):
             parts = upload(images, self.device).tensor_split(passes)
             threads = min(self.pass_threads, passes) if self._pool else 1
             shares = [range(n, passes, threads) for n in range(threads)]  # pass i on thread i % threads
-            later = [self._pool.submit(self._predict, parts, share) for share in shares[1:]]
+            later = [submit(self._pool, self._predict, parts, share) for share in shares[1:]]
             depth = self._predict(parts, shares[0])
             for future in later:
                 depth.update(future.result())

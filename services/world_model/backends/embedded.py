@@ -25,6 +25,7 @@ import numpy as np
 
 from services.world_model.backends.base import WorldModelBackend
 from services.world_model.backends.row_split import part_requests, row_parts
+from shared.side_threads import submit
 
 log = logging.getLogger(__name__)
 
@@ -111,7 +112,7 @@ class EmbeddedWorldModel(WorldModelBackend):
         if len(parts) == 1:
             out = self._roll_out_rows(requests, count_from)
         else:  # the first part on this thread, the others on the pool's, each at one intra-op thread
-            later = [self._pool.submit(self._roll_out_rows, *part_requests(requests, count_from, lo, hi))
+            later = [submit(self._pool, self._roll_out_rows, *part_requests(requests, count_from, lo, hi))
                      for lo, hi in parts[1:]]
             outs = [self._roll_out_rows(*part_requests(requests, count_from, *parts[0]))] + [f.result() for f in later]
             out = {key: np.concatenate([o[key] for o in outs]) for key in outs[0]}
