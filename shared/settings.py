@@ -140,7 +140,8 @@ class Settings(BaseSettings):
         "more frames that runs while no other request waits in its batcher (per call; the frames are bit for bit the "
         "same at any thread count); used only where it is above the process's own threads "
         "(REOI_WORLD_MODEL_TORCH_THREADS, else REOI_TORCH_THREADS), so 1 turns it off. 2 by measurement on this "
-        "2-core machine, idle: K=32, T=32 5.9 s against 7.1 s at 1")
+        "2-core machine, idle: K=32, T=32 5.9 s against 7.1 s at 1. A batch the embedded backend rolls out in row "
+        "parts (REOI_WORLD_MODEL_ROW_THREADS) gets none: the parts use the cores better (K=32, T=32 4.8 against 6.1 s)")
     world_model_alone_min_frames: int = Field(
         256, ge=1, description="world model: the smallest rollout batch (plans x steps) that gets "
         "world_model_alone_threads. 256 = a K=32, T=32 request's chunk of 8 plans; K=8, T=8 (64 frames) stays on "
