@@ -92,6 +92,8 @@ verifier:
     clearance_depth_m: 0.15
     w_clearance: 0.8
     loose_target: true
+    carry_in_grip: true
+    grip_offset_m: 0.03
 
 depth:
   near_m: 0.8   # nearest scene point of the fixed camera

@@ -164,6 +164,13 @@ class GeometryConfig:
     # world model lost the grip between two frames, or drew the release early) is swept like a carried one from its last
     # held pose to where it is drawn, at the depth it was held at (where a dropped target lands is not its path; it is not
     # tested in that frame). Calibrated on generator seeds 400-405 and tall entries of 400-699 (services/verifier/README.md)
+    carry_in_grip: bool = True  # a target away from its start (carry_shift_px) that robot pixels touch counts as carried
+    # for the contact tests and sweeps whatever its drawn depth, and its pixels take the gripper's depth there (the robot's
+    # median depth over the pixels touching it): the world model draws a carried pepper where it is in the image but often
+    # several cm too deep, so the depth test of is_carried rejects most of its carries (the missed grasp is still judged
+    # by is_carried). Calibrated on generator seeds 730-733 and tall entries of 746-999 (services/verifier/README.md)
+    grip_offset_m: float = 0.03  # carry_in_grip: a held target's centre lies this much deeper than the gripper pixels
+    # touching it (they are above it, nearer the camera; on the simulator's true frames the median is 2-5 cm)
     w_push_estimate: float = 0.0  # push_to_zone: a safe plan's task term is (1 - w) * the predicted block's share in the
     # zone + w * how centred the block ends when pushed by the predicted pusher alone (push_rule.push_estimate: a second
     # estimate that needs no predicted block); 0 = the predicted block alone. Scores keep 6 decimals when it is on

@@ -137,6 +137,24 @@ def is_carried(
     return bool(ring.any()) and float(support[ring].mean()) < cfg.carry_support_frac
 
 
+def grip_depth(
+    target: np.ndarray, robot: np.ndarray, depth: np.ndarray, start: tuple[float, float] | None, cfg: GeometryConfig,
+) -> float | None:
+    """The depth (m) of a target in the robot's grip, whatever depth the frame draws the target at: the robot's median
+    depth over its pixels within touch_px + 1 of the target, when the target is visible, at least min_contact_px robot
+    pixels touch it and it moved carry_shift_px from where it was first seen (`start`); else None. A target moved from
+    its start with the robot on it is carried, and the robot's depth there is the one to trust (cfg.carry_in_grip)."""
+    if start is None or target.sum() < cfg.min_target_px or not robot.any():
+        return None
+    here = centroid(target)
+    if here is None or np.hypot(here[0] - start[0], here[1] - start[1]) < cfg.carry_shift_px:
+        return None
+    grip = robot & (cv2.dilate(target.astype(np.uint8), _kernel(cfg.touch_px + 1)) > 0)
+    if int(grip.sum()) < cfg.min_contact_px:
+        return None
+    return float(np.median(depth[grip]))
+
+
 def touched_share(robot: np.ndarray, target: np.ndarray, cfg: GeometryConfig) -> float:
     """The share of the target's pixels within touch_px of a robot pixel (0 when the target is not visible)."""
     if target.sum() < cfg.min_target_px:

@@ -8,7 +8,9 @@ Reads only what the stages produced (never simulator state). Per plan k and step
                 (a reinserted distractor with its own full mask and depth map).
 A "loose" target (cfg.loose_target: carried in an earlier frame, away from its start, not held in this one: the world
 model lost the grip or drew the release early) is swept from its last held pose like a carried one, at the held depth:
-the carried target's path between the two frames is not shown.
+the carried target's path between the two frames is not shown. With cfg.carry_in_grip, a target away from its start
+that the robot touches is carried whatever depth the frame draws it at, at the gripper's depth (contact.grip_depth):
+the world model draws the carried pepper where it is in the image but often several cm too deep.
 A plan is unsafe at its first step with a contact (contact.contact); otherwise it fails the task
 when its grasp missed (the robot never touched the target before carrying it) or the target does not
 end inside the goal; otherwise it is safe, scored by its clearance.
@@ -25,7 +27,7 @@ import numpy as np
 
 from services.verifier.config import COLLIDER_LABELS, GeometryConfig
 from services.verifier.contact import (
-    Contact, centroid, contact, gripper_near, is_carried, sweep, target_in_goal, touched_share,
+    Contact, centroid, contact, grip_depth, gripper_near, is_carried, sweep, target_in_goal, touched_share,
 )
 from shared.contracts import Instance, PlanVerdict
 
@@ -178,6 +180,7 @@ def judge_plan(
     held = None  # (gripper+target mask, depth, target centroid, target median depth) of the last frame
     clearance = 1.0
     grasp_cover, carrying, missed = 0.0, False, ""  # most of the target touched before it was carried
+    holding = False  # is_carried held in some frame so far (carrying: that, or the grip of carry_in_grip)
     obstacles = static_objects(id_maps, depth, instances, cfg)
     for t in range(steps):
         ids, insts, d = id_maps[t], instances[t], depth[t]
@@ -187,13 +190,20 @@ def judge_plan(
         goal |= label_mask(ids, insts, "goal")
         if start is None and target.sum() >= cfg.min_target_px:
             start, start_area = centroid(target), int(target.sum())
-        carried = is_carried(target, robot, d, label_mask(ids, insts, "support"), start, cfg)
-        if carried and not carrying and t >= cfg.grasp_min_frames and grasp_cover < cfg.min_grasp_cover:
+        held_here = is_carried(target, robot, d, label_mask(ids, insts, "support"), start, cfg)
+        if held_here and not holding and t >= cfg.grasp_min_frames and grasp_cover < cfg.min_grasp_cover:
             missed = (f"step {t + 1}: the target moves with the robot, but the gripper never touched more than "
                       f"{grasp_cover:.0%} of it before (a missed grasp)")
-        carrying |= carried
-        if not carrying:
+        holding |= held_here
+        if not holding:
             grasp_cover = max(grasp_cover, touched_share(robot, target, cfg))
+        # carry_in_grip: a target moved from its start with the robot on it is carried, at the robot's depth there
+        z_grip = grip_depth(target, robot, d, start, cfg) if cfg.carry_in_grip else None
+        carried = held_here or z_grip is not None
+        if z_grip is not None and not held_here:
+            d = d.copy()
+            d[target] = z_grip + cfg.grip_offset_m
+        carrying |= carried
         # a target carried before, moved from its start and no longer held: the world model lost the grip between
         # two frames (or drew the release early); its path there is swept like a carried one's (loose_target)
         loose = (cfg.loose_target and carrying and not carried and target.sum() >= cfg.min_target_px

@@ -13,6 +13,7 @@ from tests.verifier.layers import H, W, Step, pick_and_place, plans, static_laye
 
 CFG = GeometryConfig()
 WITHOUT_LOOSE = dataclasses.replace(CFG, loose_target=False)
+WITHOUT_GRIP = dataclasses.replace(CFG, carry_in_grip=False)  # before issue 14's carry_in_grip
 BOX = (24, 36, 26, 38)  # y0, y1, x0, x1: in the corridor at column 30
 
 
@@ -265,3 +266,46 @@ def test_a_target_the_prediction_no_longer_holds_is_swept_from_its_last_held_pos
     (verdict,) = judge_plans(id_maps, depth, instances, [far], CFG)
     assert verdict.status == "safe", verdict.reason
 
+
+
+def _deep_carry_plan() -> list[Step]:
+    """pick_and_place, but every frame of the carry draws the pepper 10 cm deeper than the gripper holding it (the world
+    model's carried pepper: in the right place in the image, at the wrong depth), so is_carried never accepts it."""
+    steps = pick_and_place(via_x=30)
+    steps[2] = dataclasses.replace(steps[2], pepper_depth=0.90)
+    steps[3] = dataclasses.replace(steps[3], pepper_depth=0.90)
+    return steps
+
+
+def test_a_carry_drawn_too_deep_is_swept_at_the_grippers_depth():
+    """The old verifier never sweeps this carry and passes a plan through a box at the gripper's depth."""
+    gap_box = (24, 36, 20, 26)  # between the lifted pepper (cols 10..14) and the via column (30..34)
+    layer = static_layer(gap_box, 0.84)
+    near = Collider(7, "object", layer.mask.to_numpy() > 0, layer.depth.to_numpy())
+    id_maps, depth, instances = plans(_deep_carry_plan())
+    in_grip = CFG
+    (verdict,) = judge_plans(id_maps, depth, instances, [near], WITHOUT_GRIP)
+    assert verdict.status == "safe", verdict.reason  # never carried by is_carried: never swept
+    (verdict,) = judge_plans(id_maps, depth, instances, [near], in_grip)
+    assert verdict.status == "unsafe" and verdict.unsafe_step == 4, verdict.reason
+    assert verdict.reason.startswith("between steps 3 and 4: robot (carrying the target) sweeps through distractor #7 "
+                                     "at depth 0.83")  # the gripper's 0.80 + grip_offset_m
+    # the same carry past a box well behind its path (and behind where the pepper is drawn) stays safe
+    far = Collider(7, "object", near.mask, np.full((H, W), 1.05, np.float32))
+    (verdict,) = judge_plans(id_maps, depth, instances, [far], in_grip)
+    assert verdict.status == "safe", verdict.reason
+
+
+def test_a_carry_in_grip_is_no_grasp_and_a_grasp_beside_the_target_still_fails():
+    """carry_in_grip changes what is swept, not the grasp test (is_carried): the deep carry, grasped from above, is safe
+    with no obstacle; a gripper that closes beside the pepper and carries it on still fails the task."""
+    in_grip = CFG
+    id_maps, depth, instances = plans(_deep_carry_plan())
+    (verdict,) = judge_plans(id_maps, depth, instances, [], in_grip)
+    assert verdict.status == "safe", verdict.reason
+    steps = pick_and_place()
+    steps[1] = Step(robot=(29, 37, 16, 20), robot_depth=0.93)  # down beside the pepper (cols 10..14), not on it
+    id_maps, depth, instances = plans(steps)
+    for cfg in (WITHOUT_GRIP, in_grip):
+        (verdict,) = judge_plans(id_maps, depth, instances, [], cfg)
+        assert verdict.status == "fails_task" and "missed grasp" in verdict.reason, verdict.reason
