@@ -27,7 +27,7 @@ import numpy as np
 
 from gateway import checks
 from gateway.compositing import DistractorLayer, composite
-from shared.batching import ROW_STABLE_IMAGES, ROW_STABLE_PLANS
+from shared.batching import ROW_STABLE_IMAGES, ROW_STABLE_PLANS, even_parts
 from shared.contracts import DepthRequest, Instance, RolloutRequest, SegmentRequest, TrustResult
 from shared.tensors import encode_array
 
@@ -42,13 +42,7 @@ def plan_chunks(plans: int, steps: int, chunk: int) -> list[tuple[int, int]]:
     count = plans // size
     if count < 2:
         return [(0, plans)]
-    base, extra = divmod(plans, count)
-    bounds, lo = [], 0
-    for n in range(count):
-        hi = lo + base + (n < extra)
-        bounds.append((lo, hi))
-        lo = hi
-    return bounds
+    return even_parts(plans, count)
 
 
 @dataclass

@@ -32,6 +32,18 @@ ROW_STABLE_PLANS = 8
 ROW_STABLE_IMAGES = 16
 
 
+def even_parts(total: int, count: int) -> list[tuple[int, int]]:
+    """[lo, hi) ranges cutting `total` rows into `count` contiguous parts as even as they go (the first ones one
+    larger): even_parts(9, 2) == [(0, 5), (5, 9)]."""
+    base, extra = divmod(total, count)
+    bounds, lo = [], 0
+    for n in range(count):
+        hi = lo + base + (n < extra)
+        bounds.append((lo, hi))
+        lo = hi
+    return bounds
+
+
 GPU_MAX_WAIT_MS = 2.0  # the batchers' default wait for company on a CUDA device (on the CPU: none)
 
 

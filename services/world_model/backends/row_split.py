@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from shared.batching import even_parts
+
 MIN_PLANS = 4    # plans in a part (parts of 2 already matched the 8-plan batch on the CPUs measured; 1 did not)
 MIN_FRAMES = 16  # plans x steps in a part: the decoder's passes are bit for bit stable from 16 frames
 
@@ -37,15 +39,7 @@ def row_parts(sizes: list[int], steps: int, threads: int) -> list[tuple[int, int
     if len(sizes) == 1:
         least = max(MIN_PLANS, math.ceil(MIN_FRAMES / max(steps, 1)))
         count = min(threads, total // least)
-        if count < 2:
-            return [(0, total)]
-        base, extra = divmod(total, count)
-        bounds, lo = [], 0
-        for n in range(count):
-            hi = lo + base + (n < extra)
-            bounds.append((lo, hi))
-            lo = hi
-        return bounds
+        return even_parts(total, count) if count >= 2 else [(0, total)]
     ends = np.cumsum(sizes)  # request boundaries; a cut goes where the running count is nearest each share
     cuts = sorted({int(ends[np.argmin(np.abs(ends[:-1] - total * n / threads))]) for n in range(1, threads)})
     edges = [0, *cuts, total]
