@@ -64,6 +64,11 @@ class DistractorConfig:
     propose_delta_e: float = 5.0   # 6 -> 5 after the segmentation's split of object-labelled parts: generator seeds
     # 700-729 at bench seeds 11-13 (3133 + 1915 distractors) +24 boxes found, -12 false; clean scenes with a flag 19 -> 19
     propose_min_px: int = 6
+    # a proposed piece grows over the 8-connected background under novelty >= propose_grow_ratio that is unlike the
+    # table and, off the table's hull, unlike the familiar background there (wall, floor): a tall object at the table's
+    # far edge rises above the hull in the image (persistence.grow_off_table; 0: off). Issue 14, calibrated on
+    # generator seeds 736-745 and 800-999 at bench seeds 11-13, clean scenes, shipped files at 14 (verifier README)
+    propose_grow_ratio: float = 0.5
     table_min_l: float = 45.0
     dark_l: float = 40.0
     # a detached piece of a known instance (robot, target, goal, support) on the table with median novelty >= this is
@@ -103,6 +108,8 @@ class DistractorConfig:
                      "propose_delta_e", "detached_ratio", "support_detached_ratio", "split_ratio", "split_grow_ratio"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.propose_grow_ratio < 0:
+            raise ValueError(f"propose_grow_ratio must be >= 0 (0: off), got {self.propose_grow_ratio}")
         if not self.reference_blur_sigmas or min(self.reference_blur_sigmas) < 0:
             raise ValueError("reference_blur_sigmas must be a non-empty tuple of sigmas >= 0")
         if self.group_gap_px < 0 or not 0.0 <= self.group_solidity_drop <= 1.0 or not 0.0 <= self.merge_solidity_drop <= 1.0:

@@ -150,7 +150,8 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
                     instances: list[Instance] | None = None) -> list[np.ndarray]:
     """Background pixels (id 0) on the table (`table_area`) under novelty >= propose_ratio that do not look like
     the table at any shade (chroma delta-E to it > propose_delta_e, or darker than L* dark_l), in 8-connected
-    pieces of propose_min_px or more, and with `instances` the `detached_pieces` of known ones and the
+    pieces of propose_min_px or more, each grown off the table where it goes on unlike the familiar background there
+    (`grow_off_table`, with propose_grow_ratio), and with `instances` the `detached_pieces` of known ones and the
     `split_pieces` of the robot -> their H,W
     bool masks, largest first: novel objects the segmentation gave no instance of their own."""
     background = id_map == 0
@@ -160,6 +161,9 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
     unlike = (np.linalg.norm(lab[..., 1:] - chroma, axis=2) > cfg.propose_delta_e) | (lab[..., 0] < cfg.dark_l)
     count, labels, stats, _ = cv2.connectedComponentsWithStats((novel & table & unlike).astype(np.uint8), connectivity=8)
     pieces = [labels == i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= cfg.propose_min_px]
+    if cfg.propose_grow_ratio and pieces:
+        pieces = grow_off_table(pieces, background & unlike & (novelty_px >= cfg.propose_grow_ratio)
+                                & (table | unlike_off_table(lab, background & ~table, novelty_px, cfg)))
     if instances is not None:
         pieces += detached_pieces(id_map, instances, novelty_px, table, cfg)
         taken = np.zeros(id_map.shape, bool)
@@ -170,6 +174,29 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
         pieces = [p for p in pieces if solid(p, cfg.propose_solid_px)]
     return sorted(merge_touching(pieces, cfg.merge_px, cfg.merge_solidity_drop, cfg.merge_max_piece_px or None),
                   key=lambda m: -int(m.sum()))
+
+
+def unlike_off_table(lab: np.ndarray, off: np.ndarray, novelty_px: np.ndarray, cfg: DistractorConfig) -> np.ndarray:
+    """H,W bool: pixels whose L*a*b* is farther than propose_delta_e from the familiar background off the table (the
+    median of the background off the table under novelty < propose_ratio: the wall, the floor); all of them where
+    none is familiar."""
+    familiar = off & (novelty_px < cfg.propose_ratio)
+    if familiar.sum() < cfg.propose_min_px:
+        return np.ones(off.shape, bool)
+    return np.linalg.norm(lab - np.median(lab[familiar], axis=0), axis=2) > cfg.propose_delta_e
+
+
+def grow_off_table(pieces: list[np.ndarray], grow: np.ndarray) -> list[np.ndarray]:
+    """Each piece grown over the 8-connected `grow` pixels (background unlike the table under novelty) that touch it,
+    on the table or off it: a tall object standing near the table's far edge rises above the table's hull in the
+    image, and its part beyond the hull used to be left out of the proposal (a box too small to match)."""
+    count, labels = cv2.connectedComponents((grow | np.logical_or.reduce(pieces)).astype(np.uint8), connectivity=8)
+    out = []
+    for piece in pieces:
+        grown = np.isin(labels, np.unique(labels[piece]))
+        if not any((grown & p).any() for p in out):
+            out.append(grown)
+    return out
 
 
 def solid(piece: np.ndarray, radius: int) -> bool:

@@ -3,6 +3,8 @@ instance of their own, the serving contract and the gateway's merge of those reg
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,7 @@ from shared.client import StageError
 from shared.contracts import DistractorRequest, DistractorResponse, Instance
 from shared.service import BadInput
 from shared.tensors import TensorDecodeError, encode_array
+from sim.bench.metrics import DETECTION_IOU, bbox_iou
 from tests.verifier.test_persistence import BOX, ROBOT, TABLE, _instance, scene
 
 CFG = DistractorConfig()
@@ -218,3 +221,39 @@ def test_a_spoon_coloured_novel_object_apart_from_the_spoon_is_reported_by_its_o
     assert len(boxes) == 1 and bbox_iou(boxes[0], [40, 20, 48, 30]) > 0.8
     spoon = int(id_map[46, 10])
     assert by_id[spoon].name == "spoon" and spoon not in ids                    # the spoon is no distractor
+
+
+def _tall_object_at_the_far_edge():
+    """A tall dark object standing at the table's far edge: rows 1-11, its top 8 rows against the wall (rows 0-7)."""
+    frame0, id_map = _table_scene()
+    frame0[1:12, 20:26] = (70, 40, 90)
+    novel = _grid([(0, 2), (0, 3), (1, 2), (1, 3)])
+    return frame0, id_map, novelty_pixels(novel, id_map.shape)
+
+
+def test_a_tall_object_rising_above_the_table_s_hull_is_one_region_with_its_part_against_the_wall():
+    frame0, id_map, novelty = _tall_object_at_the_far_edge()
+    truth = [20, 1, 26, 12]
+    old = propose_regions(frame0, id_map, novelty, dataclasses.replace(CFG, propose_grow_ratio=0.0))
+    assert len(old) == 1 and _box(old[0]) != truth
+    assert bbox_iou(_box(old[0]), truth) < DETECTION_IOU            # only its part on the table: a box too small
+    regions = propose_regions(frame0, id_map, novelty, CFG)
+    assert len(regions) == 1 and _box(regions[0]) == truth           # grown over its part against the wall ...
+    assert not regions[0][:8, :20].any() and not regions[0][:8, 26:].any()   # ... and not over the wall around it
+
+
+def test_novel_patches_over_the_wall_alone_propose_nothing_and_the_wall_is_never_grown_over():
+    frame0, id_map = _table_scene()
+    frame0[2:6, 40:46] = (70, 40, 90)                               # something on the wall, nothing on the table
+    novel = novelty_pixels(_grid([(0, 5), (1, 5)]), id_map.shape)
+    assert propose_regions(frame0, id_map, novel, CFG) == []
+    frame0, id_map = _table_scene()
+    frame0[10:14, 20:26] = (70, 40, 90)                             # a short object on the table under the same
+    novel = novelty_pixels(_grid([(0, 2), (0, 3), (1, 2), (1, 3)]), id_map.shape)   # novel wall patches
+    regions = propose_regions(frame0, id_map, novel, CFG)
+    assert len(regions) == 1 and _box(regions[0]) == [20, 10, 26, 14]
+
+
+def _box(mask: np.ndarray) -> list[int]:
+    ys, xs = np.nonzero(mask)
+    return [int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1]
