@@ -42,12 +42,37 @@ def bind_replica_grpc_to_node_ip() -> None:
     replica.add_port_to_grpc_server = add_port
 
 
+class PicklableBodies:
+    """Pure ASGI middleware for a replica behind Serve's proxy. Serve pickles every ASGI message a replica sends,
+    to carry it to the proxy, and a memoryview does not pickle: the binary tensor bodies stream as views of the
+    arrays (shared.wire.chunks), so a stage answered binary failed there (`cannot pickle memoryview objects`, the
+    gateway escalating). A body that is a view becomes bytes here: the one copy that pickling makes anyway."""
+
+    def __init__(self, app) -> None:
+        self.app = app
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+
+        async def send_picklable(message) -> None:
+            body = message.get("body")
+            if isinstance(body, memoryview):
+                message = {**message, "body": body.tobytes()}
+            await send(message)
+
+        await self.app(scope, receive, send_picklable)
+
+
 def build_app(spec: ServiceSpec):
-    """The service's FastAPI app, from its registry factory and this process's settings."""
+    """The service's FastAPI app, from its registry factory and this process's settings, its answers picklable."""
     from shared.settings import Settings
 
     module, function = spec.factory.split(":", 1)
-    return getattr(importlib.import_module(module), function)(Settings())
+    app = getattr(importlib.import_module(module), function)(Settings())
+    app.add_middleware(PicklableBodies)  # outermost: it sees what the app's own middleware sends
+    return app
 
 
 def deployment(name: str, **options):

@@ -25,10 +25,6 @@ applications:
     args: {service: gateway}
     runtime_env:
       env_vars:
-        # JSON bodies between the gateway and the stages behind Serve's proxy: binary tensor bodies
-        # (shared/wire.py) failed there (the stage answered an error, the request escalated; not yet
-        # diagnosed), while the same stack over JSON gives the local processes' decision
-        REOI_STAGE_ENCODING: json
         REOI_API_KEYS_FILE: /run/secrets/api_keys
         REOI_SERVICE_TOKEN_FILE: /run/secrets/service_token
         REOI_WORLD_MODEL_URL: http://127.0.0.1:8000/world_model
