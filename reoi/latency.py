@@ -1,11 +1,13 @@
 """`reoi bench-latency`: how fast one `/v1/select` answers, under load too, and what each hop carries.
 
     reoi bench-latency [--repeats 20] [--plans 8] [--steps 8] [--mode reoi] [--encodings json,binary]
-                       [--concurrency 1,4,8] [--calls 4] [--engine local] [--env KEY=VALUE ...] [--json out.json]
+                       [--concurrency 1,4,8] [--calls 4] [--engine local[,ray]] [--env KEY=VALUE ...] [--json out.json]
 
 http:        the stack on an engine (reoi.load.ENGINES; `local`: the six processes of reoi.stack.Stack on
-             free loopback ports), timed around the robot's POST, once per stage encoding
-             (REOI_STAGE_ENCODING: json = base64 tensors, binary = shared.wire bodies); `http` is the last one.
+             free loopback ports; `ray`: Ray Serve on a local two-node cluster), timed around the robot's POST,
+             once per stage encoding on the first engine (REOI_STAGE_ENCODING: json = base64 tensors, binary =
+             shared.wire bodies); `http` is the last one. Further engines (`--engine local,ray`) run with the last
+             encoding and the same robots: `engines` in the JSON, a table of them.
 in-process:  ReoiFlow over gateway.local.LocalStages: the same backends called directly, no HTTP and
              no encoding between stages (what "calling the same stages in one process" costs).
 payload:     request and answer bytes of every stage call of one request, in both encodings (reoi.payload).
@@ -214,7 +216,8 @@ def bench_latency(
     encodings: str = typer.Option("binary", help="stage encodings to time over HTTP, one stack each: json,binary"),
     concurrency: Optional[str] = typer.Option(None, help="also load the stack with this many robots at once: 1,4,8"),
     calls: int = typer.Option(4, min=1, help="--concurrency: requests each robot sends, one after another"),
-    engine: str = typer.Option("local", help="what runs the stack: local (reoi.load.ENGINES)"),
+    engine: str = typer.Option("local", help="what runs the stack: local, ray (the `ray` extra), or a comma list "
+                               "(local,ray) to compare them in the same run (reoi.load.ENGINES)"),
     env: list[str] = typer.Option([], "--env", help="KEY=VALUE for the stack's processes (repeatable), e.g. "
                                   "REOI_GATEWAY_MAX_QUEUE=16 for a concurrency run past the admission limits"),
     json_out: Optional[Path] = typer.Option(None, "--json", help="also write the figures here"),
@@ -225,8 +228,7 @@ def bench_latency(
     from reoi.demo import DEMO_SEED, make_scene
     from reoi.load import ENGINES, parse_env, parse_levels
 
-    if engine not in ENGINES:
-        raise typer.BadParameter(f"unknown engine {engine!r}; known: {', '.join(ENGINES)}", param_hint="--engine")
+    engines = _split(engine, tuple(ENGINES), "--engine")
     wanted = _split(encodings, ENCODINGS, "--encodings")
     try:
         levels, extra_env = (parse_levels(concurrency) if concurrency else []), parse_env(env)
@@ -237,18 +239,43 @@ def bench_latency(
     with console.status("in process ..."):
         local, hops = bench_in_process(body, repeats)
     by_encoding, load, memory = {}, [], {}
-    for n, encoding in enumerate(wanted):
+    for n, encoding in enumerate(wanted):  # every encoding on the first engine
         last = n == len(wanted) - 1
-        with console.status(f"over HTTP ({engine}, {encoding} stage bodies) ..."):
+        with console.status(f"over HTTP ({engines[0]}, {encoding} stage bodies) ..."):
             by_encoding[encoding], memory, found = bench_http(
-                body, repeats, Path(tempfile.mkdtemp(prefix="reoi-latency-")), engine, encoding, extra_env,
+                body, repeats, Path(tempfile.mkdtemp(prefix="reoi-latency-")), engines[0], encoding, extra_env,
                 levels if last else [], calls)
         load = found or load
-    figures = report(console, mode, plans, steps, repeats, engine, local, by_encoding, hops, load, memory)
+    by_engine = {engines[0]: {"http": by_encoding[wanted[-1]], "concurrency": load, "rss_bytes": memory}}
+    for other in engines[1:]:  # the others with the last encoding, the same calls and robots
+        with console.status(f"over HTTP ({other}, {wanted[-1]} stage bodies) ..."):
+            http, rss, found = bench_http(body, repeats, Path(tempfile.mkdtemp(prefix="reoi-latency-")), other,
+                                          wanted[-1], extra_env, levels, calls)
+        by_engine[other] = {"http": http, "concurrency": found, "rss_bytes": rss}
+    figures = report(console, mode, plans, steps, repeats, engines[0], local, by_encoding, hops, load, memory)
+    if len(by_engine) > 1:
+        figures["engines"] = engine_table(console, by_engine, local)
     figures["env"] = extra_env
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(figures, indent=1) + "\n")
+
+
+def engine_table(console, by_engine: dict[str, dict], local: dict) -> dict:
+    """Print one row per engine (p50, overhead over in process, throughput per robot count, CPU, memory); -> the
+    `engines` JSON: per engine its http figures, concurrency entries and resident bytes."""
+    from rich.table import Table
+
+    table = Table(title="engines (same request, same stage encoding)")
+    for col in ("engine", "p50 ms", "over in process", "answers/s by robots", "CPU ms/request", "memory GiB"):
+        table.add_column(col)
+    for name, run in by_engine.items():
+        http = run["http"]
+        rates = ", ".join(f"{row['clients']}: {row['throughput_rps']}" for row in run["concurrency"]) or "-"
+        table.add_row(name, str(http["p50_ms"]), f"{http['p50_ms'] / local['p50_ms'] - 1:+.1%}", rates,
+                      str(http.get("stack_cpu_ms_per_request")), f"{sum(run['rss_bytes'].values()) / 2**30:.2f}")
+    console.print(table)
+    return by_engine
 
 
 def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str, local: dict, by_encoding: dict,

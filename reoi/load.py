@@ -1,8 +1,9 @@
 """What `reoi bench-latency` runs the stack on (engines) and how it loads it (concurrent clients).
 
 An engine is a context manager `(out_dir, env) -> Engine`: the gateway's URL, the robot's headers and
-the pid of every process (for their resident memory). `local` is the six processes of reoi.stack.Stack
-on free loopback ports; another engine (Ray Serve) is one more entry in ENGINES.
+the pid of every process (for their resident memory and CPU). `local` is the six processes of reoi.stack.Stack
+on free loopback ports; `ray` the same services as Ray Serve deployments on a local two-node cluster
+(reoi.ray_stack, the `ray` extra), its pids those of the replicas.
 
 `run_concurrency` keeps `clients` robots posting one body each, one request after another, `calls`
 times each, and reports throughput and latency of the 200 answers and the count of every status: the
@@ -42,7 +43,44 @@ def local_engine(out: Path, env: dict[str, str]) -> Iterator[Engine]:
                      {name: svc.process.pid for name, svc in stack.services.items() if svc.process})
 
 
-ENGINES: dict[str, Callable[[Path, dict[str, str]], AbstractContextManager[Engine]]] = {"local": local_engine}
+def replica_pids(actors: dict[str, dict]) -> dict[str, int]:
+    """Ray's actor table (ray._private.state.actors()) -> {deployment: pid} of each live Serve replica (a second
+    replica of one deployment is `name#2`, and so on)."""
+    from reoi.ray_stack import replica_deployment
+
+    pids: dict[str, int] = {}
+    for actor in sorted(actors.values(), key=lambda a: a.get("Name") or ""):
+        name = replica_deployment(actor.get("Name") or "")
+        if name is None or actor.get("State") != "ALIVE" or not actor.get("Pid"):
+            continue
+        key, n = name, 1
+        while key in pids:
+            n += 1
+            key = f"{name}#{n}"
+        pids[key] = int(actor["Pid"])
+    return pids
+
+
+@contextmanager
+def ray_engine(out: Path, env: dict[str, str]) -> Iterator[Engine]:
+    """The services as Ray Serve deployments on a local two-node cluster (reoi.ray_stack.start_ray_stack, every
+    process on 127.0.0.1), `env` added to every replica's."""
+    try:
+        import ray  # noqa: F401
+        from ray._private import state
+    except ImportError:
+        raise RuntimeError("the ray engine needs the `ray` extra: pip install -e '.[ray]'") from None
+    from reoi.ray_stack import start_ray_stack
+
+    stack = start_ray_stack(nodes=2, env={"REOI_RECORD_DIR": str(out / "decisions"), "REOI_STAGE_TIMEOUT_S": "120", **env})
+    try:
+        yield Engine(stack.urls["gateway"], stack.robot_headers, replica_pids(state.actors()))
+    finally:
+        stack.stop()
+
+
+ENGINES: dict[str, Callable[[Path, dict[str, str]], AbstractContextManager[Engine]]] = {
+    "local": local_engine, "ray": ray_engine}
 
 
 class Poster(Protocol):

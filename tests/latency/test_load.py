@@ -93,10 +93,10 @@ def test_payload_sizes_cover_every_stage_call_in_both_encodings():
     assert total["binary"] < total["json"]
 
 
-def test_the_engine_option_knows_local_and_names_the_choices():
-    assert list(ENGINES) == ["local"]
-    result = CliRunner().invoke(app, ["bench-latency", "--engine", "ray", "--repeats", "1"])
-    assert result.exit_code == 2 and "local" in result.output
+def test_the_engine_option_knows_local_and_ray_and_names_the_choices():
+    assert list(ENGINES) == ["local", "ray"]
+    result = CliRunner().invoke(app, ["bench-latency", "--engine", "local,kubernetes", "--repeats", "1"])
+    assert result.exit_code == 2 and "local, ray" in result.output
     result = CliRunner().invoke(app, ["bench-latency", "--encodings", "xml", "--repeats", "1"])
     assert result.exit_code == 2 and "json, binary" in result.output
 
@@ -160,3 +160,16 @@ def test_the_report_states_the_cpu_ceiling_of_concurrent_robots():
     cores = os.cpu_count() or 1
     assert f"{cores * 700 / 950:.2f}x one robot" in text and "rollout_plans 380" in text
     assert figures["http"]["stack_cpu_ms_per_request"] == 950.0
+
+
+def test_the_ray_engine_finds_each_live_replica_pid():
+    from reoi.load import replica_pids
+
+    actors = {
+        "a": {"Name": "SERVE_REPLICA::gateway#gateway#x1", "State": "ALIVE", "Pid": 11},
+        "b": {"Name": "SERVE_REPLICA::depth#depth#y1", "State": "ALIVE", "Pid": 12},
+        "c": {"Name": "SERVE_REPLICA::depth#depth#y2", "State": "ALIVE", "Pid": 13},
+        "d": {"Name": "SERVE_REPLICA::verifier#verifier#z1", "State": "DEAD", "Pid": 14},
+        "e": {"Name": "SERVE_CONTROLLER_ACTOR", "State": "ALIVE", "Pid": 15},
+    }
+    assert replica_pids(actors) == {"depth": 12, "depth#2": 13, "gateway": 11}
