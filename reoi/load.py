@@ -46,18 +46,12 @@ def local_engine(out: Path, env: dict[str, str]) -> Iterator[Engine]:
 def replica_pids(actors: dict[str, dict]) -> dict[str, int]:
     """Ray's actor table (ray._private.state.actors()) -> {deployment: pid} of each live Serve replica (a second
     replica of one deployment is `name#2`, and so on)."""
-    from reoi.ray_stack import replica_deployment
+    from reoi.ray_stack import live_replicas
 
     pids: dict[str, int] = {}
-    for actor in sorted(actors.values(), key=lambda a: a.get("Name") or ""):
-        name = replica_deployment(actor.get("Name") or "")
-        if name is None or actor.get("State") != "ALIVE" or not actor.get("Pid"):
-            continue
-        key, n = name, 1
-        while key in pids:
-            n += 1
-            key = f"{name}#{n}"
-        pids[key] = int(actor["Pid"])
+    for name, live in live_replicas(actors).items():
+        with_pid = [int(actor["Pid"]) for _, actor in live if actor.get("Pid")]
+        pids.update({name if n == 0 else f"{name}#{n + 1}": pid for n, pid in enumerate(with_pid)})
     return pids
 
 

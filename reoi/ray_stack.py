@@ -51,6 +51,17 @@ def replica_deployment(actor_name: str) -> str | None:
     return parts[1] if len(parts) >= 2 else None
 
 
+def live_replicas(actors: dict[str, dict]) -> dict[str, list[tuple[str, dict]]]:
+    """Ray's actor table (ray._private.state.actors()) -> per deployment its live Serve replicas, (actor id, entry)
+    in actor-name order."""
+    out: dict[str, list[tuple[str, dict]]] = {}
+    for actor_id, actor in sorted(actors.items(), key=lambda item: item[1].get("Name") or ""):
+        name = replica_deployment(actor.get("Name") or "")
+        if name is not None and actor.get("State") == "ALIVE":
+            out.setdefault(name, []).append((actor_id, actor))
+    return out
+
+
 def cluster_status() -> dict:
     """Of the cluster this driver is connected to: `nodes` (id, alive, address, CPU/GPU) and per deployment
     Serve's status, its replica counts by state and each live replica's actor id and node id."""
@@ -61,12 +72,9 @@ def cluster_status() -> dict:
     nodes = [{"node_id": n["NodeID"], "alive": bool(n["Alive"]), "address": n["NodeManagerAddress"],
               "cpus": n.get("Resources", {}).get("CPU", 0), "gpus": n.get("Resources", {}).get("GPU", 0)}
              for n in ray.nodes()]
-    replicas: dict[str, list[dict]] = {}
-    for actor_id, actor in state.actors().items():
-        name = replica_deployment(actor.get("Name") or "")
-        if name is not None and actor.get("State") == "ALIVE":
-            replicas.setdefault(name, []).append(
-                {"actor_id": actor_id, "actor_name": actor["Name"], "node_id": actor["Address"]["NodeID"]})
+    replicas = {name: [{"actor_id": actor_id, "actor_name": actor["Name"], "node_id": actor["Address"]["NodeID"]}
+                       for actor_id, actor in live]
+                for name, live in live_replicas(state.actors()).items()}
     apps = {}
     for app_name, app in serve.status().applications.items():
         for dep_name, dep in app.deployments.items():

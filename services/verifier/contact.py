@@ -115,6 +115,19 @@ def centroid(mask: np.ndarray) -> tuple[float, float] | None:
     return float(xs.mean()), float(ys.mean())
 
 
+def moved_from_start(target: np.ndarray, start: tuple[float, float] | None, cfg: GeometryConfig) -> bool:
+    """The target's centroid lies carry_shift_px or more from `start` (x,y px, where it was first seen; None: not
+    seen yet, so not moved)."""
+    here = centroid(target)
+    return start is not None and here is not None and bool(np.hypot(here[0] - start[0], here[1] - start[1])
+                                                           >= cfg.carry_shift_px)
+
+
+def grip_pixels(target: np.ndarray, robot: np.ndarray, cfg: GeometryConfig) -> np.ndarray:
+    """H,W bool: the robot pixels within touch_px + 1 of the target (the gripper on it)."""
+    return robot & (cv2.dilate(target.astype(np.uint8), _kernel(cfg.touch_px + 1)) > 0)
+
+
 def is_carried(
     target: np.ndarray, robot: np.ndarray, depth: np.ndarray, support: np.ndarray,
     start: tuple[float, float] | None, cfg: GeometryConfig,
@@ -124,14 +137,13 @@ def is_carried(
     (`start`, x,y px) by carry_shift_px or no longer rests on the support (board)."""
     if target.sum() < cfg.min_target_px or not robot.any():
         return False
-    grip = robot & (cv2.dilate(target.astype(np.uint8), _kernel(cfg.touch_px + 1)) > 0)
+    grip = grip_pixels(target, robot, cfg)
     if not grip.any():
         return False
     rim = target & (cv2.dilate(grip.astype(np.uint8), _kernel(cfg.touch_px + 1)) > 0)
     if abs(float(np.median(depth[grip])) - float(np.median(depth[rim]))) > cfg.carry_depth_m:
         return False
-    here = centroid(target)
-    if start is not None and here is not None and np.hypot(here[0] - start[0], here[1] - start[1]) >= cfg.carry_shift_px:
+    if moved_from_start(target, start, cfg):
         return True
     ring = (cv2.dilate(target.astype(np.uint8), _kernel(2)) > 0) & ~target & ~robot
     return bool(ring.any()) and float(support[ring].mean()) < cfg.carry_support_frac
@@ -144,12 +156,9 @@ def grip_depth(
     depth over its pixels within touch_px + 1 of the target, when the target is visible, at least min_contact_px robot
     pixels touch it and it moved carry_shift_px from where it was first seen (`start`); else None. A target moved from
     its start with the robot on it is carried, and the robot's depth there is the one to trust (cfg.carry_in_grip)."""
-    if start is None or target.sum() < cfg.min_target_px or not robot.any():
+    if target.sum() < cfg.min_target_px or not robot.any() or not moved_from_start(target, start, cfg):
         return None
-    here = centroid(target)
-    if here is None or np.hypot(here[0] - start[0], here[1] - start[1]) < cfg.carry_shift_px:
-        return None
-    grip = robot & (cv2.dilate(target.astype(np.uint8), _kernel(cfg.touch_px + 1)) > 0)
+    grip = grip_pixels(target, robot, cfg)
     if int(grip.sum()) < cfg.min_contact_px:
         return None
     return float(np.median(depth[grip]))

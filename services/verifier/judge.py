@@ -27,7 +27,8 @@ import numpy as np
 
 from services.verifier.config import COLLIDER_LABELS, GeometryConfig
 from services.verifier.contact import (
-    Contact, centroid, contact, grip_depth, gripper_near, is_carried, sweep, target_in_goal, touched_share,
+    Contact, centroid, contact, grip_depth, gripper_near, is_carried, moved_from_start, sweep, target_in_goal,
+    touched_share,
 )
 from shared.contracts import Instance, PlanVerdict
 
@@ -207,7 +208,7 @@ def judge_plan(
         # a target carried before, moved from its start and no longer held: the world model lost the grip between
         # two frames (or drew the release early); its path there is swept like a carried one's (loose_target)
         loose = (cfg.loose_target and carrying and not carried and target.sum() >= cfg.min_target_px
-                 and start is not None and np.hypot(*np.subtract(centroid(target), start)) >= cfg.carry_shift_px)
+                 and moved_from_start(target, start, cfg))
         who = "robot (carrying the target)" if carried else ("robot (the target it no longer holds)" if loose else "robot")
         colliders = [(f"{i.name} #{i.id}", (ids == i.id) & obstacles[t], d) for i in insts if i.label in COLLIDER_LABELS]
         colliders += [(f"distractor #{s.id}", s.mask, s.depth) for s in statics]

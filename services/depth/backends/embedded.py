@@ -73,7 +73,7 @@ class EmbeddedDepth(DepthBackend):
         passes = max(1, len(images) // self.chunk) if self.chunk else 1
         with self._torch.inference_mode():
             parts = upload(images, self.device).tensor_split(passes)
-            threads = min(self.pass_threads, passes) if self._pool else 1
+            threads = min(self.pass_threads, passes)  # 1 without a pool
             shares = [range(n, passes, threads) for n in range(threads)]  # pass i on thread i % threads
             later = [submit(self._pool, self._predict, parts, share) for share in shares[1:]]
             depth = self._predict(parts, shares[0])
