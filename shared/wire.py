@@ -94,16 +94,21 @@ def decode(body: bytes | bytearray | memoryview) -> dict:
     data = view[start + _pad(start):]
     if not isinstance(header, dict):
         raise TensorDecodeError("body", "the header is not a JSON object")
-    return _resolve(header, data, "")
+    return _resolve(header, data, ())
 
 
-def _resolve(node: Any, data: memoryview, field: str) -> Any:
+def _resolve(node: Any, data: memoryview, path: tuple) -> Any:
+    """`node` with every tensor reference replaced by its Tensor, in place. Only containers are visited (a header
+    of hundreds of instances is mostly scalars), and a field's dotted name is only written for a bad tensor."""
     if isinstance(node, dict):
         if "buffer" in node and set(node) <= _TENSOR_KEYS:
-            return _tensor(node, data, field or "body")
-        return {k: _resolve(v, data, f"{field}.{k}" if field else str(k)) for k, v in node.items()}
-    if isinstance(node, list):
-        return [_resolve(v, data, f"{field}.{i}" if field else str(i)) for i, v in enumerate(node)]
+            return _tensor(node, data, ".".join(map(str, path)) or "body")
+        items = node.items()
+    else:
+        items = enumerate(node)
+    for key, value in items:
+        if isinstance(value, (dict, list)):
+            node[key] = _resolve(value, data, (*path, key))
     return node
 
 
