@@ -6,6 +6,8 @@ agree; once they do, the answer is kept for RECHECK_S seconds (a stage replaced 
 is found at the next probe after that). While any stage disagrees or cannot be read, /readyz is 503
 and names the stage and the difference. What the stages said they run (`stage_models`: backend, model
 and precision per service) is kept in `app.state.stage_models`, and every decision record carries it.
+Whether the verifier reads the frames' pixels (its info lists `frames` among its inputs) is kept in
+`app.state.verifier_reads_frames`: until a ready verifier says it does not, the gateway sends them.
 """
 
 from __future__ import annotations
@@ -34,7 +36,8 @@ async def stage_report(app: FastAPI) -> dict[str, str]:
     what the stages that answered and are ready run (`stage_model`)."""
     stages, mine = app.state.backend, app.state.spec.info()
     report, models = {}, {}
-    for service, theirs in (await stages.stage_infos()).items():
+    infos = await stages.stage_infos()
+    for service, theirs in infos.items():
         if isinstance(theirs, str):
             report[service] = theirs
         else:
@@ -43,7 +46,16 @@ async def stage_report(app: FastAPI) -> dict[str, str]:
             if theirs.ready:                 # a stage still loading names no backend yet
                 models[service] = stage_model(theirs)
     app.state.stage_models = models
+    app.state.verifier_reads_frames = reads_frames(infos.get("verifier"))
     return report
+
+
+def reads_frames(info: ServiceInfo | str | None) -> bool:
+    """Whether a verifier wants the frames in its verify requests: False only when it is ready and its info leaves
+    `frames` out of its inputs (a backend that judges the layers alone)."""
+    if not isinstance(info, ServiceInfo) or not info.ready:
+        return True
+    return any(tensor.name == "frames" for tensor in info.inputs)
 
 
 async def stage_agreement(app: FastAPI) -> str | None:

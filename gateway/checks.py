@@ -15,7 +15,7 @@ import numpy as np
 
 from shared.client import StageError
 from shared.contracts import DistractorScore, Instance, VerifyResponse
-from shared.tensors import Tensor, TensorDecodeError, expect_shape
+from shared.tensors import Tensor, TensorDecodeError, expect_ids, expect_shape
 
 
 class Implausible(StageError):
@@ -66,6 +66,16 @@ def decode(stage: str, tensor: Tensor | None, field: str, shape: tuple, dtype: s
     if array.dtype.kind == "f" and not np.isfinite(array).all():
         raise implausible(stage, f"{field} has non-finite values")
     return array
+
+
+def decode_ids(stage: str, tensor: Tensor | None, field: str, shape: tuple) -> np.ndarray:
+    """A response's id maps (any of shared.tensors.ID_DTYPES) as int32, checked against `shape`."""
+    if tensor is None:
+        raise inconsistent(stage, f"{field} is missing")
+    try:
+        return expect_ids(tensor.to_numpy(field), field, shape)
+    except TensorDecodeError as exc:
+        raise inconsistent(stage, str(exc)) from None
 
 
 def instance_lists(stage: str, instances: list[list[Instance]], count: int, id_maps: np.ndarray) -> None:
@@ -146,7 +156,7 @@ def merge_regions(stage: str, answer, id_map: np.ndarray, instances: list[Instan
         if answer.region_instances:
             raise inconsistent(stage, "region_instances without regions")
         return id_map, instances
-    regions = decode(stage, answer.regions, "regions", id_map.shape, "int32")
+    regions = decode_ids(stage, answer.regions, "regions", id_map.shape)
     added = {inst.id: inst for inst in answer.region_instances}
     taken = {inst.id for inst in instances}
     present = set(np.unique(regions[regions > 0]).tolist())

@@ -40,7 +40,7 @@ from shared.contracts import (
 from shared.logs import current_request_id, new_request_id
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
-from shared.tensors import encode_array, encode_png
+from shared.tensors import encode_array, encode_ids, encode_png
 
 log = logging.getLogger("reoi.gateway.flow")
 ALWAYS_NEEDED = ("world_model", "segmentation", "depth", "verifier")  # inpainting: only when a distractor is found
@@ -75,8 +75,9 @@ def _png_frames(frames: np.ndarray) -> list[list[str]]:
 
 
 class ReoiFlow:
-    def __init__(self, stages: Stages, settings: Settings, spec: TaskSpec | None = None):
+    def __init__(self, stages: Stages, settings: Settings, spec: TaskSpec | None = None, verify_frames: bool = True):
         self.stages = stages
+        self.verify_frames = verify_frames  # False: the verifier judges layers alone (gateway.agreement.reads_frames)
         self.settings = settings
         self.spec = spec or spec_of(settings)
         self.imaginer = Imaginer(stages, settings, self.spec)
@@ -96,7 +97,7 @@ class ReoiFlow:
                 check(ALWAYS_NEEDED)  # an open breaker escalates before any stage is called
             imagined = await self.imaginer.imagine(observation, plans, request.proprio, safety, request.mode, run)
             verify = await asyncio.to_thread(
-                self._verify_request, request.instruction or self.spec.instruction, imagined)
+                self._verify_request, request.instruction or self.spec.instruction, imagined, self.verify_frames)
             answer = await run.timed("verify", self.stages.verify(verify))
             answer = checks.verdicts("verifier", answer, plans=plans.shape[0], steps=plans.shape[1])
             if imagined.trust is not None:  # the TrustRegion baseline: untrusted plans are rejected
@@ -139,9 +140,10 @@ class ReoiFlow:
         )
 
     @staticmethod
-    def _verify_request(instruction: str, imagined: Imagination) -> VerifyRequest:
+    def _verify_request(instruction: str, imagined: Imagination, frames: bool = True) -> VerifyRequest:
         return VerifyRequest(
-            instruction=instruction, frames=encode_array(imagined.frames), id_maps=encode_array(imagined.id_maps),
+            instruction=instruction, frames=encode_array(imagined.frames) if frames else None,
+            id_maps=encode_ids(imagined.id_maps),
             instances=imagined.instances, depth=encode_array(imagined.depth),
             static_layers=[
                 StaticLayer(id=layer.id, label=layer.label, mask=encode_array(layer.mask.astype(np.uint8)),

@@ -37,7 +37,7 @@ from shared.contracts import (
 )
 from shared.settings import Settings
 from shared.spec import TaskSpec, spec_of
-from shared.tensors import encode_array
+from shared.tensors import encode_array, encode_ids
 
 OBSTACLE_LABEL = "object"   # observed instances of this label are static obstacles (shared.constants.LABELS)
 # the timings key of the stage call being awaited (Run.timed); worker threads see it too (asyncio.to_thread copies
@@ -91,7 +91,7 @@ class Imaginer:
         steps = len(safety_plan)
         safety_frames = self._frames(
             checks.decode("world_model", rollout.frames, "frames", (1, steps, h, w, 3), "uint8"))[0]
-        id_map = checks.decode("segmentation", segmented.id_maps, "id_maps", (1, h, w), "int32")
+        id_map = checks.decode_ids("segmentation", segmented.id_maps, "id_maps", (1, h, w))
         checks.instance_lists("segmentation", segmented.instances, 1, id_map)
         id_map, instances = id_map[0], segmented.instances[0]
         obs_depth = self._depth(checks.decode("depth", depth.depth, "depth", (1, h, w), "float32"))[0]
@@ -102,7 +102,7 @@ class Imaginer:
 
         k = min(self.settings.distractor_frame_k, steps)
         flagged = await run.timed("distractors", self.stages.distractors(DistractorRequest(
-            frame0=encode_array(observation), frame_k=encode_array(safety_frames[k - 1]), id_map=encode_array(id_map),
+            frame0=encode_array(observation), frame_k=encode_array(safety_frames[k - 1]), id_map=encode_ids(id_map),
             instances=instances, overlay=(segmented.overlays or [None])[0], k=k, novelty=novelty,
         )))
         id_map, instances = checks.merge_regions("verifier", flagged, id_map, instances)   # novel regions, if any

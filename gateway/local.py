@@ -55,7 +55,7 @@ def local_info(service: str, backend: Any, spec: TaskSpec) -> ServiceInfo:
     """The ServiceInfo of `service`'s app (services.<service>.app.info_io) for a backend loaded in this process."""
     return service_info(service, True, getattr(backend, "name", None), getattr(backend, "model", None),
                         getattr(backend, "precision", None), importlib.import_module(f"services.{service}.app").info_io,
-                        spec)
+                        spec, backend)
 
 
 class LocalStages:

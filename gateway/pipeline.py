@@ -83,7 +83,7 @@ def rollout_frames(answer, n: int, t: int, h: int, w: int, trust: bool, min_std:
 def checked_layers(segmented, depth, n: int, t: int, h: int, w: int, settings) -> tuple[np.ndarray, list, np.ndarray]:
     """The segment and depth answers of n*T frames -> (id_maps n,T,H,W int32, n x T instance lists, depth n,T,H,W),
     checked against the request."""
-    id_maps = checks.decode("segmentation", segmented.id_maps, "id_maps", (n * t, h, w), "int32")
+    id_maps = checks.decode_ids("segmentation", segmented.id_maps, "id_maps", (n * t, h, w))
     checks.instance_lists("segmentation", segmented.instances, n * t, id_maps)
     depths = checks.decode("depth", depth.depth, "depth", (n * t, h, w), "float32")
     depths = checks.depth_range("depth", depths, settings.depth_min_m, settings.depth_max_m)

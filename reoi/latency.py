@@ -169,11 +169,15 @@ def cpu_timed_stages(settings):
 
 
 def _in_process_flow():
+    """The in-process flow, sending the verifier what a gateway would after reading its info (frames or not)."""
+    from gateway.agreement import reads_frames
     from gateway.flow import ReoiFlow
     from shared.settings import Settings
 
     settings = Settings()
-    return ReoiFlow(cpu_timed_stages(settings), settings), settings
+    stages = cpu_timed_stages(settings)
+    frames = reads_frames(asyncio.run(stages.stage_infos()).get("verifier"))
+    return ReoiFlow(stages, settings, verify_frames=frames), settings
 
 
 def bench_in_process(body: dict, repeats: int) -> tuple[dict, list[dict]]:
@@ -196,7 +200,7 @@ def bench_in_process(body: dict, repeats: int) -> tuple[dict, list[dict]]:
     figures = summarize(times, timings)
     figures["stages_cpu_ms"] = {k: round(statistics.median(c.get(k, 0.0) for c in cpu), 1) for k in cpu[0]}
     sizing = SizingStages(flow.stages)
-    asyncio.run(ReoiFlow(sizing, settings).select(request))
+    asyncio.run(ReoiFlow(sizing, settings, verify_frames=flow.verify_frames).select(request))
     return figures, sizing.hops
 
 

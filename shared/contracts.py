@@ -17,7 +17,9 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 from shared.constants import LABELS
-from shared.tensors import Tensor
+from shared.tensors import ID_DTYPES_DOC, Tensor
+
+IDS = f"ids in {ID_DTYPES_DOC}"  # how an id map travels (shared.tensors.encode_ids)
 
 Label = Literal[LABELS]  # type: ignore[valid-type]
 Mode = Literal["reoi", "direct", "trust_region"]
@@ -94,7 +96,8 @@ class Readiness(BaseModel):
 
 class TensorInfo(BaseModel):
     name: str = Field(description="the request or response field")
-    datatype: str = Field(description="numpy dtype of the array (uint8, int32, float32), or png for a base64 image")
+    datatype: str = Field(description="numpy dtype of the array (uint8, int32, float32), several joined by | where any is "
+                          "accepted (id maps: uint8|int16|int32), or png for a base64 image")
     shape: list[int] = Field(description="dimensions in elements, outermost first, -1 where one varies from request to request")
     description: str = Field("", description="what the array holds, with units")
 
@@ -199,7 +202,7 @@ class SegmentRequest(BaseModel):
 
 
 class SegmentResponse(BaseModel):
-    id_maps: Tensor = Field(description="N,H,W int32: instance id per pixel, 0 = table/background")
+    id_maps: Tensor = Field(description=f"N,H,W {IDS}: instance id per pixel, 0 = table/background")
     instances: list[list[Instance]] = Field(description="per image: the instances of its id map")
     overlays: list[str] | None = Field(None, description="per image: base64 PNG with numbered masks")
     backend: str = Field(description="the backend that answered")
@@ -223,7 +226,7 @@ class InpaintResponse(BaseModel):
 
 class DepthRequest(BaseModel):
     images: Tensor = Field(description="N,H,W,3 uint8")
-    id_maps: Tensor | None = Field(None, description="N,H,W int32: if given, also return each instance's median depth")
+    id_maps: Tensor | None = Field(None, description=f"N,H,W {IDS}: if given, also return each instance's median depth")
 
 
 class InstanceDepth(BaseModel):
@@ -244,7 +247,7 @@ class DepthResponse(BaseModel):
 class DistractorRequest(BaseModel):
     frame0: Tensor = Field(description="H,W,3 uint8: the observation (rollout frame 0)")
     frame_k: Tensor = Field(description="H,W,3 uint8: the k-th predicted frame of the safety-check rollout")
-    id_map: Tensor = Field(description="H,W int32: segmentation of frame0")
+    id_map: Tensor = Field(description=f"H,W {IDS}: segmentation of frame0")
     instances: list[Instance] = Field(description="the instances of id_map")
     overlay: str | None = Field(None, description="base64 PNG numbered mask overlay (for VLM backends)")
     k: int = Field(5, ge=1, description="which rollout step frame_k is (1-based)")
@@ -263,7 +266,7 @@ class DistractorResponse(BaseModel):
     distractor_ids: list[int] = Field(description="flagged ids: of the request's instances or of region_instances")
     scores: list[DistractorScore] = Field(description="one per candidate instance")
     backend: str = Field(description="the backend that answered")
-    regions: Tensor | None = Field(None, description="H,W int32: novel regions the segmentation gave no instance of "
+    regions: Tensor | None = Field(None, description=f"H,W {IDS}: novel regions the segmentation gave no instance of "
                                    "their own (over background or known instances, never over an `object` one), "
                                    "ids of region_instances, 0 elsewhere")
     region_instances: list[Instance] = Field([], description="the instances of regions (label object), all flagged")
@@ -282,8 +285,10 @@ class StaticLayer(BaseModel):
 
 class VerifyRequest(BaseModel):
     instruction: str = Field(min_length=1, max_length=2000, description="the task in words")
-    frames: Tensor = Field(description="K,T,H,W,3 uint8: the frames to judge (composited in reoi mode)")
-    id_maps: Tensor = Field(description="K,T,H,W int32: layers of each predicted frame (before compositing)")
+    frames: Tensor | None = Field(None, description="K,T,H,W,3 uint8: the frames to judge (composited in reoi mode); "
+                                  "only for a verifier whose GET /v1/info lists `frames` among its inputs (it reads "
+                                  "pixels: a VLM, the push rule), a 422 naming `frames` there when missing")
+    id_maps: Tensor = Field(description=f"K,T,H,W {IDS}: layers of each predicted frame (before compositing)")
     instances: list[list[list[Instance]]] = Field(description="K x T lists of the instances in id_maps")
     depth: Tensor = Field(description="K,T,H,W float32: depth of each predicted frame (before compositing)")
     static_layers: list[StaticLayer] = Field([], description="object layers present in every frame (reinserted "

@@ -48,7 +48,7 @@ ERROR_RESPONSES: dict[int | str, dict] = {
           "passed / the caller left"},
 }
 # What a service's GET /v1/info lists: (inputs, outputs) of its main operation, for the spec it runs with.
-InfoIO = Callable[[TaskSpec], tuple[list[TensorInfo], list[TensorInfo]]]
+InfoIO = Callable[[TaskSpec, Any], tuple[list[TensorInfo], list[TensorInfo]]]  # (spec, loaded backend or None)
 
 
 class Backend(Protocol):
@@ -130,9 +130,10 @@ def split_model(model: str | None) -> tuple[str | None, str | None]:
 
 
 def service_info(name: str, ready: bool, backend_name: str | None, model: str | None, precision: str | None,
-                 io: InfoIO, spec: TaskSpec) -> ServiceInfo:
-    """GET /v1/info's answer: `io(spec)` gives the service's (inputs, outputs); `model` is 'name@version'."""
-    inputs, outputs = io(spec)
+                 io: InfoIO, spec: TaskSpec, loaded: Any = None) -> ServiceInfo:
+    """GET /v1/info's answer: `io(spec, loaded)` gives the service's (inputs, outputs) for its loaded backend (None
+    while it loads); `model` is 'name@version'."""
+    inputs, outputs = io(spec, loaded)
     model_name, model_version = split_model(model)
     return ServiceInfo(service=name, ready=ready, backend=backend_name, model_name=model_name,
                        model_version=model_version, precision=precision, inputs=inputs, outputs=outputs,
@@ -370,8 +371,9 @@ def create_service_app(
         async def read_info(request: Request) -> ServiceInfo:
             """What this process serves: backend, model, input and output shapes, and the spec it runs with."""
             ready = await readiness(request.app)
-            precision = getattr(getattr(request.app.state, "backend", None), "precision", None)
-            return service_info(name, ready.ready, ready.backend, ready.model, precision, io, spec)
+            backend = getattr(request.app.state, "backend", None)
+            return service_info(name, ready.ready, ready.backend, ready.model, getattr(backend, "precision", None),
+                                io, spec, backend if ready.ready else None)
 
     @app.get("/metrics", tags=["ops"])
     def read_metrics() -> Response:

@@ -120,6 +120,37 @@ def encode_array(array: np.ndarray) -> Tensor:
     return Tensor.holding(array.astype(array.dtype.newbyteorder("="), copy=False), name)
 
 
+# Instance-id maps (0 = background, ids >= 1) travel in the narrowest of these that holds their largest id:
+# a scene of fewer than 256 instances costs a quarter of int32's bytes on every hop. Receivers accept any of
+# them and compute in int32 (`expect_ids`).
+ID_DTYPES = ("uint8", "int16", "int32")
+ID_DTYPES_DOC = "uint8, int16 or int32 (the narrowest that holds the largest id)"
+ID_WIRE_DTYPES = "|".join(ID_DTYPES)  # TensorInfo.datatype of an id map
+
+
+def encode_ids(ids: np.ndarray) -> Tensor:
+    """An id map (any integer dtype, ids >= 0) -> Tensor of the narrowest ID_DTYPES dtype that holds its largest
+    id; ValueError for a negative id or one beyond int32."""
+    ids = np.asarray(ids)
+    if ids.dtype.kind not in "iu":
+        raise ValueError(f"id maps are integers, got {ids.dtype}")
+    top = int(ids.max(initial=0))
+    if ids.size and int(ids.min()) < 0:
+        raise ValueError(f"id maps hold ids >= 0, got {int(ids.min())}")
+    for name in ID_DTYPES:
+        if top <= np.iinfo(name).max:
+            return encode_array(ids.astype(name, copy=False))
+    raise ValueError(f"id {top} does not fit int32")
+
+
+def expect_ids(array: np.ndarray, field: str, shape: tuple) -> np.ndarray:
+    """An id map received as any of ID_DTYPES, checked against `shape` -> int32 (a copy only when narrower);
+    another dtype is a TensorDecodeError naming `field`."""
+    if array.dtype.name not in ID_DTYPES:
+        raise TensorDecodeError(field, f"expected dtype {ID_WIRE_DTYPES}, got {array.dtype}")
+    return expect_shape(array, field, shape).astype(np.int32, copy=False)
+
+
 def expect_shape(array: np.ndarray, field: str, shape: tuple, dtype: str | None = None) -> np.ndarray:
     """Check `array` against `shape` (None = any size) and `dtype`; raise TensorDecodeError naming `field`."""
     if dtype is not None and array.dtype != np.dtype(dtype):

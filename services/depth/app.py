@@ -28,7 +28,7 @@ def estimate_depth(request: DepthRequest, backend: BackendDep, http: Request) ->
     return DepthServing(backend, http.app.state.spec, batcher=getattr(http.app.state, "batcher", None)).estimate(request)
 
 
-def info_io(spec):
+def info_io(spec, backend=None):
     h, w = spec.image_shape
     return ([tensor_info("images", "uint8", [-1, h, w, 3], "N RGB frames")],
             [tensor_info("depth", "float32", [-1, h, w], "metres along the optical axis, larger is farther")])

@@ -15,7 +15,7 @@ from shared.contracts import DepthRequest, DepthResponse, InstanceDepth
 from shared.service import BadInput, check_batch
 from shared.settings import Settings, get_settings
 from shared.spec import TaskSpec, spec_of
-from shared.tensors import encode_array, expect_shape
+from shared.tensors import encode_array, expect_ids, expect_shape
 
 from services.depth.backends.base import DepthBackend
 
@@ -89,7 +89,7 @@ class DepthServing:
             raise BadInput("images", "needs at least one image")
         id_maps = None
         if request.id_maps is not None:
-            id_maps = expect_shape(request.id_maps.to_numpy("id_maps"), "id_maps", images.shape[:3], "int32")
+            id_maps = expect_ids(request.id_maps.to_numpy("id_maps"), "id_maps", images.shape[:3])
         depth = self._estimate(images)
         expect_shape(depth, "depth", images.shape[:3], "float32")  # a backend bug is a 500, not silent
         per_instance = None

@@ -19,7 +19,7 @@ def get_serving(request: Request, backend: Annotated[InpaintingBackend, Depends(
     return InpaintingServing(backend, request.app.state.spec)
 
 
-def info_io(spec):
+def info_io(spec, backend=None):
     h, w = spec.image_shape
     return ([tensor_info("images", "uint8", [-1, h, w, 3], "N RGB frames"),
              tensor_info("masks", "uint8", [-1, h, w], "nonzero pixels are filled in")],

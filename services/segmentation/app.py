@@ -9,6 +9,7 @@ from fastapi import APIRouter, Depends, FastAPI, Request
 from shared.contracts import SegmentRequest, SegmentResponse
 from shared.service import ERROR_RESPONSES, TensorRoute, create_service_app, get_backend, tensor_info
 from shared.settings import Settings, get_settings
+from shared.tensors import ID_WIRE_DTYPES
 
 from services.segmentation.backends import load_backend
 from services.segmentation.backends.base import SegmentationBackend
@@ -19,10 +20,10 @@ def get_serving(request: Request, backend: Annotated[SegmentationBackend, Depend
     return SegmentationServing(backend, request.app.state.spec)
 
 
-def info_io(spec):
+def info_io(spec, backend=None):
     h, w = spec.image_shape
     return ([tensor_info("images", "uint8", [-1, h, w, 3], "N RGB frames")],
-            [tensor_info("id_maps", "int32", [-1, h, w], "instance id per pixel, 0 = background")])
+            [tensor_info("id_maps", ID_WIRE_DTYPES, [-1, h, w], "instance id per pixel, 0 = background")])
 
 
 ServingDep = Annotated[SegmentationServing, Depends(get_serving)]

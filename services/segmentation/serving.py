@@ -6,7 +6,7 @@ from shared.contracts import SegmentRequest, SegmentResponse
 from shared.service import BadInput, check_batch
 from shared.settings import get_settings
 from shared.spec import TaskSpec, spec_of
-from shared.tensors import encode_array, encode_png, expect_shape
+from shared.tensors import encode_ids, encode_png, expect_shape
 
 from services.segmentation.backends.base import SegmentationBackend
 from services.segmentation.overlay import render_overlay
@@ -27,5 +27,5 @@ class SegmentationServing:
         overlays = None
         if request.return_overlay:
             overlays = [encode_png(render_overlay(im, ids, inst)) for im, ids, inst in zip(images, id_maps, instances)]
-        return SegmentResponse(id_maps=encode_array(id_maps.astype("int32")), instances=instances,
+        return SegmentResponse(id_maps=encode_ids(id_maps), instances=instances,
                                overlays=overlays, backend=self.backend.name)

@@ -12,6 +12,7 @@ from services.verifier.serving import VerifierServing
 from shared.contracts import DistractorRequest, DistractorResponse, VerifyRequest, VerifyResponse
 from shared.service import ERROR_RESPONSES, TensorRoute, create_service_app, get_backend, tensor_info
 from shared.settings import Settings, get_settings
+from shared.tensors import ID_WIRE_DTYPES
 
 BackendDep = Annotated[VerifierBackend, Depends(get_backend)]
 router = APIRouter(prefix="/v1", tags=["verifier"], route_class=TensorRoute)
@@ -27,12 +28,14 @@ def verify_plans(request: VerifyRequest, backend: BackendDep) -> VerifyResponse:
     return VerifierServing(backend).verify(request)
 
 
-def info_io(spec):
+def info_io(spec, backend=None):
+    """The verify request's arrays; `frames` only when the backend reads them (unknown while it loads: listed)."""
     h, w = spec.image_shape
-    return ([tensor_info("frames", "uint8", [-1, -1, h, w, 3], "K plans x T frames to judge"),
-             tensor_info("id_maps", "int32", [-1, -1, h, w], "layers of each predicted frame"),
-             tensor_info("depth", "float32", [-1, -1, h, w], "depth of each predicted frame, metres")],
-            [])
+    frames = [] if not getattr(backend, "reads_frames", True) else [
+        tensor_info("frames", "uint8", [-1, -1, h, w, 3], "K plans x T frames to judge")]
+    layers = [tensor_info("id_maps", ID_WIRE_DTYPES, [-1, -1, h, w], "layers of each predicted frame"),
+              tensor_info("depth", "float32", [-1, -1, h, w], "depth of each predicted frame, metres")]
+    return frames + layers, []
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

@@ -13,7 +13,7 @@ from shared.contracts import (
 )
 from shared.service import BadInput, check_batch
 from shared.settings import get_settings
-from shared.tensors import encode_array, expect_shape
+from shared.tensors import encode_array, encode_ids, expect_ids, expect_shape
 
 
 def _finite(array: np.ndarray, field: str) -> np.ndarray:
@@ -33,7 +33,7 @@ class VerifierServing:
         frame0 = expect_shape(request.frame0.to_numpy("frame0"), "frame0", (None, None, 3), "uint8")
         h, w = frame0.shape[:2]
         frame_k = expect_shape(request.frame_k.to_numpy("frame_k"), "frame_k", (h, w, 3), "uint8")
-        id_map = expect_shape(request.id_map.to_numpy("id_map"), "id_map", (h, w), "int32")
+        id_map = expect_ids(request.id_map.to_numpy("id_map"), "id_map", (h, w))
         ids = [i.id for i in request.instances]
         if len(set(ids)) != len(ids):
             raise BadInput("instances", f"instance ids must be unique, got {ids}")
@@ -55,7 +55,7 @@ class VerifierServing:
                                                 flagged)
         return DistractorResponse(
             distractor_ids=flagged, scores=scores, backend=self.backend.name,
-            regions=None if regions is None else encode_array(regions), region_instances=added, groups=groups,
+            regions=None if regions is None else encode_ids(regions), region_instances=added, groups=groups,
         )
 
     def _regions(self, frame0: np.ndarray, id_map: np.ndarray, instances: list[Instance], novelty: np.ndarray,
@@ -85,14 +85,21 @@ class VerifierServing:
         return regions, added, scores
 
     def verify(self, request: VerifyRequest) -> VerifyResponse:
-        """frames: K,T,H,W,3 uint8; id_maps: K,T,H,W int32; depth: K,T,H,W float32 metres;
-        instances: K x T lists; static_layers: masks H,W uint8 and depths H,W float32."""
-        check_batch(request.frames, "frames", 2, self.max_frames, "frames (K x T)")
-        frames = expect_shape(request.frames.to_numpy("frames"), "frames", (None, None, None, None, 3), "uint8")
-        k, t, h, w = frames.shape[:4]
+        """frames: K,T,H,W,3 uint8 (or None for a backend that does not read them); id_maps: K,T,H,W ids;
+        depth: K,T,H,W float32 metres; instances: K x T lists; static_layers: masks H,W uint8 and depths H,W float32."""
+        frames = None
+        if request.frames is not None:
+            check_batch(request.frames, "frames", 2, self.max_frames, "frames (K x T)")
+            frames = expect_shape(request.frames.to_numpy("frames"), "frames", (None, None, None, None, 3), "uint8")
+        elif self.backend.reads_frames:
+            raise BadInput("frames", f"the {self.backend.name} verifier judges the frames' pixels: send them")
+        check_batch(request.id_maps, "id_maps", 2, self.max_frames, "frames (K x T)")
+        shape = (None,) * 4 if frames is None else frames.shape[:4]
+        id_maps = expect_ids(request.id_maps.to_numpy("id_maps"), "id_maps", shape)
+        k, t, h, w = id_maps.shape
         if k < 1 or t < 1:
-            raise BadInput("frames", f"needs at least one plan and one step, got shape {tuple(frames.shape)}")
-        id_maps = expect_shape(request.id_maps.to_numpy("id_maps"), "id_maps", (k, t, h, w), "int32")
+            field = "id_maps" if frames is None else "frames"
+            raise BadInput(field, f"needs at least one plan and one step, got shape {tuple(id_maps.shape)}")
         depth = _finite(expect_shape(request.depth.to_numpy("depth"), "depth", (k, t, h, w), "float32"), "depth")
         if len(request.instances) != k or any(len(steps) != t for steps in request.instances):
             got = [len(steps) for steps in request.instances]

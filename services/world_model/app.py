@@ -19,7 +19,7 @@ def get_serving(request: Request, backend: Annotated[WorldModelBackend, Depends(
     return WorldModelServing(backend, request.app.state.spec, batcher=getattr(request.app.state, "batcher", None))
 
 
-def info_io(spec):
+def info_io(spec, backend=None):
     """GET /v1/info: the rollout's arrays for this spec."""
     (h, w), axes = spec.image_shape, ", ".join(f"{a.name} [{a.unit}]" for a in spec.action.axes)
     return ([tensor_info("observations", "uint8", [-1, h, w, 3], "observation history, oldest first"),

@@ -70,6 +70,8 @@ class RecordingTransport(httpx.AsyncBaseTransport):
         self.service, self.inner, self.hops = service, inner, hops
 
     async def handle_async_request(self, request: httpx.Request) -> httpx.Response:
+        if request.method != "POST":         # GET /v1/info, /readyz: passed through, not a hop of the recording
+            return await self.inner.handle_async_request(request)
         body = await request.aread()
         slot = len(self.hops)
         self.hops.append(None)  # type: ignore[arg-type] - keeps the order calls started in
@@ -106,6 +108,16 @@ def load_select(mode: str, root: Path = RECORDINGS) -> dict:
     return _read(root / mode / "select.json.gz")
 
 
+def save_infos(infos: dict[str, dict], root: Path = RECORDINGS) -> None:
+    """Each stage's GET /v1/info as recorded (the gateway reads them before its first request)."""
+    (root / "infos.json").write_text(json.dumps(infos, indent=1, sort_keys=True) + "\n")
+
+
+def load_infos(root: Path = RECORDINGS) -> dict[str, dict]:
+    path = root / "infos.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
 Fault = Callable[[httpx.Request], httpx.Response]
 
 
@@ -122,14 +134,19 @@ def fault(kind: str) -> Fault:
     return answer
 
 
-def replay_transports(hops: list[Hop], faults: dict[tuple[str, str], Fault] | None = None) -> dict[str, httpx.MockTransport]:
-    """One MockTransport per service answering from `hops` (404 for a call nobody recorded)."""
+def replay_transports(hops: list[Hop], faults: dict[tuple[str, str], Fault] | None = None,
+                      infos: dict[str, dict] | None = None) -> dict[str, httpx.MockTransport]:
+    """One MockTransport per service answering from `hops` (404 for a call nobody recorded), and GET /v1/info from
+    `infos` (default: the recorded ones)."""
     faults = faults or {}
+    infos = load_infos() if infos is None else infos
 
     def handler_for(service: str) -> Callable[[httpx.Request], httpx.Response]:
         def handle(request: httpx.Request) -> httpx.Response:
             if (service, request.url.path) in faults:
                 return faults[(service, request.url.path)](request)
+            if request.method == "GET" and request.url.path == "/v1/info" and service in infos:
+                return httpx.Response(200, json=infos[service])
             if request.method == "GET":
                 return httpx.Response(200, json={"service": service, "ready": True, "backend": "replay"})
             body = json_body(request, request.content)

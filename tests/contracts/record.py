@@ -3,7 +3,8 @@
 Runs one simulator scene with novel distractors (sim/distractors/default.json; the 64x64 scene,
 K=3 plans of T=6 steps from the plan sampler) through the gateway and the five REAL services with
 their embedded backends, all in this process (each service's ASGI app behind httpx.ASGITransport),
-once in reoi mode and once in direct mode, and saves every hop's request and response under
+once in reoi mode and once in direct mode, after one readiness probe (so the gateway has read the stages'
+GET /v1/info, as a deployed one has), and saves every hop's request and response under
 tests/contracts/recordings/ (see tests/contracts/hops.py for the layout).
 
 Re-record after changing a contract, a backend's output structure, or the gateway's calls; then
@@ -26,7 +27,7 @@ from gateway.stages import STAGE_SERVICES, HttpStages
 from reoi.demo import make_scene
 from shared.settings import Settings
 from tests.auth_fixtures import ROBOT_HEADERS  # also points REOI_*_FILE at a throwaway robot key and token
-from tests.contracts.hops import MODES, RECORDINGS, Hop, RecordingTransport, save
+from tests.contracts.hops import MODES, RECORDINGS, Hop, RecordingTransport, save, save_infos
 from tests.contracts.services import service_app
 
 SEED, PLANS, STEPS = 2, 3, 6
@@ -47,6 +48,9 @@ async def record(seed: int, root: Path = RECORDINGS) -> dict:
         body = scene.select_body(mode=mode)
         async with httpx.AsyncClient(transport=httpx.ASGITransport(app=gateway), base_url="http://gateway",
                                      headers=ROBOT_HEADERS) as client:
+            ready = await client.get("/readyz")  # as a deployed gateway is probed first: it reads the stages' info
+            if ready.status_code != 200:
+                raise SystemExit(f"the gateway is not ready: {ready.text}")
             response = await client.post("/v1/select", json=body, timeout=600)
         answer = response.json()
         if response.status_code != 200 or answer["decision"] == "escalate" and "failed" in answer["plans"][0]["reason"]:
@@ -58,6 +62,8 @@ async def record(seed: int, root: Path = RECORDINGS) -> dict:
         summary["modes"][mode] = {"decision": answer["decision"], "selected": answer["selected"],
                                   "distractors": [d["mask_id"] for d in answer["distractors"]],
                                   "hops": [f"{h.service} {h.path}" for h in hops]}
+    infos = await HttpStages(settings, {s: httpx.ASGITransport(app=apps[s]) for s in STAGE_SERVICES}).stage_infos()
+    save_infos({s: info.model_dump(mode="json") for s, info in infos.items()}, root)
     (root / "manifest.json").write_text(json.dumps(summary, indent=1))
     return summary
 

@@ -28,7 +28,9 @@ def _gateway(tmp_path, mode: str, faults=None) -> TestClient:
 
 
 def _post(tmp_path, mode: str, body: dict | None = None, faults=None):
+    """As a deployed gateway: probed first (it reads the stages' recorded GET /v1/info), then asked."""
     with _gateway(tmp_path, mode, faults) as client:
+        client.get("/readyz")
         return client.post("/v1/select", json=body or load_select(mode)["request"])
 
 

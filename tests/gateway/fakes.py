@@ -118,7 +118,7 @@ class FakeStages:
 
     async def verify(self, request):
         self._enter("verifier", request)
-        k = request.frames.shape[0]
+        k = request.id_maps.shape[0]
         verdicts = [PlanVerdict(index=i, status="safe", reason="clear", score=1.0 - 0.1 * i) for i in range(k)]
         return VerifyResponse(decision="execute", selected=0, reason="plan 0 is best", verdicts=verdicts, backend="fake")
 

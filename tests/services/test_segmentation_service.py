@@ -43,7 +43,7 @@ def test_segment_with_overlays_through_http():
         response = client.post("/v1/segment", json={"images": tensor_json(frames(3)), "return_overlay": True})
     assert response.status_code == 200, response.text
     out = SegmentResponse.model_validate(response.json())
-    assert out.id_maps.to_numpy().shape == (3, IMAGE_SIZE, IMAGE_SIZE) and out.id_maps.dtype == "int32"
+    assert out.id_maps.to_numpy().shape == (3, IMAGE_SIZE, IMAGE_SIZE) and out.id_maps.dtype == "uint8"  # few ids: one byte each
     assert [len(i) for i in out.instances] == [1, 1, 1] and out.backend == "fake"
     assert len(out.overlays) == 3
     assert decode_image(out.overlays[0]).shape == (OVERLAY_SIZE, OVERLAY_SIZE, 3)

@@ -10,7 +10,7 @@ from services.verifier.app import create_app
 from services.verifier.backends import load_backend
 from services.verifier.backends.geometric import GeometricBackend
 from shared.settings import Settings
-from shared.tensors import encode_array
+from shared.tensors import Tensor, encode_array, encode_ids
 from tests.auth_fixtures import SERVICE_HEADERS
 from tests.verifier.layers import pick_and_place, plans, static_layer
 
@@ -139,3 +139,31 @@ def test_unknown_backend_is_refused_with_the_known_ones():
     with TestClient(create_app(Settings(verifier_backend="gpt"))) as c:
         ready = _settled(c)
         assert ready.status_code == 503 and "unknown verifier_backend" in ready.json()["error"]
+
+
+def test_a_layers_only_verifier_lists_no_frames_and_judges_without_them(client):
+    info = client.get("/v1/info").json()
+    assert [t["name"] for t in info["inputs"]] == ["id_maps", "depth"]
+    assert info["inputs"][0]["datatype"] == "uint8|int16|int32"
+    payload = verify_payload()
+    with_frames = client.post("/v1/verify", json=payload).json()
+    narrow = {**payload, "id_maps": encode_ids(Tensor.model_validate(payload["id_maps"]).to_numpy()).model_dump()}
+    without = client.post("/v1/verify", json={k: v for k, v in narrow.items() if k != "frames"})
+    assert without.status_code == 200, without.text
+    assert narrow["id_maps"]["dtype"] == "uint8" and without.json() == with_frames
+
+
+def test_a_verifier_that_reads_pixels_lists_frames_and_asks_for_them():
+    app = create_app(Settings())
+    app.state.backend = GeometricBackend(task_rule="push_to_zone")   # it may read the block's colour
+    with TestClient(app, headers=SERVICE_HEADERS) as c:
+        assert "frames" in [t["name"] for t in c.get("/v1/info").json()["inputs"]]
+        r = c.post("/v1/verify", json={k: v for k, v in verify_payload().items() if k != "frames"})
+    assert r.status_code == 422 and [d["field"] for d in r.json()["detail"]] == ["frames"] and "send them" in r.text
+
+
+def test_id_maps_of_another_integer_dtype_are_refused_by_name(client):
+    payload = {**verify_payload(), "id_maps": encode_array(np.zeros((2, 5, 64, 64), np.int64)).model_dump()}
+    r = client.post("/v1/verify", json=payload)
+    assert r.status_code == 422 and "id_maps" in [d["field"] for d in r.json()["detail"]]
+    assert "uint8|int16|int32" in r.text

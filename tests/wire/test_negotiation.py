@@ -116,13 +116,14 @@ def test_the_service_client_speaks_either_encoding(encoding, media):
     answer, seen, (sent, received) = asyncio.run(scenario())
     assert seen == {"type": media, "answer_type": media}
     assert answer.id_maps.to_numpy().shape == (3, 64, 64) and answer.instances[0][0].id == 1
-    assert sent > 3 * 64 * 64 * 3 and received > 3 * 64 * 64 * 4
+    assert answer.id_maps.dtype == "uint8"   # a handful of ids travel in one byte each (shared.tensors.encode_ids)
+    assert sent > 3 * 64 * 64 * 3 and received > 3 * 64 * 64
 
 
 def test_the_answer_cap_holds_for_binary_answers():
     async def scenario():
         client, _ = _stage_client("binary")
-        client.max_answer_bytes = 20_000  # the id maps alone are 3 x 64 x 64 x 4 = 49 kB
+        client.max_answer_bytes = 8_000  # the id maps alone are 3 x 64 x 64 x 1 = 12 kB
         try:
             await client.post("/v1/segment", SegmentRequest(images=encode_array(frames(3))), SegmentResponse)
         finally:

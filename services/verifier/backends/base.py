@@ -1,6 +1,6 @@
 """The verifier backend interface: distractor identification and plan judgement on numpy arrays.
 
-Shapes: frame0, frame_k: H,W,3 uint8; id_map: H,W int32; frames: K,T,H,W,3 uint8;
+Shapes: frame0, frame_k: H,W,3 uint8; id_map: H,W int32; frames: K,T,H,W,3 uint8 (None where not `reads_frames`);
 id_maps: K,T,H,W int32; depth: K,T,H,W float32 metres; statics: reinserted distractor layers.
 """
 
@@ -27,6 +27,13 @@ class Judgement:
 
 class VerifierBackend(ABC):
     name: str
+
+    @property
+    def reads_frames(self) -> bool:
+        """Whether `verify` looks at the frames' pixels (a VLM, a colour rule) or only at the layers (id maps, depth,
+        instances, statics). GET /v1/info lists `frames` among the inputs only when it does, and the gateway then
+        leaves them out of its verify requests: 3/8 of the K=8 request's bytes. Default: it does."""
+        return True
 
     @property
     def model(self) -> str | None:

@@ -45,6 +45,11 @@ class GeometricBackend(VerifierBackend):
     def model(self) -> str | None:
         return "persistence+layers" if self.task_rule == "pick_and_place" else f"persistence+layers:{self.task_rule}"
 
+    @property
+    def reads_frames(self) -> bool:
+        """pick_and_place judges the layers alone; push_to_zone may read the block's colour in the frames."""
+        return self.task_rule == "push_to_zone"
+
     def identify_distractors(
         self, frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
         overlay: str | None, k: int, novelty: np.ndarray | None = None,
@@ -68,7 +73,7 @@ class GeometricBackend(VerifierBackend):
         self, instruction: str, frames: np.ndarray, id_maps: np.ndarray, instances: list[list[list[Instance]]],
         depth: np.ndarray, statics: list[Collider],
     ) -> Judgement:
-        extra = {"frames": frames} if self.task_rule == "push_to_zone" else {}   # it may read the block's colour
+        extra = {"frames": frames} if self.reads_frames else {}   # push_to_zone may read the block's colour
         verdicts = self.TASK_RULES[self.task_rule](id_maps, depth, instances, statics, self.geometry_cfg, **extra)
         decision, selected, reason = decide(verdicts)
         return Judgement(decision=decision, selected=selected, reason=reason, verdicts=verdicts)
