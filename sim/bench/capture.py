@@ -9,7 +9,7 @@ oracle directly); /v1/reimagine is not called (it scores frames, not plans). A c
                      modes, and per method: the live choice and, where the verifier was called, the request's
                      JSON part ("request": instruction, instances K x T lists, static layers' ids and labels) and
                      the verifier's answer ("answer": VerifyResponse)
-  trial_NNN.npz      the requests' arrays, per method M: M.frames K,T,H,W,3 uint8, M.id_maps K,T,H,W int32,
+  trial_NNN.npz      the requests' arrays, per method M: M.frames K,T,H,W,3 uint8 (where sent), M.id_maps K,T,H,W,
                      M.depth K,T,H,W float32, M.static.N.mask H,W uint8, M.static.N.depth H,W float32
 
 Nothing here names a spec: any embodiment's bench trials can be captured (sim.embodiments).
@@ -37,7 +37,8 @@ CAPTURE_FILE = "capture.json"
 
 def request_parts(request: VerifyRequest, method: str) -> tuple[dict, dict[str, np.ndarray]]:
     """-> (the request's JSON part, its arrays keyed "METHOD.NAME")."""
-    arrays = {f"{method}.{name}": getattr(request, name).to_numpy(name) for name in ("frames", "id_maps", "depth")}
+    arrays = {f"{method}.{name}": getattr(request, name).to_numpy(name) for name in ("frames", "id_maps", "depth")
+              if getattr(request, name) is not None}   # frames: only for a verifier that reads them
     for n, layer in enumerate(request.static_layers):
         arrays[f"{method}.static.{n}.mask"] = layer.mask.to_numpy("mask")
         arrays[f"{method}.static.{n}.depth"] = layer.depth.to_numpy("depth")
@@ -52,8 +53,9 @@ def request_from_parts(meta: dict, arrays, method: str) -> VerifyRequest:
     def tensor(name: str):
         return encode_array(np.ascontiguousarray(arrays[f"{method}.{name}"]))
 
+    frames = tensor("frames") if f"{method}.frames" in arrays else None
     return VerifyRequest(
-        instruction=meta["instruction"], frames=tensor("frames"), id_maps=tensor("id_maps"), depth=tensor("depth"),
+        instruction=meta["instruction"], frames=frames, id_maps=tensor("id_maps"), depth=tensor("depth"),
         instances=[[[Instance(**i) for i in step] for step in plan] for plan in meta["instances"]],
         static_layers=[StaticLayer(id=layer["id"], label=layer["label"], mask=tensor(f"static.{n}.mask"),
                                    depth=tensor(f"static.{n}.depth")) for n, layer in enumerate(meta["static_layers"])],

@@ -37,6 +37,9 @@ def test_a_request_survives_its_parts():
     back = request_from_parts(meta, arrays, "reoi")
     assert back.model_dump() == request.model_dump()
     assert set(arrays) == {"reoi.frames", "reoi.id_maps", "reoi.depth", "reoi.static.0.mask", "reoi.static.0.depth"}
+    layers_only = request.model_copy(update={"frames": None})    # what a gateway sends a layers-only verifier
+    meta, arrays = request_parts(layers_only, "reoi")
+    assert "reoi.frames" not in arrays and request_from_parts(meta, arrays, "reoi").model_dump() == layers_only.model_dump()
 
 
 def test_overrides_are_geometry_fields_read_as_yaml():
