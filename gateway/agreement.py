@@ -7,7 +7,9 @@ is found at the next probe after that). While any stage disagrees or cannot be r
 and names the stage and the difference. What the stages said they run (`stage_models`: backend, model
 and precision per service) is kept in `app.state.stage_models`, and every decision record carries it.
 Whether the verifier reads the frames' pixels (its info lists `frames` among its inputs) is kept in
-`app.state.verifier_reads_frames`: until a ready verifier says it does not, the gateway sends them.
+`app.state.verifier_reads_frames`: until a ready verifier says it does not, the gateway sends them. A verifier
+replaced by one that reads them (a VLM rolled out behind the same Service) is read at the first probe after
+RECHECK_S; until then its verify calls are 422s naming `frames`, and the gateway escalates (fails closed).
 """
 
 from __future__ import annotations
