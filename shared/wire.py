@@ -16,6 +16,7 @@ field, a 422 at a service).
 
 from __future__ import annotations
 
+import functools
 import json
 import struct
 from typing import Any, AsyncIterator, Iterator, TypeVar
@@ -86,22 +87,36 @@ def decode(body: bytes | bytearray | memoryview) -> dict:
     (length,) = _PREFIX.unpack_from(view, 0)
     if _PREFIX.size + length > view.nbytes:
         raise TensorDecodeError("body", f"the header declares {length} bytes, the body has {view.nbytes - _PREFIX.size}")
-    try:
-        header = json.loads(bytes(view[_PREFIX.size:_PREFIX.size + length]))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise TensorDecodeError("body", f"the header is not JSON ({exc})") from None
+    raw = bytes(view[_PREFIX.size:_PREFIX.size + length])
     start = _PREFIX.size + length
     data = view[start + _pad(start):]
+    try:  # each tensor reference becomes its Tensor as the parser meets it (no walk over the header afterwards)
+        header = json.loads(raw, object_hook=functools.partial(_tensor_or_dict, data))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise TensorDecodeError("body", f"the header is not JSON ({exc})") from None
+    except TensorDecodeError:  # a bad reference: parse again, walking with the field names, to name its field
+        header = json.loads(raw)
+        if isinstance(header, dict):
+            _resolve(header, data, ())
+        raise
     if not isinstance(header, dict):
         raise TensorDecodeError("body", "the header is not a JSON object")
-    return _resolve(header, data, ())
+    return header
+
+
+def _is_reference(node: dict) -> bool:
+    return "buffer" in node and set(node) <= _TENSOR_KEYS
+
+
+def _tensor_or_dict(data: memoryview, node: dict) -> Any:
+    return _tensor(node, data, "body") if _is_reference(node) else node
 
 
 def _resolve(node: Any, data: memoryview, path: tuple) -> Any:
-    """`node` with every tensor reference replaced by its Tensor, in place. Only containers are visited (a header
-    of hundreds of instances is mostly scalars), and a field's dotted name is only written for a bad tensor."""
+    """`node` with every tensor reference replaced by its Tensor, in place, naming the field of a bad one (the slow
+    path of `decode`, for its error). Only containers are visited."""
     if isinstance(node, dict):
-        if "buffer" in node and set(node) <= _TENSOR_KEYS:
+        if _is_reference(node):
             return _tensor(node, data, ".".join(map(str, path)) or "body")
         items = node.items()
     else:
