@@ -93,6 +93,15 @@ class DistractorConfig:
     group_solidity_drop: float = 0.15
     group_max_piece_px: int = 40   # ... and the smaller has fewer pixels (fragments' smaller piece: <= 31 px in 90 % of
     # the calibration's same-object pairs; two large solid objects side by side are two)
+    # A known object class seen in several parts (the segmentation's `object`-labelled class, e.g. the spoon, one
+    # instance per 8-connected part): the scene has one such object, so a part whose median novelty is >= part_ratio and
+    # >= part_margin above the least novel part's is a distractor of that class's colour (persistence.class_parts).
+    # The reference is the least novel part not flagged on its own cues; parts touching the robot take no part (the
+    # gripper's lit piece reads as the spoon's colour and is the least novel). 0: off. Issue 14, calibrated on entries
+    # of generator seeds 36-99 at bench seed 11, files 36-41 at bench seed 12, clean scenes, shipped files at 14
+    # (services/verifier/README.md): spoon-coloured distractors +7 of 205 found, clean and shipped files unchanged
+    part_margin: float = 0.1
+    part_ratio: float = 0.7
     propose_solid_px: int = 0    # a proposed piece that an opening with a (2r+1)-px cross erases (a 1-2 px line: the
     # anti-aliased rim between two known surfaces, e.g. the push goal zone's edge) is dropped; 0 = off (the kitchen)
 
@@ -110,6 +119,9 @@ class DistractorConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.propose_grow_ratio < 0:
             raise ValueError(f"propose_grow_ratio must be >= 0 (0: off), got {self.propose_grow_ratio}")
+        if self.part_margin < 0 or self.part_ratio <= 0:
+            raise ValueError(f"part_margin must be >= 0 (0: off) and part_ratio positive, got {self.part_margin}, "
+                             f"{self.part_ratio}")
         if not self.reference_blur_sigmas or min(self.reference_blur_sigmas) < 0:
             raise ValueError("reference_blur_sigmas must be a non-empty tuple of sigmas >= 0")
         if self.group_gap_px < 0 or not 0.0 <= self.group_solidity_drop <= 1.0 or not 0.0 <= self.merge_solidity_drop <= 1.0:

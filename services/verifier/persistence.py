@@ -270,6 +270,39 @@ def split_pieces(id_map: np.ndarray, instances: list[Instance], novelty_px: np.n
     return out
 
 
+def class_parts(id_map: np.ndarray, instances: list[Instance], novelty_px: np.ndarray,
+                cfg: DistractorConfig) -> dict[int, tuple[float, int, float]]:
+    """The parts of a known object class that are distractors of its colour: candidate instances whose name is a finer
+    class than their label (the spoon; a generic `object` segment is named after its label) share that name in
+    several instances (the segmentation gives a class one instance per 8-connected part), and the scene holds one
+    such object. `instances`: those still in question (a part flagged on its own cues is no reference). A part whose
+    median novelty is >= part_ratio and >= part_margin above the least novel part's is another object of that
+    colour -> {id: (its median novelty, the least novel part's id, that part's)}. Parts within 1 px of the robot take
+    no part (a lit piece of the gripper reads as the spoon's colour); the least novel part always stays; part_margin
+    0: off."""
+    if not cfg.part_margin:
+        return {}
+    robot = np.isin(id_map, [i.id for i in instances if i.label == "robot"])
+    near_robot = cv2.dilate(robot.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    by_name: dict[str, list[tuple[float, int]]] = {}
+    for inst in instances:
+        if inst.label not in CANDIDATE_LABELS or inst.name == inst.label:
+            continue
+        region = id_map == inst.id
+        if region.sum() < cfg.min_area_px or (region & near_robot).any():
+            continue
+        by_name.setdefault(inst.name, []).append((float(np.median(novelty_px[region])), inst.id))
+    out = {}
+    for parts in by_name.values():
+        if len(parts) < 2:
+            continue
+        low, low_id = min(parts)
+        for nov, i in parts:
+            if i != low_id and nov >= cfg.part_ratio and nov >= low + cfg.part_margin:
+                out[i] = (nov, low_id, low)
+    return out
+
+
 def identify_distractors(
     frame0: np.ndarray, frame_k: np.ndarray, id_map: np.ndarray, instances: list[Instance],
     cfg: DistractorConfig, k: int = 5, novelty: np.ndarray | None = None,
@@ -280,31 +313,44 @@ def identify_distractors(
     reference, sigma = blur_matched_reference(frame0, frame_k, _reference_mask(id_map, instances, cfg), cfg)
     lab0, labk = rgb2lab(reference), rgb2lab(frame_k)
     ssim = ssim_map(reference, frame_k, cfg)
-    scores: list[DistractorScore] = []
+    judged = []
     for inst in instances:
         if inst.label not in CANDIDATE_LABELS:
             continue
         region = id_map == inst.id
         area = int(region.sum())
         if area < cfg.min_area_px:
+            judged.append((inst, area, None, 0.0, None))
+            continue
+        cues = region_cues(lab0, labk, ssim, id_map, region, cfg)
+        nov = None if novelty_px is None else region_novelty(novelty_px, region, cfg)
+        judged.append((inst, area, cues, fuse(combine(cues, cfg), nov, cfg), nov))
+    # the parts of a known class judged against its least novel part that is no distractor on its own cues
+    unflagged = {inst.id for inst, _, cues, score, _ in judged if cues is not None and score < cfg.threshold}
+    parts = {} if novelty_px is None else class_parts(
+        id_map, [i for i in instances if i.id in unflagged or i.label not in CANDIDATE_LABELS], novelty_px, cfg)
+    scores: list[DistractorScore] = []
+    for inst, area, cues, score, nov in judged:
+        if cues is None:
             scores.append(DistractorScore(
                 id=inst.id, score=0.0, flagged=False,
                 reason=f"#{inst.id} ({inst.name}): {area} px on frame 0, too small to judge",
             ))
             continue
-        cues = region_cues(lab0, labk, ssim, id_map, region, cfg)
-        persistence = combine(cues, cfg)
-        nov = None if novelty_px is None else region_novelty(novelty_px, region, cfg)
-        score = fuse(persistence, nov, cfg)
+        part = ""
+        if inst.id in parts:
+            part_nov, low_id, low = parts[inst.id]
+            score, part = cfg.threshold, (f"; flagged as another {inst.name}: median patch novelty {part_nov:.2f}, "
+                                          f"{part_nov - low:.2f} above its least novel part #{low_id} ({low:.2f})")
         flagged = score >= cfg.threshold
-        verdict = "degraded" if flagged else "persists"
+        verdict = "degraded" if flagged and not part else "persists"
         scores.append(DistractorScore(
             id=inst.id, score=round(score, 4), flagged=flagged,
             reason=(
                 f"#{inst.id} ({inst.name}) {verdict} by frame {k}: SSIM {cues.ssim:.2f}, "
                 f"colour change dE {cues.delta_e:.1f}, {cues.tableness:.0%} now looks like table"
                 + ("" if nov is None else f", patch novelty {nov:.2f} (flags at {cfg.novelty_ratio:g})")
-                + f" (score {score:.2f}, threshold {cfg.threshold:.2f}; frame 0 blurred by sigma {sigma:g} px to match)"
+                + part + f" (score {score:.2f}, threshold {cfg.threshold:.2f}; frame 0 blurred by sigma {sigma:g} px to match)"
             ),
         ))
     return scores

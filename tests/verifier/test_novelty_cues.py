@@ -257,3 +257,53 @@ def test_novel_patches_over_the_wall_alone_propose_nothing_and_the_wall_is_never
 def _box(mask: np.ndarray) -> list[int]:
     ys, xs = np.nonzero(mask)
     return [int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1]
+
+
+def _two_spoon_parts(novel_patches: list[tuple[int, int]], value: float):
+    """The spoon low on the table (rows 44-47) and a second part of the spoon's colour class far from it (rows 18-29,
+    cols 36-47): the segmentation gives the class one instance per 8-connected part. Patch novelty `value` at
+    `novel_patches`, 0.5 elsewhere (a scene with distractors: every patch somewhat unlike the clean scenes')."""
+    frame0, id_map = _table_scene()
+    frame0[44:48, 6:30] = (150, 160, 182)
+    id_map[44:48, 6:30] = SPOON_PART
+    frame0[18:30, 36:48] = (147, 155, 189)
+    id_map[18:30, 36:48] = SECOND_PART
+    frame0[2:14, 52:60] = (236, 122, 30)
+    id_map[2:14, 52:60] = ROBOT
+    instances = [_instance(ROBOT, "robot", "robot", id_map), _instance(SPOON_PART, "object", "spoon", id_map),
+                 _instance(SECOND_PART, "object", "spoon", id_map)]
+    return frame0, id_map, instances, _grid(novel_patches, value, low=0.5)
+
+
+SPOON_PART, SECOND_PART = 6, 9
+SECOND_PATCHES = [(r, c) for r in range(2, 4) for c in range(4, 6)]   # rows 16-31, cols 32-47
+
+
+def test_a_second_part_of_the_spoon_s_colour_class_more_novel_than_the_spoon_is_flagged():
+    """A spoon-coloured tall object apart from the spoon under patches of median novelty 0.85 (calibration: 0.67-0.90,
+    below the 1.0 that flags alone; the real spoon's 0.41-0.65): the old code let it pass as the spoon."""
+    frame0, id_map, instances, novel = _two_spoon_parts(SECOND_PATCHES, 0.85)
+    old = {s.id: s for s in identify_distractors(frame0, frame0, id_map, instances,
+                                                 dataclasses.replace(CFG, part_margin=0.0), novelty=novel)}
+    assert not old[SECOND_PART].flagged and not old[SPOON_PART].flagged
+    new = {s.id: s for s in identify_distractors(frame0, frame0, id_map, instances, CFG, novelty=novel)}
+    assert new[SECOND_PART].flagged and "flagged as another spoon" in new[SECOND_PART].reason
+    assert not new[SPOON_PART].flagged                                  # the least novel part stays the spoon
+
+
+def test_spoon_parts_of_one_novelty_a_lone_spoon_and_a_part_against_the_robot_are_not_flagged():
+    frame0, id_map, instances, novel = _two_spoon_parts(SECOND_PATCHES, 0.55)   # 0.05 above the spoon: one spoon
+    assert not any(s.flagged for s in identify_distractors(frame0, frame0, id_map, instances, CFG, novelty=novel))
+    frame0, id_map, instances, novel = _two_spoon_parts(SECOND_PATCHES, 0.65)   # above the margin, under part_ratio
+    assert not any(s.flagged for s in identify_distractors(frame0, frame0, id_map, instances, CFG, novelty=novel))
+    lone = [i for i in instances if i.id != SECOND_PART]                        # one part, however novel: not judged
+    id_lone = np.where(id_map == SECOND_PART, 0, id_map)
+    frame0, _, _, novel = _two_spoon_parts([(5, c) for c in range(0, 4)], 0.85)
+    assert not any(s.flagged for s in identify_distractors(frame0, frame0, id_lone, lone, CFG, novelty=novel))
+    # the gripper's lit piece, read as the spoon's colour against the robot, is the least novel part: it takes no
+    # part, so the real spoon (novel beside distractors) is not flagged against it
+    frame0, id_map, instances, novel = _two_spoon_parts([(5, c) for c in range(0, 4)], 0.85)
+    id_map[14:18, 52:60] = SECOND_PART                                           # the second part touches the arm
+    id_map[18:30, 36:48] = 0
+    instances = [instances[0], instances[1], _instance(SECOND_PART, "object", "spoon", id_map)]
+    assert not any(s.flagged for s in identify_distractors(frame0, frame0, id_map, instances, CFG, novelty=novel))
