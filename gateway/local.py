@@ -22,6 +22,7 @@ from shared.contracts import (
     Readiness, RolloutRequest, RolloutResponse, SegmentRequest, SegmentResponse, ServiceInfo, VerifyRequest,
     VerifyResponse,
 )
+from shared.malloc import keep_large_blocks
 from shared.native_threads import set_native_threads
 from shared.service import service_info, spec_mismatches
 from shared.settings import Settings
@@ -62,6 +63,7 @@ class LocalStages:
     name = "local"
 
     def __init__(self, settings: Settings, services: tuple[str, ...] = tuple(SERVING)):
+        keep_large_blocks(settings.malloc_mmap_threshold_mb)  # as each service process does (shared.service)
         self.spec = spec_of(settings)
         self.servings = {service: load_serving(service, settings, self.spec) for service in services}
         set_native_threads(settings.native_threads)  # as each service process does (shared.service)

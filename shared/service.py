@@ -31,6 +31,7 @@ from shared import deadlines
 from shared.admission import Admission, AdmissionMetrics
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness, ServiceInfo, TensorInfo
 from shared.logs import REQUEST_ID_HEADER, accept_request_id, configure_logging, reset_request_id, set_request_id
+from shared.malloc import keep_large_blocks
 from shared.native_threads import set_native_threads
 from shared.routes import TensorRoute
 from shared.settings import Settings
@@ -287,6 +288,7 @@ def create_service_app(
 
     def _load(app: FastAPI) -> None:
         start = time.perf_counter()
+        keep_large_blocks(settings.malloc_mmap_threshold_mb)  # before the backend's first allocations
         try:
             backend = load_backend(settings)
             set_native_threads(settings.native_threads)  # after the backend's imports: their libraries too

@@ -132,6 +132,12 @@ class Settings(BaseSettings):
         "OpenCV's answers are the same at any count, OpenBLAS's sums may differ in the last bit on some CPUs). Their "
         "idle workers spin on shared cores: at 2 (the libraries' default here) they cost 41 ms of world-model CPU "
         "per K=8, T=8 request, 17 ms of segmentation's and 7 ms of the verifier's, for no time")
+    malloc_mmap_threshold_mb: int = Field(
+        64, ge=0, description="every process: allocations under this many MiB come from glibc's heap, which keeps up to "
+        "4x that of freed memory for reuse (shared.malloc; 0: glibc's defaults, where each array of 128 KiB or more "
+        "is mapped and page-faulted afresh). K=8, T=8 over HTTP: 327 -> 303-309 ms p50, CPU 549 -> 513-517 ms a "
+        "request (depth's 91 -> 67 ms), resident memory 1.09 -> 1.22 GiB. MALLOC_MMAP_THRESHOLD_ or "
+        "MALLOC_TRIM_THRESHOLD_ in the environment win")
     world_model_torch_threads: int | None = Field(
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
         "rollout is the one stage the gateway waits on alone, so it may use every core")
