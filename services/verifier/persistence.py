@@ -159,6 +159,8 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
     lab = rgb2lab(frame0)
     table, chroma = table_area(lab, background, cfg)
     unlike = (np.linalg.norm(lab[..., 1:] - chroma, axis=2) > cfg.propose_delta_e) | (lab[..., 0] < cfg.dark_l)
+    if cfg.propose_tint_levels:
+        unlike |= tinted(frame0, id_map, table & background, cfg)
     count, labels, stats, _ = cv2.connectedComponentsWithStats((novel & table & unlike).astype(np.uint8), connectivity=8)
     pieces = [labels == i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= cfg.propose_min_px]
     if cfg.propose_grow_ratio and pieces:
@@ -174,6 +176,25 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
         pieces = [p for p in pieces if solid(p, cfg.propose_solid_px)]
     return sorted(merge_touching(pieces, cfg.merge_px, cfg.merge_solidity_drop, cfg.merge_max_piece_px or None),
                   key=lambda m: -int(m.sum()))
+
+
+def tinted(frame0: np.ndarray, id_map: np.ndarray, table: np.ndarray, cfg: DistractorConfig) -> np.ndarray:
+    """H,W bool: `table` pixels (background on the table) whose RGB no dimming of the table's colour makes: the
+    best-fitting multiple f * t of the table's median RGB t misses a channel by more than propose_tint_levels, and the
+    pixel lies more than propose_tint_gap_px from every instance (an anti-aliased rim mixes the table with it). A
+    shadow or the table's own shading scales every channel alike; a table-coloured object's lit or shaded faces are
+    another colour of about the table's chroma."""
+    if table.sum() < 3:
+        return np.zeros(table.shape, bool)
+    rgb = frame0.astype(np.float64)
+    t = np.median(rgb[table], axis=0)
+    f = (rgb @ t) / max(float(t @ t), 1e-9)
+    off = np.abs(rgb - f[..., None] * t).max(axis=2) > cfg.propose_tint_levels
+    gap = cfg.propose_tint_gap_px
+    if gap:
+        near = cv2.dilate((id_map != 0).astype(np.uint8), np.ones((2 * gap + 1, 2 * gap + 1), np.uint8)) > 0
+        off &= ~near
+    return table & off
 
 
 def unlike_off_table(lab: np.ndarray, off: np.ndarray, novelty_px: np.ndarray, cfg: DistractorConfig) -> np.ndarray:

@@ -307,3 +307,61 @@ def test_spoon_parts_of_one_novelty_a_lone_spoon_and_a_part_against_the_robot_ar
     id_map[18:30, 36:48] = 0
     instances = [instances[0], instances[1], _instance(SECOND_PART, "object", "spoon", id_map)]
     assert not any(s.flagged for s in identify_distractors(frame0, frame0, id_map, instances, CFG, novelty=novel))
+
+
+def _table_white_box():
+    """A small table-coloured box the segmentation left as table: its lit top another white, its front face shaded
+    (both within the chroma bar of the table), beside the gripper's soft shadow (the table dimmed, every channel
+    alike) and a known instance whose anti-aliased rim mixes with the table; every patch novel."""
+    frame0, id_map = _table_scene()
+    frame0[30:34, 20:27] = (218, 219, 216)                    # the box's top
+    frame0[34:37, 20:27] = (170, 170, 168)                    # its shaded front face
+    for y in range(28, 40):                                   # a soft disc shadow: table x (0.62 .. 1)
+        for x in range(40, 52):
+            d = np.hypot(y - 33.5, x - 45.5)
+            frame0[y, x] = np.round(np.array(TABLE) * min(1.0, 0.62 + 0.38 * max(0.0, (d - 3) / 2)))
+    frame0[44:52, 30:38] = (60, 60, 64)                       # a known instance (the pan's grey) ...
+    id_map[44:52, 30:38] = 4
+    frame0[43, 30:38] = (137, 136, 134)                       # ... and its anti-aliased rim, read as table
+    novel = _grid([(r, c) for r in range(3, 7) for c in range(2, 7)])
+    return frame0, id_map, novelty_pixels(novel, id_map.shape)
+
+
+def test_a_table_coloured_object_is_a_region_where_no_dimming_of_the_table_makes_its_colour():
+    frame0, id_map, novelty = _table_white_box()
+    assert max(lab_chroma_distance(frame0[y, 22], TABLE) for y in (31, 35)) < CFG.propose_delta_e      # colour alone cannot see it
+    assert propose_regions(frame0, id_map, novelty, CFG) == []                     # off (the default): missed
+    tint = dataclasses.replace(CFG, propose_tint_levels=2.0, propose_tint_gap_px=2)
+    regions = propose_regions(frame0, id_map, novelty, tint)
+    assert len(regions) == 1
+    box = np.zeros(id_map.shape, bool)
+    box[30:37, 20:27] = True
+    assert bbox_iou(_box(regions[0]), _box(box)) >= DETECTION_IOU and not (regions[0] & ~box).any()
+
+
+def test_the_gripper_s_shadow_and_a_known_instance_s_rim_are_never_tinted():
+    frame0, id_map, novelty = _table_white_box()
+    frame0[30:37, 20:27] = TABLE                              # no box: the shadow and the rim alone
+    tint = dataclasses.replace(CFG, propose_tint_levels=2.0, propose_tint_gap_px=2)
+    assert propose_regions(frame0, id_map, novelty, tint) == []
+    rim = propose_regions(frame0, id_map, novelty, dataclasses.replace(tint, propose_tint_gap_px=0))
+    assert len(rim) == 1 and rim[0][43].sum() == rim[0].sum()   # without the gap the rim would be an object
+
+
+def test_the_kitchen_spec_turns_the_tint_cue_on_and_the_default_leaves_it_off():
+    from services.verifier.config import configs_from_spec
+    from shared.spec import load_spec
+
+    kitchen, _ = configs_from_spec(load_spec("kitchen"))
+    push, _ = configs_from_spec(load_spec("push"))
+    assert kitchen.propose_tint_levels == 2.0 and kitchen.propose_tint_gap_px == 2
+    assert push.propose_tint_levels == 0.0 == DistractorConfig().propose_tint_levels
+    with pytest.raises(ValueError, match="propose_tint"):
+        DistractorConfig(propose_tint_levels=-1)
+
+
+def lab_chroma_distance(rgb, other) -> float:
+    from skimage.color import rgb2lab
+
+    a, b = rgb2lab(np.array([[rgb, other]], np.uint8))[0]
+    return float(np.linalg.norm(a[1:] - b[1:]))
