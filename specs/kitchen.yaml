@@ -68,10 +68,6 @@ verifier:
     ring_px: 3
     min_area_px: 4
     reference_blur_sigmas: [0.0, 0.5, 0.8, 1.1, 1.5, 2.0]
-    # a table-coloured object: on-table background whose colour no dimming of the table's makes (issue 14;
-    # services/verifier/config.py, propose_tint_levels)
-    propose_tint_levels: 2.0
-    propose_tint_gap_px: 2
   geometry:
     touch_px: 1
     depth_tol_m: 0.05

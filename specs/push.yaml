@@ -62,6 +62,9 @@ verifier:
     # a proposed novel region must have a 3x3-cross core: the goal zone's 1-px anti-aliased rim, which the
     # segmentation leaves as table and the novelty map can light up, is not an object (tuned on seeds 0-2)
     propose_solid_px: 1
+    # the table-coloured object cue (services/verifier/config.py, propose_tint_levels) was calibrated on the
+    # kitchen's frames only: off here
+    propose_tint_levels: 0.0
   geometry:
     # push_to_zone (services/verifier/push_rule.py): success when at least min_in_zone_frac of the last
     # predicted frame's block pixels lie in the goal zone; collision when the pusher's or the block's mask

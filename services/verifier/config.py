@@ -106,11 +106,14 @@ class DistractorConfig:
     # the table's median RGB misses a channel by more than propose_tint_levels, in 8-bit levels) is unlike the table
     # too, where it is more than propose_tint_gap_px from every instance (anti-aliased rims mix the table with
     # them): a table-coloured object's faces are another white, its shaded sides not the table in shadow, while a
-    # shadow (the gripper's) and the table's shading only dim the table's colour, every channel alike. 0: off.
+    # shadow (the gripper's) and the table's shading only dim the table's colour, every channel alike. 0: off (the
+    # push spec).
     # Issue 14, calibrated on the near_table entries of generator seeds 32-99 and 700-999 at bench seeds 11 and 13,
     # clean scenes, shipped files at 14 (services/verifier/README.md)
-    propose_tint_levels: float = 0.0
-    propose_tint_gap_px: int = 1
+    propose_tint_levels: float = 2.0
+    propose_tint_gap_px: int = 2
+    propose_tint_ratio: float = 0.4   # the novelty such a pixel needs to seed a piece (propose_ratio's role): a flat
+    # table-white object's patches sit at novelty 0.42-0.51, and no clean scene of the calibration has such a piece
     propose_solid_px: int = 0    # a proposed piece that an opening with a (2r+1)-px cross erases (a 1-2 px line: the
     # anti-aliased rim between two known surfaces, e.g. the push goal zone's edge) is dropped; 0 = off (the kitchen)
 
@@ -138,8 +141,8 @@ class DistractorConfig:
                              f"{self.group_gap_px}, {self.group_solidity_drop}, {self.merge_solidity_drop}")
         if self.ring_px < 1 or self.min_area_px < 1 or self.propose_min_px < 1 or self.group_max_piece_px < 1:
             raise ValueError("ring_px, min_area_px, propose_min_px and group_max_piece_px must be >= 1")
-        if self.propose_tint_levels < 0 or self.propose_tint_gap_px < 0:
-            raise ValueError("propose_tint_levels and propose_tint_gap_px must be >= 0 (0 levels: off)")
+        if self.propose_tint_levels < 0 or self.propose_tint_gap_px < 0 or self.propose_tint_ratio < 0:
+            raise ValueError("propose_tint_levels, propose_tint_gap_px and propose_tint_ratio must be >= 0 (0 levels: off)")
         if self.propose_solid_px < 0 or self.merge_max_piece_px < 0:
             raise ValueError("propose_solid_px and merge_max_piece_px must be >= 0")
 

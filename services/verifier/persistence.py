@@ -159,9 +159,12 @@ def propose_regions(frame0: np.ndarray, id_map: np.ndarray, novelty_px: np.ndarr
     lab = rgb2lab(frame0)
     table, chroma = table_area(lab, background, cfg)
     unlike = (np.linalg.norm(lab[..., 1:] - chroma, axis=2) > cfg.propose_delta_e) | (lab[..., 0] < cfg.dark_l)
+    seeds = novel & table & unlike
     if cfg.propose_tint_levels:
-        unlike |= tinted(frame0, id_map, table & background, cfg)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats((novel & table & unlike).astype(np.uint8), connectivity=8)
+        tint = tinted(frame0, id_map, table & background, cfg)
+        unlike |= tint
+        seeds |= tint & (novelty_px >= cfg.propose_tint_ratio)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(seeds.astype(np.uint8), connectivity=8)
     pieces = [labels == i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= cfg.propose_min_px]
     if cfg.propose_grow_ratio and pieces:
         pieces = grow_off_table(pieces, background & unlike & (novelty_px >= cfg.propose_grow_ratio)

@@ -20,7 +20,7 @@ from shared.tensors import TensorDecodeError, encode_array
 from sim.bench.metrics import DETECTION_IOU, bbox_iou
 from tests.verifier.test_persistence import BOX, ROBOT, TABLE, _instance, scene
 
-CFG = DistractorConfig()
+CFG = DistractorConfig(propose_tint_levels=0.0)   # the tint cue off unless a test turns it on (the kitchen's default)
 
 
 def _grid(high: list[tuple[int, int]], value: float = 2.0, low: float = 0.2) -> np.ndarray:
@@ -330,13 +330,22 @@ def _table_white_box():
 def test_a_table_coloured_object_is_a_region_where_no_dimming_of_the_table_makes_its_colour():
     frame0, id_map, novelty = _table_white_box()
     assert max(lab_chroma_distance(frame0[y, 22], TABLE) for y in (31, 35)) < CFG.propose_delta_e      # colour alone cannot see it
-    assert propose_regions(frame0, id_map, novelty, CFG) == []                     # off (the default): missed
+    assert propose_regions(frame0, id_map, novelty, CFG) == []                     # off (the code before): missed
     tint = dataclasses.replace(CFG, propose_tint_levels=2.0, propose_tint_gap_px=2)
     regions = propose_regions(frame0, id_map, novelty, tint)
     assert len(regions) == 1
     box = np.zeros(id_map.shape, bool)
     box[30:37, 20:27] = True
     assert bbox_iou(_box(regions[0]), _box(box)) >= DETECTION_IOU and not (regions[0] & ~box).any()
+
+
+def test_a_tinted_piece_under_patches_less_novel_than_propose_ratio_needs_only_propose_tint_ratio():
+    frame0, id_map, _ = _table_white_box()
+    faint = novelty_pixels(_grid([(r, c) for r in range(3, 7) for c in range(2, 7)], value=0.45), id_map.shape)
+    tint = dataclasses.replace(CFG, propose_tint_levels=2.0, propose_tint_gap_px=2, propose_tint_ratio=0.5)
+    assert propose_regions(frame0, id_map, faint, tint) == []                      # 0.45 < 0.5
+    regions = propose_regions(frame0, id_map, faint, dataclasses.replace(tint, propose_tint_ratio=0.4))
+    assert len(regions) == 1 and regions[0][30:37, 20:27].all()
 
 
 def test_the_gripper_s_shadow_and_a_known_instance_s_rim_are_never_tinted():
@@ -348,14 +357,14 @@ def test_the_gripper_s_shadow_and_a_known_instance_s_rim_are_never_tinted():
     assert len(rim) == 1 and rim[0][43].sum() == rim[0].sum()   # without the gap the rim would be an object
 
 
-def test_the_kitchen_spec_turns_the_tint_cue_on_and_the_default_leaves_it_off():
+def test_the_kitchen_has_the_tint_cue_on_and_the_push_spec_off():
     from services.verifier.config import configs_from_spec
     from shared.spec import load_spec
 
     kitchen, _ = configs_from_spec(load_spec("kitchen"))
     push, _ = configs_from_spec(load_spec("push"))
-    assert kitchen.propose_tint_levels == 2.0 and kitchen.propose_tint_gap_px == 2
-    assert push.propose_tint_levels == 0.0 == DistractorConfig().propose_tint_levels
+    assert kitchen.propose_tint_levels == 2.0 and kitchen.propose_tint_gap_px == 2 and kitchen.propose_tint_ratio == 0.4
+    assert push.propose_tint_levels == 0.0 and kitchen == DistractorConfig()
     with pytest.raises(ValueError, match="propose_tint"):
         DistractorConfig(propose_tint_levels=-1)
 
