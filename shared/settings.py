@@ -135,8 +135,9 @@ class Settings(BaseSettings):
     malloc_mmap_threshold_mb: int = Field(
         64, ge=0, description="every process: allocations under this many MiB come from glibc's heap, which keeps up to "
         "4x that of freed memory for reuse (shared.malloc; 0: glibc's defaults, where each array of 128 KiB or more "
-        "is mapped and page-faulted afresh). K=8, T=8 over HTTP: 327 -> 303-309 ms p50, CPU 549 -> 513-517 ms a "
-        "request (depth's 91 -> 67 ms), resident memory 1.09 -> 1.22 GiB. MALLOC_MMAP_THRESHOLD_ or "
+        "is mapped and page-faulted afresh). K=8, T=8 over HTTP, two interleaved pairs: 333.9 / 319.4 -> 317.5 / "
+        "310.6 ms p50, CPU 560 / 533 -> 528 / 520 ms a request (depth's 91 / 82 -> 70 / 68 ms), resident memory "
+        "1.09-1.13 -> 1.21-1.22 GiB. MALLOC_MMAP_THRESHOLD_ or "
         "MALLOC_TRIM_THRESHOLD_ in the environment win")
     world_model_torch_threads: int | None = Field(
         None, ge=1, description="intra-op threads of the world-model process (default: REOI_TORCH_THREADS); its "
