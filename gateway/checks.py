@@ -10,6 +10,7 @@ escalates. The bounds are settings (depth_min_m, depth_max_m, min_frame_std).
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 
@@ -55,14 +56,19 @@ def frame_statistics(stage: str, frames: np.ndarray, field: str, min_std: float)
     return frames
 
 
-def decode(stage: str, tensor: Tensor | None, field: str, shape: tuple, dtype: str) -> np.ndarray:
-    """A response tensor as numpy, checked against `shape`/`dtype` (floats must be finite)."""
+def _checked(stage: str, tensor: Tensor | None, field: str, check: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """A response tensor as numpy after `check` (a shared.tensors expect_*); missing or failing: inconsistent."""
     if tensor is None:
         raise inconsistent(stage, f"{field} is missing")
     try:
-        array = expect_shape(tensor.to_numpy(field), field, shape, dtype)
+        return check(tensor.to_numpy(field))
     except TensorDecodeError as exc:
         raise inconsistent(stage, str(exc)) from None
+
+
+def decode(stage: str, tensor: Tensor | None, field: str, shape: tuple, dtype: str) -> np.ndarray:
+    """A response tensor as numpy, checked against `shape`/`dtype` (floats must be finite)."""
+    array = _checked(stage, tensor, field, lambda a: expect_shape(a, field, shape, dtype))
     if array.dtype.kind == "f" and not np.isfinite(array).all():
         raise implausible(stage, f"{field} has non-finite values")
     return array
@@ -70,12 +76,7 @@ def decode(stage: str, tensor: Tensor | None, field: str, shape: tuple, dtype: s
 
 def decode_ids(stage: str, tensor: Tensor | None, field: str, shape: tuple) -> np.ndarray:
     """A response's id maps (any of shared.tensors.ID_DTYPES) as int32, checked against `shape`."""
-    if tensor is None:
-        raise inconsistent(stage, f"{field} is missing")
-    try:
-        return expect_ids(tensor.to_numpy(field), field, shape)
-    except TensorDecodeError as exc:
-        raise inconsistent(stage, str(exc)) from None
+    return _checked(stage, tensor, field, lambda a: expect_ids(a, field, shape))
 
 
 def instance_lists(stage: str, instances: list[list[Instance]], count: int, id_maps: np.ndarray) -> None:

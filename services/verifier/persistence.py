@@ -53,10 +53,14 @@ def blur_matched_reference(
     return best, best_sigma
 
 
+def grown(mask: np.ndarray, px: int) -> np.ndarray:
+    """H,W bool: `mask` and every pixel within `px` of it (chessboard distance: a (2 px + 1)-square dilation)."""
+    return cv2.dilate(mask.astype(np.uint8), np.ones((2 * px + 1, 2 * px + 1), np.uint8)) > 0
+
+
 def _reference_mask(id_map: np.ndarray, instances: list[Instance], cfg: DistractorConfig) -> np.ndarray:
     moving_or_judged = np.isin(id_map, [i.id for i in instances if i.label == "robot" or i.label in CANDIDATE_LABELS])
-    kernel = np.ones((2 * cfg.ring_px + 1, 2 * cfg.ring_px + 1), np.uint8)
-    return ~(cv2.dilate(moving_or_judged.astype(np.uint8), kernel) > 0)
+    return ~grown(moving_or_judged, cfg.ring_px)
 
 
 def ssim_window(cfg: DistractorConfig) -> int:
@@ -77,8 +81,7 @@ def ssim_map(frame0: np.ndarray, frame_k: np.ndarray, cfg: DistractorConfig) -> 
 
 def _table_colour(lab0: np.ndarray, id_map: np.ndarray, region: np.ndarray, ring_px: int) -> np.ndarray | None:
     """Median Lab of background pixels in a ring around `region` (the local table colour), or None."""
-    kernel = np.ones((2 * ring_px + 1, 2 * ring_px + 1), np.uint8)
-    ring = (cv2.dilate(region.astype(np.uint8), kernel) > 0) & (id_map == 0)
+    ring = grown(region, ring_px) & (id_map == 0)
     if ring.sum() < 3:
         ring = id_map == 0
     if ring.sum() < 3:
@@ -193,10 +196,8 @@ def tinted(frame0: np.ndarray, id_map: np.ndarray, table: np.ndarray, cfg: Distr
     t = np.median(rgb[table], axis=0)
     f = (rgb @ t) / max(float(t @ t), 1e-9)
     off = np.abs(rgb - f[..., None] * t).max(axis=2) > cfg.propose_tint_levels
-    gap = cfg.propose_tint_gap_px
-    if gap:
-        near = cv2.dilate((id_map != 0).astype(np.uint8), np.ones((2 * gap + 1, 2 * gap + 1), np.uint8)) > 0
-        off &= ~near
+    if cfg.propose_tint_gap_px:
+        off &= ~grown(id_map != 0, cfg.propose_tint_gap_px)
     return table & off
 
 
@@ -307,7 +308,7 @@ def class_parts(id_map: np.ndarray, instances: list[Instance], novelty_px: np.nd
     if not cfg.part_margin:
         return {}
     robot = np.isin(id_map, [i.id for i in instances if i.label == "robot"])
-    near_robot = cv2.dilate(robot.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    near_robot = grown(robot, 1)
     by_name: dict[str, list[tuple[float, int]]] = {}
     for inst in instances:
         if inst.label not in CANDIDATE_LABELS or inst.name == inst.label:
