@@ -188,3 +188,31 @@ def test_the_stage_client_reads_answers_in_large_pieces(monkeypatch):
     monkeypatch.setattr(httpcore.AsyncHTTP11Connection, "READ_NUM_BYTES", 4 * SOCKET_READ_BYTES)
     read_in_large_pieces()
     assert httpcore.AsyncHTTP11Connection.READ_NUM_BYTES == 4 * SOCKET_READ_BYTES, "it only ever grows"
+
+
+def test_httpcore_finds_the_event_loop_without_an_import_on_every_call():
+    """httpcore asks sniffio which event loop runs on every lock, event and cancel shield of a call; without
+    sniffio installed each ask is a failed import that searches sys.path again (a runtime dependency)."""
+    import importlib.abc
+    import sys
+
+    from httpcore import _synchronization
+
+    looked_up = []
+
+    class Recorder(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            looked_up.append(name)
+            return None
+
+    async def ask(times: int) -> None:
+        for _ in range(times):
+            assert _synchronization.current_async_library() == "asyncio"
+
+    asyncio.run(ask(1))  # the first ask may import it
+    sys.meta_path.insert(0, recorder := Recorder())
+    try:
+        asyncio.run(ask(3))
+    finally:
+        sys.meta_path.remove(recorder)
+    assert "sniffio" not in looked_up, "sniffio is missing: every stage call searches sys.path for it"
