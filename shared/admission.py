@@ -20,6 +20,7 @@ from shared import deadlines
 from shared.contracts import ErrorDetail, ErrorResponse
 
 UNQUEUED_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+QUEUED = "reoi_queued"  # scope["state"] key: True once the request has waited for its slot (shared.service)
 
 
 class AdmissionMetrics:
@@ -49,7 +50,7 @@ class Admission:
         if scope["type"] != "http" or scope["method"] in UNQUEUED_METHODS:
             await self.app(scope, receive, send)
             return
-        refusal = await self._acquire()
+        refusal = await self._acquire(scope)
         if refusal is not None:
             self.metrics.rejected.labels(self.metrics.service, refusal).inc()
             await self._refuse(refusal, scope)(scope, receive, send)
@@ -59,13 +60,15 @@ class Admission:
         finally:
             self._release()
 
-    async def _acquire(self) -> str | None:
-        """Take a slot (waiting in the queue if need be); -> None, or why the request is refused."""
+    async def _acquire(self, scope: Scope) -> str | None:
+        """Take a slot (waiting in the queue if need be, marked in the scope's state); -> None, or why the
+        request is refused."""
         if self.in_flight < self.max_in_flight and not self._waiters:
             self._set_in_flight(self.in_flight + 1)
             return None
         if len(self._waiters) >= self.max_queue:
             return "queue full"
+        scope.setdefault("state", {})[QUEUED] = True
         waiter = asyncio.get_running_loop().create_future()
         self._waiters.append(waiter)
         self.metrics.queued.set(len(self._waiters))

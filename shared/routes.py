@@ -16,11 +16,11 @@ from typing import Any, Callable
 
 from fastapi import Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import Response, StreamingResponse
+from fastapi.responses import Response
 from fastapi.routing import APIRoute
 from pydantic import BaseModel
 from starlette.datastructures import Headers
-from starlette.types import Receive, Scope
+from starlette.types import Receive, Scope, Send
 
 from shared import wire
 
@@ -47,13 +47,33 @@ class _BinaryBodyRequest(Request):
         return self._message
 
 
+class PartsResponse(Response):
+    """A binary body sent as its parts (`wire.chunks`: views of the arrays, never joined into one body).
+
+    Not Starlette's StreamingResponse: under uvicorn's ASGI spec 2.3 that one runs every answer in a task group
+    with a task listening for the client's disconnect, 0.1 ms per hop here (docs/performance.md), for a body
+    that is already made. A client that has gone makes the server's send fail or drop the rest, as for any
+    answer."""
+
+    media_type = wire.MEDIA_TYPE
+
+    def __init__(self, parts: list[bytes | memoryview], status_code: int = 200):
+        self.parts = parts
+        super().__init__(content=None, status_code=status_code)
+        self.headers["content-length"] = str(wire.body_length(parts))
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        await send({"type": "http.response.start", "status": self.status_code, "headers": self.raw_headers})
+        for chunk in wire.chunks(self.parts):
+            await send({"type": "http.response.body", "body": chunk, "more_body": True})
+        await send({"type": "http.response.body", "body": b"", "more_body": False})
+
+
 def _answer_negotiated(endpoint: Callable) -> Callable:
     """`endpoint`, answering its model as a binary body when the request's Accept asked for one."""
     def binary(result: Any) -> Any:
         if _ANSWER_BINARY.get() and isinstance(result, BaseModel):
-            parts = wire.encode_parts(result)  # streamed from views of the arrays, not joined into one body
-            return StreamingResponse(wire.stream(parts), media_type=wire.MEDIA_TYPE,
-                                     headers={"content-length": str(wire.body_length(parts))})
+            return PartsResponse(wire.encode_parts(result))  # sent from views of the arrays
         return result
 
     if inspect.iscoroutinefunction(endpoint):

@@ -28,7 +28,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from shared.auth import BEARER_DOC, Authenticator, AuthGuard, Policy
 from shared import deadlines
-from shared.admission import Admission, AdmissionMetrics
+from shared.admission import QUEUED, Admission, AdmissionMetrics
 from shared.contracts import ErrorDetail, ErrorResponse, Readiness, ServiceInfo, TensorInfo
 from shared.logs import REQUEST_ID_HEADER, accept_request_id, configure_logging, reset_request_id, set_request_id
 from shared.malloc import keep_large_blocks
@@ -239,9 +239,11 @@ class RequestContext:
 
 
 async def drop_abandoned_work(request: Request) -> None:
-    """Dependency of every route, run after the body is read and before the work: a request whose caller
-    has gone (it gave up while this one queued) is dropped (503), not computed for nobody."""
-    if await request.is_disconnected():
+    """Dependency of every route, run after the body is read and before the work: a request that waited in
+    the admission queue (`shared.admission`) and whose caller has gone meanwhile is dropped (503), not computed
+    for nobody. One that did not wait is not asked: its caller sent the last byte of its body just now, and
+    the asking costs 0.05 ms a hop."""
+    if request.scope.get("state", {}).get(QUEUED) and await request.is_disconnected():
         raise HTTPException(status_code=503, detail="the caller has gone")
 
 
@@ -255,8 +257,9 @@ async def drop_stale_work(request: Request) -> None:
     await drop_abandoned_work(request)
 
 
-def get_backend(request: Request) -> Any:
-    """Dependency: the loaded backend, or a 503 while it is loading."""
+async def get_backend(request: Request) -> Any:
+    """Dependency: the loaded backend, or a 503 while it is loading. (async: FastAPI runs a plain `def`
+    dependency in a worker thread, a handoff of 0.06-0.1 ms per request for a lookup.)"""
     backend = getattr(request.app.state, "backend", None)
     if backend is None:
         from fastapi import HTTPException

@@ -152,7 +152,7 @@ def _tensor(node: dict, data: memoryview, field: str) -> Tensor:
 
 
 async def stream(parts: list[bytes | memoryview]) -> AsyncIterator[memoryview]:
-    """`chunks(parts)` as an async iterator (an httpx request body, a StreamingResponse)."""
+    """`chunks(parts)` as an async iterator (an httpx request body)."""
     for chunk in chunks(parts):
         yield chunk
 

@@ -15,7 +15,7 @@ from services.inpainting.backends.base import InpaintingBackend
 from services.inpainting.serving import InpaintingServing
 
 
-def get_serving(request: Request, backend: Annotated[InpaintingBackend, Depends(get_backend)]) -> InpaintingServing:
+async def get_serving(request: Request, backend: Annotated[InpaintingBackend, Depends(get_backend)]) -> InpaintingServing:
     return InpaintingServing(backend, request.app.state.spec)
 
 

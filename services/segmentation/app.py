@@ -16,7 +16,7 @@ from services.segmentation.backends.base import SegmentationBackend
 from services.segmentation.serving import SegmentationServing
 
 
-def get_serving(request: Request, backend: Annotated[SegmentationBackend, Depends(get_backend)]) -> SegmentationServing:
+async def get_serving(request: Request, backend: Annotated[SegmentationBackend, Depends(get_backend)]) -> SegmentationServing:
     return SegmentationServing(backend, request.app.state.spec)
 
 

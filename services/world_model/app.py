@@ -15,7 +15,7 @@ from services.world_model.backends.base import WorldModelBackend
 from services.world_model.serving import WorldModelServing, rollout_batcher
 
 
-def get_serving(request: Request, backend: Annotated[WorldModelBackend, Depends(get_backend)]) -> WorldModelServing:
+async def get_serving(request: Request, backend: Annotated[WorldModelBackend, Depends(get_backend)]) -> WorldModelServing:
     return WorldModelServing(backend, request.app.state.spec, batcher=getattr(request.app.state, "batcher", None))
 
 

@@ -113,6 +113,65 @@ def test_a_stage_drops_work_whose_deadline_passed():
     assert calls == [{"a": 1}], "the stale request never reached the route"
 
 
+def test_a_request_whose_caller_left_while_it_queued_is_dropped_before_its_work():
+    """shared.service.drop_abandoned_work: asked only of a request that waited for its admission slot (one that
+    did not wait had its caller sending the last byte just now)."""
+    from tests.auth_fixtures import SERVICE_HEADERS
+
+    release, calls = asyncio.Event(), []
+    router = APIRouter()
+
+    @router.post("/v1/work")
+    async def work(body: dict) -> dict:
+        calls.append(body["n"])
+        if body["n"] == 1:
+            await release.wait()
+        return {"done": body["n"]}
+
+    class Backend:
+        name, model = "fake", None
+
+    app = create_service_app("depth", Settings(max_in_flight=1, max_queue=4), lambda s: Backend(), router)
+    app.state.backend = Backend()
+    headers = [(k.lower().encode(), v.encode()) for k, v in SERVICE_HEADERS.items()] + [
+        (b"content-type", b"application/json")]
+
+    async def post(n: int, gone: bool) -> int:
+        """POST {"n": n}; with `gone`, every receive after the body says the caller disconnected."""
+        body, sent, status = b'{"n": %d}' % n, [False], []
+
+        async def receive():
+            if not sent[0]:
+                sent[0] = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            if gone:
+                return {"type": "http.disconnect"}
+            await asyncio.Event().wait()
+
+        async def send(message):
+            if message["type"] == "http.response.start":
+                status.append(message["status"])
+
+        scope = {"type": "http", "asgi": {"version": "3.0", "spec_version": "2.3"}, "http_version": "1.1",
+                 "method": "POST", "scheme": "http", "path": "/v1/work", "raw_path": b"/v1/work", "query_string": b"",
+                 "headers": headers + [(b"content-length", str(len(body)).encode())], "client": ("127.0.0.1", 1),
+                 "server": ("127.0.0.1", 2), "root_path": ""}
+        await app(scope, receive, send)
+        return status[0]
+
+    async def scenario():
+        first = asyncio.create_task(post(1, gone=False))
+        await _until(lambda: calls == [1])
+        queued = asyncio.create_task(post(2, gone=True))
+        await asyncio.sleep(0.05)
+        release.set()
+        assert await first == 200 and await queued == 503
+        assert await post(3, gone=True) == 200   # did not wait: not asked, worked on
+
+    asyncio.run(scenario())
+    assert calls == [1, 3], "the abandoned request never reached the route"
+
+
 def test_stage_batches_are_capped_before_decoding():
     from services.depth.serving import DepthServing
     from services.world_model.serving import WorldModelServing

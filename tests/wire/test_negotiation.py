@@ -190,6 +190,31 @@ def test_the_stage_client_reads_answers_in_large_pieces(monkeypatch):
     assert httpcore.AsyncHTTP11Connection.READ_NUM_BYTES == 4 * SOCKET_READ_BYTES, "it only ever grows"
 
 
+def test_a_binary_answer_goes_out_as_its_parts_in_views_of_at_most_a_chunk():
+    """`PartsResponse`: the header, then each array's bytes in views of <= CHUNK_BYTES, then the end; the
+    bytes are the joined body and content-length says how many."""
+    from shared.contracts import RolloutResponse
+    from shared.routes import PartsResponse
+
+    answer = RolloutResponse(frames=encode_array(np.arange(3 * 2**19, dtype=np.uint8).reshape(3, 2**19)), model="m")
+    messages = []
+
+    async def send(message):
+        messages.append(message)
+
+    async def scenario():
+        await PartsResponse(wire.encode_parts(answer))({"type": "http"}, None, send)
+
+    asyncio.run(scenario())
+    start, *bodies = messages
+    headers = dict(start["headers"])
+    assert start["status"] == 200 and headers[b"content-type"].decode() == wire.MEDIA_TYPE
+    body = b"".join(bytes(m["body"]) for m in bodies)
+    assert body == wire.encode(answer) and int(headers[b"content-length"]) == len(body)
+    assert [m["more_body"] for m in bodies] == [True] * (len(bodies) - 1) + [False]
+    assert max(len(m["body"]) for m in bodies) <= wire.CHUNK_BYTES and len(bodies) >= 3
+
+
 def test_httpcore_finds_the_event_loop_without_an_import_on_every_call():
     """httpcore asks sniffio which event loop runs on every lock, event and cancel shield of a call; without
     sniffio installed each ask is a failed import that searches sys.path again (a runtime dependency)."""
