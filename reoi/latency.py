@@ -9,7 +9,10 @@ http:        the stack on an engine (reoi.load.ENGINES; `local`: the six process
              shared.wire bodies); `http` is the last one. Further engines (`--engine local,ray`) run with the last
              encoding and the same robots: `engines` in the JSON, a table of them.
 in-process:  ReoiFlow over gateway.local.LocalStages: the same backends called directly, no HTTP and
-             no encoding between stages (what "calling the same stages in one process" costs).
+             no encoding between stages (what "calling the same stages in one process" costs). Its calls
+             are interleaved with the HTTP calls of the first engine's last encoding, one beside each (the
+             order alternating), so that the machine's drift during a run moves both alike:
+             `http_overhead` compares the two p50s, `http_overhead_paired` is the median over the pairs.
 payload:     request and answer bytes of every stage call of one request, in both encodings (reoi.payload).
 concurrency: with --concurrency, on the last encoding's stack: that many robots at once (reoi.load), each
              with throughput, p50/p95 of its 200 answers and the count of every status. The gateway's
@@ -96,22 +99,32 @@ def overlap(stages_ms: dict) -> dict | None:
     return {"stages_ms": round(busy, 1), "predict_ms": stages_ms["predict"], "overlap": round(busy / stages_ms["predict"], 3)}
 
 
-def time_calls(client, body: dict, repeats: int) -> dict:
-    times, timings = [], []
-    for _ in range(repeats):
+def time_calls(client, body: dict, repeats: int, paired: "InProcess | None" = None) -> dict:
+    """Time `repeats` POSTs. With `paired`, each has one in-process call beside it (after it on even calls, before
+    it on odd ones), so that a drift of the machine's speed during the run moves both paths alike: `paired_overhead`
+    is the median over the pairs of HTTP / in process - 1."""
+    times, timings, ratios = [], [], []
+    for n in range(repeats):
+        local = paired.call() if paired is not None and n % 2 else None
         start = time.perf_counter()
         response = client.post("/v1/select", json=body)
         elapsed = (time.perf_counter() - start) * 1e3
         response.raise_for_status()
         times.append(elapsed)
         timings.append(response.json()["timings_ms"])
-    return summarize(times, timings)
+        if paired is not None:
+            ratios.append(elapsed / (local if local is not None else paired.call()) - 1)
+    figures = summarize(times, timings)
+    if ratios:
+        figures["paired_overhead"] = round(statistics.median(ratios), 4)
+    return figures
 
 
 def bench_http(body: dict, repeats: int, out: Path, engine: str = "local", encoding: str = "binary",
                env: dict[str, str] | None = None, levels: list[int] = (), calls: int = 4,
-               ) -> tuple[dict, dict[str, int], list[dict]]:
-    """(figures, resident bytes per process, concurrency entries) of one stack on `engine`."""
+               paired: "InProcess | None" = None) -> tuple[dict, dict[str, int], list[dict]]:
+    """(figures, resident bytes per process, concurrency entries) of one stack on `engine`; with `paired`, its timed
+    calls are interleaved with in-process ones (time_calls)."""
     import httpx
 
     from reoi.load import ENGINES, run_concurrency
@@ -124,7 +137,7 @@ def bench_http(body: dict, repeats: int, out: Path, engine: str = "local", encod
         with client() as one:
             one.post("/v1/select", json=body).raise_for_status()  # warm-up, not counted: the first call costs
             before = cpu_by_process(running.pids)                 # about 0.25 s more CPU (lazy loads, first kernels)
-            figures = time_calls(one, body, repeats)
+            figures = time_calls(one, body, repeats, paired)
             figures.update(cpu_per_request(before, cpu_by_process(running.pids), repeats))
         load = []
         for clients in levels:
@@ -180,28 +193,54 @@ def _in_process_flow():
     return ReoiFlow(stages, settings, verify_frames=frames), settings
 
 
-def bench_in_process(body: dict, repeats: int) -> tuple[dict, list[dict]]:
-    """(figures, payload bytes of every stage call of one more, untimed, request)."""
-    from gateway.flow import ReoiFlow
-    from reoi.payload import SizingStages
-    from shared.contracts import SelectRequest
+class InProcess:
+    """The in-process path, one select at a time: ReoiFlow over CPU-timed LocalStages (the backends load here).
+    `call()` times one request (a warm-up is made first, not counted); `figures()` summarises the counted calls;
+    `hops()` sizes every stage call of one more, untimed, request in both encodings."""
 
-    flow, settings = _in_process_flow()
-    request = SelectRequest(**body)
-    times, timings, cpu = [], [], []
-    for n in range(repeats + 1):
-        flow.stages.cpu_ms.clear()
+    def __init__(self, body: dict):
+        from shared.contracts import SelectRequest
+
+        self.flow, self.settings = _in_process_flow()
+        self.request = SelectRequest(**body)
+        self.times: list[float] = []
+        self.timings: list[dict] = []
+        self.cpu: list[dict] = []
+        self.call(counted=False)
+
+    def call(self, counted: bool = True) -> float:
+        """One select in process -> its wall ms; a stage called in chunks (gateway.pipeline) counts their sum."""
+        self.flow.stages.cpu_ms.clear()
         start = time.perf_counter()
-        answer = asyncio.run(flow.select(request))
-        if n:  # the warm-up call is not counted; a stage called in chunks (gateway.pipeline) counts their sum
-            times.append((time.perf_counter() - start) * 1e3)
-            timings.append(answer.timings_ms)
-            cpu.append({k: sum(v) for k, v in flow.stages.cpu_ms.items()})
-    figures = summarize(times, timings)
-    figures["stages_cpu_ms"] = {k: round(statistics.median(c.get(k, 0.0) for c in cpu), 1) for k in cpu[0]}
-    sizing = SizingStages(flow.stages)
-    asyncio.run(ReoiFlow(sizing, settings, verify_frames=flow.verify_frames).select(request))
-    return figures, sizing.hops
+        answer = asyncio.run(self.flow.select(self.request))
+        elapsed = (time.perf_counter() - start) * 1e3
+        if counted:
+            self.times.append(elapsed)
+            self.timings.append(answer.timings_ms)
+            self.cpu.append({k: sum(v) for k, v in self.flow.stages.cpu_ms.items()})
+        return elapsed
+
+    def figures(self) -> dict:
+        figures = summarize(self.times, self.timings)
+        figures["stages_cpu_ms"] = {key: round(statistics.median(c.get(key, 0.0) for c in self.cpu), 1)
+                                    for key in self.cpu[0]}
+        return figures
+
+    def hops(self) -> list[dict]:
+        from gateway.flow import ReoiFlow
+        from reoi.payload import SizingStages
+
+        sizing = SizingStages(self.flow.stages)
+        asyncio.run(ReoiFlow(sizing, self.settings, verify_frames=self.flow.verify_frames).select(self.request))
+        return sizing.hops
+
+
+def bench_in_process(body: dict, repeats: int) -> tuple[dict, list[dict]]:
+    """(figures, payload bytes of every stage call of one more, untimed, request), the calls one after another."""
+    local = InProcess(body)
+    for _ in range(repeats):
+        local.call()
+    return local.figures(), local.hops()
 
 
 def _split(text: str, known: tuple[str, ...], what: str) -> list[str]:
@@ -240,16 +279,17 @@ def bench_latency(
         raise typer.BadParameter(str(exc)) from None
     body = make_scene(seed=DEMO_SEED if seed is None else seed, plans=plans, steps=steps).select_body(mode=mode)
     console = Console()
-    with console.status("in process ..."):
-        local, hops = bench_in_process(body, repeats)
+    with console.status("in process: loading the backends ..."):
+        in_process = InProcess(body)
     by_encoding, load, memory = {}, [], {}
-    for n, encoding in enumerate(wanted):  # every encoding on the first engine
+    for n, encoding in enumerate(wanted):  # every encoding on the first engine; the last one paired with in process
         last = n == len(wanted) - 1
-        with console.status(f"over HTTP ({engines[0]}, {encoding} stage bodies) ..."):
+        with console.status(f"over HTTP ({engines[0]}, {encoding} stage bodies){', and in process' * last} ..."):
             by_encoding[encoding], memory, found = bench_http(
                 body, repeats, Path(tempfile.mkdtemp(prefix="reoi-latency-")), engines[0], encoding, extra_env,
-                levels if last else [], calls)
+                levels if last else [], calls, paired=in_process if last else None)
         load = found or load
+    local, hops = in_process.figures(), in_process.hops()
     by_engine = {engines[0]: {"http": by_encoding[wanted[-1]], "concurrency": load, "rss_bytes": memory}}
     for other in engines[1:]:  # the others with the last encoding, the same calls and robots
         with console.status(f"over HTTP ({other}, {wanted[-1]} stage bodies) ..."):
@@ -298,8 +338,10 @@ def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str
     for name, row in [*((f"HTTP, {enc} stage bodies", row) for enc, row in by_encoding.items()), ("in process", local)]:
         table.add_row(name, str(row["p50_ms"]), str(row["p90_ms"]), str(row["min_ms"]))
     console.print(table)
-    console.print(f"HTTP overhead at p50: {overhead:+.1%} (target <= {TARGET_OVERHEAD:.0%}); "
-                  f"p50 target {TARGET_P50_MS:.0f} ms")
+    paired = http.get("paired_overhead")
+    console.print(f"HTTP overhead at p50: {overhead:+.1%} (target <= {TARGET_OVERHEAD:.0%})"
+                  + (f"; median of the {repeats} interleaved pairs: {paired:+.1%}" if paired is not None else "")
+                  + f"; p50 target {TARGET_P50_MS:.0f} ms")
     console.print("stages of the median HTTP call (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in http["stages_ms"].items()))
     if (lap := overlap(http["stages_ms"])) is not None:
         console.print(f"pipelined plans (gateway.pipeline): rollout, segment, depth and composite of the chunks "
@@ -335,6 +377,7 @@ def report(console, mode: str, plans: int, steps: int, repeats: int, engine: str
     return {
         "mode": mode, "plans": plans, "steps": steps, "repeats": repeats, "engine": engine,
         "overlap": overlap(http["stages_ms"]), "http": http, "http_encoding": list(by_encoding)[-1], "http_by_encoding": by_encoding, "in_process": local, "http_overhead": round(overhead, 4),
+        "http_overhead_paired": http.get("paired_overhead"),
         "payload_bytes": {"hops": hops, "total": all_hops}, "concurrency": load,
         "rss_bytes": memory, "rss_total_gib": round(total_gib, 3),
     }
