@@ -173,3 +173,38 @@ def test_the_ray_engine_finds_each_live_replica_pid():
         "e": {"Name": "SERVE_CONTROLLER_ACTOR", "State": "ALIVE", "Pid": 15},
     }
     assert replica_pids(actors) == {"depth": 12, "depth#2": 13, "gateway": 11}
+
+
+def test_paired_calls_alternate_their_order_and_give_the_median_ratio(monkeypatch):
+    """time_calls with an in-process path beside it: HTTP first on even calls, in process first on odd ones; the
+    paired overhead is the median over the pairs of HTTP / in process - 1."""
+    from reoi import latency
+
+    order, clock = [], [0.0]
+    http_ms, local_ms = iter([110.0, 120.0, 105.0, 130.0]), iter([100.0, 100.0, 100.0, 100.0])
+
+    class Response:
+        status_code = 200
+
+        def raise_for_status(self):
+            pass
+
+        def json(self):
+            return {"timings_ms": {"total": 1.0}}
+
+    class Client:
+        def post(self, path, json):
+            order.append("http")
+            clock[0] += next(http_ms) / 1e3
+            return Response()
+
+    class Local:
+        def call(self):
+            order.append("local")
+            return next(local_ms)
+
+    monkeypatch.setattr(latency.time, "perf_counter", lambda: clock[0])
+    figures = latency.time_calls(Client(), {}, 4, paired=Local())
+    assert order == ["http", "local", "local", "http", "http", "local", "local", "http"]
+    assert figures["paired_overhead"] == pytest.approx(0.15)   # ratios 0.10, 0.20, 0.05, 0.30
+    assert figures["p50_ms"] == pytest.approx(115.0)
