@@ -46,7 +46,7 @@ _SELECT_EXAMPLE = {
 }
 
 
-def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) -> ReoiFlow:
+async def get_flow(request: Request, stages: Annotated[Stages, Depends(get_backend)]) -> ReoiFlow:
     state = request.app.state
     return ReoiFlow(InstrumentedStages(stages, state.gateway_metrics, state.tracer_provider), state.settings, state.spec,
                     verify_frames=getattr(state, "verifier_reads_frames", True))
