@@ -51,9 +51,9 @@ class PartsResponse(Response):
     """A binary body sent as its parts (`wire.chunks`: views of the arrays, never joined into one body).
 
     Not Starlette's StreamingResponse: under uvicorn's ASGI spec 2.3 that one runs every answer in a task group
-    with a task listening for the client's disconnect, 0.1 ms per hop here (docs/performance.md), for a body
-    that is already made. A client that has gone makes the server's send fail or drop the rest, as for any
-    answer."""
+    with a second task listening for the client's disconnect, for a body that is already made (part of the small
+    hop's cost removed in docs/performance.md, session 15). A client that has gone makes the server's send fail or
+    drop the rest, as for any answer."""
 
     media_type = wire.MEDIA_TYPE
 
