@@ -46,6 +46,7 @@ class AnswerTooLarge(StageError):
 
 
 SOCKET_READ_BYTES = 1 << 20
+INLINE_PARSE_BYTES = 64 << 10  # an answer this small is parsed on the event loop: cheaper than a thread handoff
 
 
 def read_in_large_pieces(size: int = SOCKET_READ_BYTES) -> None:
@@ -67,8 +68,8 @@ class ServiceClient:
 
     Each call is bounded by the smaller of `timeout_s` and the request's remaining deadline
     (`shared.deadlines`), which travels to the stage as the X-Request-Deadline header (ms). The answer is
-    streamed and not read past `max_answer_bytes`; serialising the request and parsing the answer run in a
-    worker thread, off the event loop."""
+    streamed and not read past `max_answer_bytes`; serialising the request and parsing an answer of more than
+    INLINE_PARSE_BYTES run in a worker thread, off the event loop."""
 
     max_answer_bytes: int = 128 * 2**20  # HttpStages sets settings.max_answer_mb
 
@@ -127,7 +128,7 @@ class ServiceClient:
         parse = functools.partial(wire.parse, model=response_model) if wire.is_binary(answer_type) else \
             response_model.model_validate_json
         try:
-            return await asyncio.to_thread(parse, body)
+            return parse(body) if len(body) <= INLINE_PARSE_BYTES else await asyncio.to_thread(parse, body)
         except ValidationError as exc:
             raise StageError(self.stage, f"{path} answered a body the contract rejects: {exc.errors()[:3]}") from None
         except TensorDecodeError as exc:

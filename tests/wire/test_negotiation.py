@@ -241,3 +241,30 @@ def test_httpcore_finds_the_event_loop_without_an_import_on_every_call():
     finally:
         sys.meta_path.remove(recorder)
     assert "sniffio" not in looked_up, "sniffio is missing: every stage call searches sys.path for it"
+
+
+def test_a_small_answer_is_parsed_on_the_event_loop_and_a_large_one_in_a_thread(monkeypatch):
+    """ServiceClient: parsing an answer of at most INLINE_PARSE_BYTES costs less than a worker-thread handoff."""
+    import shared.client as client_module
+
+    handed = []
+    real = asyncio.to_thread
+
+    async def to_thread(function, *args, **kwargs):
+        handed.append(getattr(function, "func", function))
+        return await real(function, *args, **kwargs)
+
+    monkeypatch.setattr(client_module.asyncio, "to_thread", to_thread)
+
+    async def post() -> SegmentResponse:
+        client, _ = _stage_client("binary")
+        try:
+            return await client.post("/v1/segment", SegmentRequest(images=encode_array(frames(3))), SegmentResponse)
+        finally:
+            await client.aclose()
+
+    small = asyncio.run(post())
+    assert wire.parse not in handed and handed, "the request was encoded in a thread, the small answer parsed inline"
+    handed.clear()
+    monkeypatch.setattr(client_module, "INLINE_PARSE_BYTES", 100)
+    assert asyncio.run(post()) == small and wire.parse in handed
