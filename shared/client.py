@@ -46,7 +46,9 @@ class AnswerTooLarge(StageError):
 
 
 SOCKET_READ_BYTES = 1 << 20
-INLINE_PARSE_BYTES = 64 << 10  # an answer this small is parsed on the event loop: cheaper than a thread handoff
+# A request whose tensors hold at most this many bytes is encoded, and an answer of at most this many bytes is
+# parsed, on the event loop: cheaper than the worker-thread handoff (0.1-0.2 ms a hop, docs/performance.md).
+INLINE_BYTES = 64 << 10
 
 
 def read_in_large_pieces(size: int = SOCKET_READ_BYTES) -> None:
@@ -68,8 +70,8 @@ class ServiceClient:
 
     Each call is bounded by the smaller of `timeout_s` and the request's remaining deadline
     (`shared.deadlines`), which travels to the stage as the X-Request-Deadline header (ms). The answer is
-    streamed and not read past `max_answer_bytes`; serialising the request and parsing an answer of more than
-    INLINE_PARSE_BYTES run in a worker thread, off the event loop."""
+    streamed and not read past `max_answer_bytes`; serialising a request whose tensors hold more than
+    INLINE_BYTES, and parsing an answer of more, run in a worker thread, off the event loop."""
 
     max_answer_bytes: int = 128 * 2**20  # HttpStages sets settings.max_answer_mb
 
@@ -103,12 +105,14 @@ class ServiceClient:
             headers[deadlines.DEADLINE_HEADER] = f"{left * 1e3:.0f}"
             by_deadline = timeout_s is None or left < timeout_s
             timeout_s = left if by_deadline else timeout_s
+        inline = wire.tensor_bytes_at_most(request, INLINE_BYTES)
         if binary:  # streamed from views of the arrays: no copy of the tensors into a body
-            parts = await asyncio.to_thread(wire.encode_parts, request)
+            parts = wire.encode_parts(request) if inline else await asyncio.to_thread(wire.encode_parts, request)
             headers["content-length"] = str(size := wire.body_length(parts))
             content: bytes | AsyncIterator[memoryview] = wire.stream(parts)
         else:
-            content = await asyncio.to_thread(lambda: request.model_dump_json().encode())  # bytes: off the loop
+            dump = lambda: request.model_dump_json().encode()  # noqa: E731
+            content = dump() if inline else await asyncio.to_thread(dump)  # bytes: large ones off the loop
             size = len(content)
         start = time.perf_counter()
         try:
@@ -128,7 +132,7 @@ class ServiceClient:
         parse = functools.partial(wire.parse, model=response_model) if wire.is_binary(answer_type) else \
             response_model.model_validate_json
         try:
-            return parse(body) if len(body) <= INLINE_PARSE_BYTES else await asyncio.to_thread(parse, body)
+            return parse(body) if len(body) <= INLINE_BYTES else await asyncio.to_thread(parse, body)
         except ValidationError as exc:
             raise StageError(self.stage, f"{path} answered a body the contract rejects: {exc.errors()[:3]}") from None
         except TensorDecodeError as exc:

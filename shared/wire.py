@@ -60,6 +60,27 @@ def encode_parts(message: BaseModel) -> list[bytes | memoryview]:
     return parts
 
 
+def tensor_bytes_at_most(message: Any, limit: int) -> bool:
+    """Whether the tensors anywhere in `message` (its fields, lists and dicts, nested) hold at most `limit` bytes
+    together, from their declared shapes; the walk stops at the first one past it."""
+    left = limit
+
+    def within(node: Any) -> bool:
+        nonlocal left
+        if isinstance(node, Tensor):
+            left -= byte_count(node.shape, node.dtype)
+            return left >= 0
+        if isinstance(node, BaseModel):
+            return all(within(getattr(node, name)) for name in type(node).model_fields)
+        if isinstance(node, (list, tuple)):
+            return all(within(item) for item in node)
+        if isinstance(node, dict):
+            return all(within(value) for value in node.values())
+        return True
+
+    return within(message)
+
+
 def encode(message: BaseModel) -> bytes:
     """A message -> its binary body (one copy of each tensor's bytes, into the body)."""
     return b"".join(encode_parts(message))

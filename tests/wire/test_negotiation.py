@@ -243,8 +243,9 @@ def test_httpcore_finds_the_event_loop_without_an_import_on_every_call():
     assert "sniffio" not in looked_up, "sniffio is missing: every stage call searches sys.path for it"
 
 
-def test_a_small_answer_is_parsed_on_the_event_loop_and_a_large_one_in_a_thread(monkeypatch):
-    """ServiceClient: parsing an answer of at most INLINE_PARSE_BYTES costs less than a worker-thread handoff."""
+def test_small_bodies_are_made_and_read_on_the_event_loop_and_large_ones_in_a_thread(monkeypatch):
+    """ServiceClient: encoding a request whose tensors hold at most INLINE_BYTES, and parsing an answer of at most
+    that, cost less than a worker-thread handoff; larger ones leave the event loop."""
     import shared.client as client_module
 
     handed = []
@@ -263,8 +264,18 @@ def test_a_small_answer_is_parsed_on_the_event_loop_and_a_large_one_in_a_thread(
         finally:
             await client.aclose()
 
-    small = asyncio.run(post())
-    assert wire.parse not in handed and handed, "the request was encoded in a thread, the small answer parsed inline"
-    handed.clear()
-    monkeypatch.setattr(client_module, "INLINE_PARSE_BYTES", 100)
-    assert asyncio.run(post()) == small and wire.parse in handed
+    small = asyncio.run(post())   # 3 x 64 x 64 x 3 bytes of images, a 12 kB answer
+    assert handed == []
+    monkeypatch.setattr(client_module, "INLINE_BYTES", 100)
+    assert asyncio.run(post()) == small and handed == [wire.encode_parts, wire.parse]
+
+
+def test_the_tensor_byte_walk_counts_nested_tensors_and_stops_past_the_limit():
+    from shared.contracts import StaticLayer, VerifyRequest
+
+    layer = StaticLayer(id=1, label="object", mask=encode_array(np.zeros((4, 4), np.uint8)),
+                        depth=encode_array(np.zeros((4, 4), np.float32)))
+    request = VerifyRequest(instruction="x", id_maps=encode_array(np.zeros((1, 1, 4, 4), np.uint8)), instances=[[[]]],
+                            depth=encode_array(np.zeros((1, 1, 4, 4), np.float32)), static_layers=[layer])
+    total = 16 + 64 + 16 + 64   # id maps, depth, the layer's mask and depth
+    assert wire.tensor_bytes_at_most(request, total) and not wire.tensor_bytes_at_most(request, total - 1)
