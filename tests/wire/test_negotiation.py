@@ -270,7 +270,7 @@ def test_small_bodies_are_made_and_read_on_the_event_loop_and_large_ones_in_a_th
     assert asyncio.run(post()) == small and handed == [wire.encode_parts, wire.parse]
 
 
-def test_the_tensor_byte_walk_counts_nested_tensors_and_stops_past_the_limit():
+def test_the_tensor_byte_walk_counts_every_nested_tensor_to_the_byte():
     from shared.contracts import StaticLayer, VerifyRequest
 
     layer = StaticLayer(id=1, label="object", mask=encode_array(np.zeros((4, 4), np.uint8)),
