@@ -5,7 +5,7 @@ from __future__ import annotations
 from shared.backends import load_registered
 from shared.settings import Settings
 
-from services.openmp import sleeping_openmp_workers
+from services.openmp import openmp_before_torch
 
 from services.depth.backends.base import DepthBackend
 
@@ -18,7 +18,8 @@ KNOWN_BACKENDS = tuple(BACKENDS)
 
 
 def load_backend(settings: Settings) -> DepthBackend:
-    sleeping_openmp_workers()  # before torch is imported: its threads must not spin on shared cores
+    # before torch is imported: its threads must not spin on shared cores, and every thread gets the process's count
+    openmp_before_torch(settings.torch_threads)
     return load_registered("depth", BACKENDS, settings.depth_backend, settings)
 
 

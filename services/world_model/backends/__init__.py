@@ -5,7 +5,7 @@ from __future__ import annotations
 from shared.backends import load_registered
 from shared.settings import Settings
 
-from services.openmp import sleeping_openmp_workers
+from services.openmp import openmp_before_torch
 
 BACKENDS = {
     "embedded": "services.world_model.backends.embedded:EmbeddedWorldModel",
@@ -15,7 +15,8 @@ KNOWN_BACKENDS = tuple(BACKENDS)
 
 
 def load_backend(settings: Settings):
-    sleeping_openmp_workers()  # before torch is imported: its threads must not spin on shared cores
+    # before torch is imported: its threads must not spin on shared cores, and every thread gets the process's count
+    openmp_before_torch(settings.world_model_torch_threads or settings.torch_threads)
     return load_registered("world_model", BACKENDS, settings.world_model_backend, settings)
 
 
