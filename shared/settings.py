@@ -126,7 +126,8 @@ class Settings(BaseSettings):
     torch_threads: int = Field(
         1, ge=1, description="intra-op threads per torch service process (1 measured best with six processes on two "
         "cores: K=8, T=8 at 1 thread 736 ms p50 and 1.77 answers/s for 8 robots; with 2 world-model threads 814 ms "
-        "and 0.59/s; docs/performance.md)")
+        "and 0.59/s; docs/performance.md); also every new thread's OpenMP default there (OMP_NUM_THREADS, unless set; "
+        "services.openmp)")
     native_threads: int = Field(
         1, ge=1, description="threads of numpy's OpenBLAS and of OpenCV in every process (shared.native_threads; "
         "OpenCV's answers are the same at any count, OpenBLAS's sums may differ in the last bit on some CPUs). Their "
