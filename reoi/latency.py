@@ -105,7 +105,8 @@ def time_calls(client, body: dict, repeats: int, paired: "InProcess | None" = No
     is the median over the pairs of HTTP / in process - 1."""
     times, timings, ratios = [], [], []
     for n in range(repeats):
-        local = paired.call() if paired is not None and n % 2 else None
+        local_first = paired is not None and n % 2 == 1
+        local = paired.call() if local_first else None
         start = time.perf_counter()
         response = client.post("/v1/select", json=body)
         elapsed = (time.perf_counter() - start) * 1e3
@@ -113,7 +114,8 @@ def time_calls(client, body: dict, repeats: int, paired: "InProcess | None" = No
         times.append(elapsed)
         timings.append(response.json()["timings_ms"])
         if paired is not None:
-            ratios.append(elapsed / (local if local is not None else paired.call()) - 1)
+            local = local if local_first else paired.call()
+            ratios.append(elapsed / local - 1)
     figures = summarize(times, timings)
     if ratios:
         figures["paired_overhead"] = round(statistics.median(ratios), 4)

@@ -262,8 +262,6 @@ async def get_backend(request: Request) -> Any:
     dependency in a worker thread, a handoff of 0.06-0.1 ms per request for a lookup.)"""
     backend = getattr(request.app.state, "backend", None)
     if backend is None:
-        from fastapi import HTTPException
-
         raise HTTPException(status_code=503, detail="backend not loaded yet")
     return backend
 
